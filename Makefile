@@ -1,0 +1,31 @@
+# Every target sets itself up on a fresh machine: system libraries, .venv, the project.
+VENV ?= .venv
+PY := $(VENV)/bin/python
+STAMP := $(VENV)/.installed-stamp
+ARGS ?=
+
+.PHONY: demo test bench soak setup clean
+
+$(STAMP): pyproject.toml
+	scripts/setup-system.sh
+	test -x $(PY) || python3 -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet --editable '.[test]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/grounded demo $(ARGS)
+
+test: $(STAMP)
+	$(PY) -m pytest -q $(ARGS)
+
+bench: $(STAMP)
+	$(PY) -m executor.bench $(ARGS)
+
+soak: $(STAMP)
+	$(PY) -m pytest -q -m slow tests/test_soak.py $(ARGS)
+
+clean:
+	rm -rf $(VENV) .pytest_cache .hypothesis .cache

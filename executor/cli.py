@@ -1,0 +1,65 @@
+"""The `grounded` command: one tool for teaching, executing and evaluating goals.
+
+Every command takes the same options where they apply (`--scenario`, `--seed`, `--out`,
+`--library`) and exits with 0 when done, 1 when the task was carried out but not every
+object succeeded, and 2 on bad usage or bad input (the message names the problem and
+the fix).
+"""
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from executor import __version__
+
+EXIT_OK = 0
+EXIT_PARTIAL = 1
+EXIT_BAD_INPUT = 2
+
+# Each command lives in executor/commands/<module>.py with `register(subparsers)`; the
+# module is imported only to build the parser, heavy imports happen inside `run`.
+COMMANDS = ("demo",)
+
+
+class UserError(Exception):
+    """Bad usage or bad input: printed as one clear message, exit code 2."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="grounded",
+        description=(
+            "Teach a robot the goals of tabletop pick-and-place tasks from a few demonstrations, "
+            "ground what it learned into reusable concepts, and execute a learned goal with a "
+            "simulated humanoid in Drake."
+        ),
+        epilog="Run 'grounded COMMAND --help' for a command's options and an example.",
+    )
+    parser.add_argument("--version", action="version", version=f"grounded-goals {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        importlib.import_module(f"executor.commands.{name}").register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command is None:
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    from perception.files import DataFormatError
+
+    try:
+        return int(args.run(args) or EXIT_OK)
+    except (UserError, DataFormatError) as err:
+        print(f"grounded {args.command}: error: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"grounded {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""One module per `grounded` subcommand, each with `register(subparsers)`."""

@@ -1,0 +1,385 @@
+"""Grounded concepts and the persistent concept library.
+
+After a task is taught, every continuous criteria and expectation model becomes a
+grounded percept p': binary value M(v) (eq. 3) and graded activation a'(v) (eq. 4),
+pointing back to its base percept, with provenance (task, role, demonstrations,
+teachers) and an optional human label (DESIGN §2).
+
+Concepts on the same base percept form a hierarchy by containment. A model region is a
+box in its own PCA frame, {mu + sum_i t_i e_i : |t_i| < tau_i}, so A is contained in B
+exactly when, for every component k of B,
+    |(mu_A - mu_B) . e_k^B| + sum_i tau_i^A |e_i^A . e_k^B| <= tau_k^B
+(the support of box A along e_k^B). Informativeness is the share of the percept's
+observed values (every belief the library has seen) that the concept rejects: "anywhere
+on the table" or "any colour" accept nearly everything and score near 0.
+"""
+
+import dataclasses
+import os
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from learning.goal import ROLES
+from learning.model import PerceptModel
+from perception.files import (
+    DataFormatError,
+    check_keys,
+    check_str,
+    check_vector,
+    read_json,
+    write_json_atomic,
+)
+from perception.percepts import BASE_PERCEPTS, PerceptSet
+from perception.state import WorldState
+
+LIBRARY_FORMAT = "grounded-goals.concepts"
+LIBRARY_VERSION = 1
+# Observed values kept per percept for informativeness: enough for a stable share, small
+# enough for the file.
+REFERENCE_CAP = 1000
+DEFAULT_UNINFORMATIVE = 0.2
+
+
+@dataclasses.dataclass(eq=False)
+class Concept:
+    """A grounded percept p'.
+
+    Attributes:
+        id: identifier within the library ("c1", "c2", ...).
+        base_percept: the percept p_j it was derived from.
+        model: the PCA model giving M(v) and a'(v).
+        task: the task it was grounded from.
+        role: "criterion" or "expectation" in that task.
+        n_demonstrations: how many demonstrations the model was fitted on.
+        teachers: who gave them.
+        label: a person's name for it, when one was given.
+        auto_label: a name found automatically (e.g. by matching to ground truth).
+        used_by: later tasks whose goals use it.
+    """
+
+    id: str
+    base_percept: str
+    model: PerceptModel
+    task: str
+    role: str
+    n_demonstrations: int
+    teachers: tuple[str, ...] = ()
+    label: str | None = None
+    auto_label: str | None = None
+    used_by: list[str] = dataclasses.field(default_factory=list)
+
+    @property
+    def name(self) -> str:
+        """The label to show: the human one, else the automatic one, else the id."""
+        return self.label or self.auto_label or self.id
+
+    def evaluate(self, value: npt.ArrayLike) -> tuple[int, float]:
+        """(M(v), a'(v)): the grounded percept's binary value and activation."""
+        return self.model.evaluate(value)
+
+    def contains(self, other: "Concept", *, tol: float = 1e-12) -> bool:
+        """Whether `other`'s region lies inside this concept's (same base percept)."""
+        return region_contains(self.model, other.model, tol=tol)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "id": self.id,
+            "base_percept": self.base_percept,
+            "task": self.task,
+            "role": self.role,
+            "n_demonstrations": self.n_demonstrations,
+            "teachers": list(self.teachers),
+            "label": self.label,
+            "auto_label": self.auto_label,
+            "used_by": list(self.used_by),
+            "model": self.model.to_json(),
+        }
+
+    @classmethod
+    def from_json(cls, data: Any, percepts: PerceptSet, *, where: str) -> "Concept":
+        check_keys(
+            data,
+            where,
+            required=("id", "base_percept", "task", "role", "n_demonstrations", "model"),
+            optional=("teachers", "label", "auto_label", "used_by"),
+        )
+        base = check_str(data["base_percept"], f"{where}.base_percept")
+        if base not in percepts:
+            raise DataFormatError(f"{where}.base_percept", f"unknown percept {base!r}; known: {', '.join(percepts)}")
+        role = check_str(data["role"], f"{where}.role")
+        if role not in ROLES:
+            raise DataFormatError(f"{where}.role", f"expected one of {ROLES}, got {role!r}")
+        n = data["n_demonstrations"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise DataFormatError(f"{where}.n_demonstrations", f"expected an integer >= 1, got {n!r}")
+        teachers = data.get("teachers", [])
+        used_by = data.get("used_by", [])
+        for key, value in (("teachers", teachers), ("used_by", used_by)):
+            if not isinstance(value, list) or not all(isinstance(t, str) for t in value):
+                raise DataFormatError(f"{where}.{key}", "expected a list of strings")
+        label, auto = data.get("label"), data.get("auto_label")
+        return cls(
+            id=check_str(data["id"], f"{where}.id"),
+            base_percept=base,
+            model=PerceptModel.from_json(data["model"], where=f"{where}.model", dim=percepts[base].dim),
+            task=check_str(data["task"], f"{where}.task"),
+            role=role,
+            n_demonstrations=n,
+            teachers=tuple(teachers),
+            label=None if label is None else check_str(label, f"{where}.label"),
+            auto_label=None if auto is None else check_str(auto, f"{where}.auto_label"),
+            used_by=list(used_by),
+        )
+
+
+def region_contains(outer: PerceptModel, inner: PerceptModel, *, tol: float = 1e-12) -> bool:
+    """Exact containment of `inner`'s box region in `outer`'s (see the module docstring)."""
+    delta = (inner.mean_ - outer.mean_) @ outer.components_.T
+    support = np.abs(delta) + np.abs(outer.components_ @ inner.components_.T) @ inner.tau_
+    return bool(np.all(support <= outer.tau_ + tol))
+
+
+class ConceptLibrary:
+    """The persistent set of grounded concepts, over one percept set.
+
+    Attributes:
+        percepts: the base percepts every concept refers to.
+        reference: observed values per percept (all beliefs the library has seen), the
+            yardstick of informativeness.
+    """
+
+    def __init__(self, percepts: PerceptSet = BASE_PERCEPTS) -> None:
+        self.percepts = percepts
+        self._concepts: dict[str, Concept] = {}
+        self.reference: dict[str, npt.NDArray[np.float64]] = {}
+        self._next_id = 1
+
+    def __len__(self) -> int:
+        return len(self._concepts)
+
+    def __iter__(self) -> Iterator[Concept]:
+        return iter(self._concepts.values())
+
+    def __contains__(self, concept_id: object) -> bool:
+        return concept_id in self._concepts
+
+    def __getitem__(self, concept_id: str) -> Concept:
+        try:
+            return self._concepts[concept_id]
+        except KeyError:
+            known = ", ".join(self._concepts) or "none"
+            raise KeyError(f"no concept {concept_id!r} in the library (concepts: {known})") from None
+
+    def candidates(self, percept: str) -> list[Concept]:
+        """The concepts derived from base percept `percept`, from any task and role."""
+        return [c for c in self._concepts.values() if c.base_percept == percept]
+
+    def add(
+        self,
+        base_percept: str,
+        model: PerceptModel,
+        *,
+        task: str,
+        role: str,
+        n_demonstrations: int,
+        teachers: Sequence[str] = (),
+        label: str | None = None,
+    ) -> Concept:
+        """Ground a fitted model as a new concept and return it."""
+        if base_percept not in self.percepts:
+            raise ValueError(f"unknown base percept {base_percept!r}; known: {', '.join(self.percepts)}")
+        if model.n_features_in_ != self.percepts[base_percept].dim:
+            raise ValueError(
+                f"a model of dimension {model.n_features_in_} cannot ground percept {base_percept!r} "
+                f"of dimension {self.percepts[base_percept].dim}"
+            )
+        if role not in ROLES:
+            raise ValueError(f"role={role!r} must be one of {ROLES}")
+        concept = Concept(
+            id=f"c{self._next_id}",
+            base_percept=base_percept,
+            model=model,
+            task=task,
+            role=role,
+            n_demonstrations=n_demonstrations,
+            teachers=tuple(sorted(set(teachers))),
+            label=label,
+        )
+        self._next_id += 1
+        self._concepts[concept.id] = concept
+        return concept
+
+    def remove(self, concept_id: str) -> Concept:
+        concept = self[concept_id]
+        del self._concepts[concept_id]
+        return concept
+
+    def label(self, concept_id: str, name: str) -> Concept:
+        if not name.strip():
+            raise ValueError("a concept label must not be empty")
+        concept = self[concept_id]
+        concept.label = name.strip()
+        return concept
+
+    def observe(self, states: Iterable[WorldState]) -> None:
+        """Add the beliefs' values to the reference population (for informativeness)."""
+        new: dict[str, list[npt.NDArray[np.float64]]] = {}
+        for state in states:
+            for b in state.beliefs:
+                for name, value in b.values.items():
+                    if name in self.percepts:
+                        new.setdefault(name, []).append(value)
+        for name, values in new.items():
+            stacked = np.vstack([self.reference[name], np.stack(values)]) if name in self.reference else np.stack(values)
+            if len(stacked) > REFERENCE_CAP:
+                # Deterministic thinning that keeps old and new values alike.
+                stacked = stacked[np.linspace(0, len(stacked) - 1, REFERENCE_CAP).round().astype(int)]
+            self.reference[name] = stacked
+
+    def informativeness(self, concept: Concept) -> float | None:
+        """Share of the observed values of the base percept that the concept rejects
+        (1 = very specific, 0 = accepts everything); None before anything was observed."""
+        ref = self.reference.get(concept.base_percept)
+        if ref is None or len(ref) == 0:
+            return None
+        return float(1.0 - np.mean(concept.model.membership(ref)))
+
+    def uninformative(self, threshold: float = DEFAULT_UNINFORMATIVE) -> list[Concept]:
+        """Concepts whose informativeness is below `threshold` ("anywhere", "any colour")."""
+        out = []
+        for c in self._concepts.values():
+            score = self.informativeness(c)
+            if score is not None and score < threshold:
+                out.append(c)
+        return out
+
+    def prune(self, threshold: float = DEFAULT_UNINFORMATIVE) -> list[Concept]:
+        """Remove the uninformative concepts; returns what was removed."""
+        removed = self.uninformative(threshold)
+        for c in removed:
+            del self._concepts[c.id]
+        return removed
+
+    def parents(self, concept: Concept) -> list[Concept]:
+        """The most specific concepts that strictly contain `concept` (its direct
+        generalisations in the hierarchy)."""
+        containing = [
+            c
+            for c in self.candidates(concept.base_percept)
+            if c is not concept and c.contains(concept) and not concept.contains(c)
+        ]
+        return [c for c in containing if not any(o is not c and c.contains(o) and not o.contains(c) for o in containing)]
+
+    def hierarchy(self) -> dict[str, list[str]]:
+        """Concept id -> ids of its direct generalisations."""
+        return {c.id: [p.id for p in self.parents(c)] for c in self._concepts.values()}
+
+    def tree_lines(self) -> list[str]:
+        """The hierarchy as indented text, one tree per base percept."""
+        lines: list[str] = []
+        parents = self.hierarchy()
+        for percept in self.percepts:
+            members = self.candidates(percept)
+            if not members:
+                continue
+            lines.append(f"{percept}")
+            children: dict[str | None, list[Concept]] = {}
+            for c in members:
+                for p in parents[c.id] or [None]:
+                    children.setdefault(p, []).append(c)
+
+            def walk(node: str | None, depth: int) -> None:
+                for c in children.get(node, []):
+                    lines.append(f"{'  ' * depth}- {c.id} {c.name} ({c.task} {c.role})")
+                    walk(c.id, depth + 1)
+
+            walk(None, 1)
+        return lines
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": LIBRARY_FORMAT,
+            "version": LIBRARY_VERSION,
+            "percepts": self.percepts.to_json(),
+            "percepts_fingerprint": self.percepts.fingerprint,
+            "next_id": self._next_id,
+            "concepts": [c.to_json() for c in self._concepts.values()],
+            "reference": {k: v.tolist() for k, v in self.reference.items()},
+        }
+
+    @classmethod
+    def from_json(cls, data: Any, *, percepts: PerceptSet | None = None) -> "ConceptLibrary":
+        check_keys(
+            data,
+            "",
+            required=("format", "version", "percepts", "concepts"),
+            optional=("percepts_fingerprint", "next_id", "reference"),
+        )
+        if data["format"] != LIBRARY_FORMAT:
+            raise DataFormatError("format", f"expected {LIBRARY_FORMAT!r}, got {data['format']!r}: not a concept library")
+        if data["version"] != LIBRARY_VERSION:
+            raise DataFormatError("version", f"this program reads version {LIBRARY_VERSION}, got {data['version']!r}")
+        stored = PerceptSet.from_json(data["percepts"])
+        if percepts is not None and stored != percepts:
+            raise DataFormatError(
+                "percepts",
+                f"the library was made with another percept set ({stored!r}, fingerprint "
+                f"{stored.fingerprint}) than this program's ({percepts!r}, fingerprint "
+                f"{percepts.fingerprint}); re-teach the tasks to build a library for these percepts",
+            )
+        fingerprint = data.get("percepts_fingerprint")
+        if fingerprint is not None and fingerprint != stored.fingerprint:
+            raise DataFormatError("percepts_fingerprint", "does not match the percepts listed; the file was edited or is corrupt")
+        library = cls(stored)
+        if not isinstance(data["concepts"], list):
+            raise DataFormatError("concepts", "expected a list")
+        highest = 0
+        for i, item in enumerate(data["concepts"]):
+            concept = Concept.from_json(item, stored, where=f"concepts[{i}]")
+            if concept.id in library._concepts:
+                raise DataFormatError(f"concepts[{i}].id", f"concept id {concept.id!r} appears twice")
+            library._concepts[concept.id] = concept
+            if concept.id[1:].isdigit():
+                highest = max(highest, int(concept.id[1:]))
+        next_id = data.get("next_id", highest + 1)
+        if isinstance(next_id, bool) or not isinstance(next_id, int) or next_id <= highest:
+            raise DataFormatError("next_id", f"expected an integer above every concept number ({highest}), got {next_id!r}")
+        library._next_id = next_id
+        reference = data.get("reference", {})
+        if not isinstance(reference, dict):
+            raise DataFormatError("reference", "expected an object of value lists")
+        for name, rows in reference.items():
+            if name not in stored:
+                raise DataFormatError(f"reference.{name}", "unknown percept")
+            if not isinstance(rows, list):
+                raise DataFormatError(f"reference.{name}", "expected a list of values")
+            dim = stored[name].dim
+            library.reference[name] = np.array(
+                [check_vector(r, f"reference.{name}[{j}]", dim=dim) for j, r in enumerate(rows)]
+            ).reshape(-1, dim)
+        return library
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the library atomically (a crash never leaves a half-written file)."""
+        return write_json_atomic(path, self.to_json())
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, *, percepts: PerceptSet | None = BASE_PERCEPTS) -> "ConceptLibrary":
+        """Read and validate a library; a corrupt file, or one made with another percept
+        set, raises DataFormatError naming the file and the problem."""
+        data = read_json(path, what="concept library")
+        try:
+            return cls.from_json(data, percepts=percepts)
+        except DataFormatError as err:
+            raise err.with_path(path) from None
+
+    @classmethod
+    def load_or_new(cls, path: str | os.PathLike | None, *, percepts: PerceptSet = BASE_PERCEPTS) -> "ConceptLibrary":
+        """The library at `path`, or an empty one when the file does not exist yet."""
+        if path is None or not Path(path).exists():
+            return cls(percepts)
+        return cls.load(path, percepts=percepts)

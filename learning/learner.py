@@ -1,0 +1,368 @@
+"""Learning a task goal from demonstrations, with or without a concept library (eq. 5).
+
+Without a library, hC is the conjunction of PCA models of every percept of B_delta at tS
+and hE of the percepts that changed. With a library, each base percept p_j of C or E is
+first offered the grounded concepts derived from it (any earlier task, any role):
+
+- likelihood P(D|p'): the fraction of this task's demonstrations consistent with p'
+  (criterion: the start belief activates p'; expectation: the end belief does);
+- version space V: the candidates whose likelihood reaches `consistency_tolerance`
+  (1.0, the paper's "maximal consistency", by default);
+- prior P(p') proportional to 1 / volume(p'): the more specific concept is preferred,
+  being the most conservative;
+- posterior P(p'|D) proportional to P(D|p') P(p') over V, ranked and exposed.
+
+The top-ranked p' in V replaces p_j in the hypothesis; when V is empty, the continuous
+model of p_j is the fallback and is grounded as a new concept after the task.
+"""
+
+import dataclasses
+import math
+import numbers
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+from scipy.special import logsumexp
+
+from learning.concepts import Concept, ConceptLibrary
+from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
+from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
+from learning.model import DEFAULT_C, PerceptModel
+from perception.percepts import BASE_PERCEPTS, PerceptSet
+from perception.state import Demonstration
+
+
+@dataclasses.dataclass(frozen=True)
+class CandidateScore:
+    """One library concept scored as a candidate for a percept of the task.
+
+    Attributes:
+        concept_id: the concept.
+        name: its label (or id).
+        likelihood: P(D|p'), the fraction of demonstrations consistent with it.
+        log_prior: log P(p') (normalised over the candidates; larger = more specific).
+        posterior: P(p'|D) within the version space (0 outside it).
+        in_version_space: whether it reached the consistency tolerance.
+    """
+
+    concept_id: str
+    name: str
+    likelihood: float
+    log_prior: float
+    posterior: float
+    in_version_space: bool
+
+
+@dataclasses.dataclass(frozen=True)
+class Selection:
+    """How one percept of the task was modelled.
+
+    Attributes:
+        percept: the base percept.
+        role: "criterion" or "expectation".
+        candidates: the library's candidates, best first (version space first, by
+            posterior; then the rest by likelihood).
+        chosen: the concept used, or None when the continuous model was the fallback.
+        n_values: how many demonstration values the choice was made on.
+    """
+
+    percept: str
+    role: str
+    candidates: tuple[CandidateScore, ...]
+    chosen: str | None
+    n_values: int
+
+    @property
+    def fallback(self) -> bool:
+        return self.chosen is None
+
+    def to_json(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class DemonstrationTable:
+    """The accepted analyses stacked per percept, for fast fitting and coverage.
+
+    Attributes:
+        analyses: the accepted analyses, in order.
+        start: percept -> array of shape (n, m): B_delta's values at tS.
+        end: percept -> array of shape (n, m): B_delta's values at tE.
+        changed: percept -> bool array of shape (n,): whether it changed.
+    """
+
+    analyses: tuple[DemonstrationAnalysis, ...]
+    start: dict[str, npt.NDArray[np.float64]]
+    end: dict[str, npt.NDArray[np.float64]]
+    changed: dict[str, npt.NDArray[np.bool_]]
+
+    @classmethod
+    def from_analyses(cls, analyses: Sequence[DemonstrationAnalysis], percepts: PerceptSet) -> "DemonstrationTable":
+        accepted = tuple(a for a in analyses if a.accepted)
+        start, end, changed = {}, {}, {}
+        for name in percepts:
+            dim = percepts[name].dim
+            start[name] = np.array([a.start_belief.values[name] for a in accepted]).reshape(-1, dim)
+            end[name] = np.array([a.end_belief.values[name] for a in accepted]).reshape(-1, dim)
+            changed[name] = np.array([name in a.changed for a in accepted], dtype=bool)
+        return cls(accepted, start, end, changed)
+
+    def __len__(self) -> int:
+        return len(self.analyses)
+
+    def subset(self, index: npt.ArrayLike) -> "DemonstrationTable":
+        idx = np.asarray(index, dtype=int)
+        return DemonstrationTable(
+            tuple(self.analyses[i] for i in idx),
+            {k: v[idx] for k, v in self.start.items()},
+            {k: v[idx] for k, v in self.end.items()},
+            {k: v[idx] for k, v in self.changed.items()},
+        )
+
+
+class NoUsableDemonstrationsError(ValueError):
+    """Every demonstration was rejected (the reasons are in `rejected`)."""
+
+    def __init__(self, task: str, rejected: Sequence[DemonstrationAnalysis]) -> None:
+        self.rejected = list(rejected)
+        counts: dict[str, int] = {}
+        for a in rejected:
+            counts[a.reason] = counts.get(a.reason, 0) + 1
+        reasons = "; ".join(f"{n} x {r}" for r, n in sorted(counts.items(), key=lambda x: -x[1])[:3])
+        total = len(rejected)
+        super().__init__(
+            f"task {task!r}: none of the {total} demonstrations is usable"
+            + (f" ({reasons})" if reasons else " (there were none)")
+            + "; record demonstrations in which exactly one object visibly moves"
+        )
+
+
+class GoalLearner:
+    """Learns hC and hE of one task from its demonstrations.
+
+    Parameters:
+        percepts: the base percept set (names, dimensions, noise thresholds).
+        library: grounded concepts available for transfer, or None (continuous only).
+        c: tau_i = c * sigma_i (the paper's 2.5).
+        sigma_floor_scale: sigma_i >= sigma_floor_scale * eps_j / c (1.0: the tolerance
+            along a degenerate direction is the noise threshold eps_j).
+        consistency_tolerance: a candidate is in the version space when P(D|p') reaches
+            this (1.0: consistent with every demonstration, as in the paper).
+        expectation_support: a percept enters E when it changed in at least this share of
+            the usable demonstrations.
+        ambiguity_ratio: see `analyse_demonstration`.
+
+    Attributes (after `fit`):
+        goal_: the learned TaskGoal.
+        analyses_: every demonstration's analysis, in order.
+        rejected_: the rejected analyses (each with its reason).
+        selections_: how each percept of C and E was modelled, with ranked candidates.
+        table_: the usable demonstrations stacked per percept.
+        task_: the task's name.
+    """
+
+    def __init__(
+        self,
+        *,
+        percepts: PerceptSet = BASE_PERCEPTS,
+        library: ConceptLibrary | None = None,
+        c: float = DEFAULT_C,
+        sigma_floor_scale: float = 1.0,
+        consistency_tolerance: float = 1.0,
+        expectation_support: float = 0.5,
+        ambiguity_ratio: float = 0.8,
+    ) -> None:
+        self.percepts = percepts
+        self.library = library
+        self.c = c
+        self.sigma_floor_scale = sigma_floor_scale
+        self.consistency_tolerance = consistency_tolerance
+        self.expectation_support = expectation_support
+        self.ambiguity_ratio = ambiguity_ratio
+
+    def _validate_params(self) -> None:
+        def positive(name: str, value: object, *, upper: float | None = None, allow_zero: bool = False) -> None:
+            ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+            ok = ok and (value >= 0 if allow_zero else value > 0) and (upper is None or value <= upper)
+            if not ok:
+                bound = f"in {'[0' if allow_zero else '(0'}, {upper}]" if upper is not None else "> 0"
+                raise ValueError(f"{name}={value!r} must be a finite number {bound}")
+
+        positive("c", self.c)
+        positive("sigma_floor_scale", self.sigma_floor_scale)
+        positive("consistency_tolerance", self.consistency_tolerance, upper=1.0)
+        positive("expectation_support", self.expectation_support, upper=1.0)
+        positive("ambiguity_ratio", self.ambiguity_ratio, upper=1.0)
+        if not isinstance(self.percepts, PerceptSet):
+            raise ValueError(f"percepts={self.percepts!r} must be a PerceptSet")
+        if self.library is not None:
+            if not isinstance(self.library, ConceptLibrary):
+                raise ValueError(f"library={self.library!r} must be a ConceptLibrary or None")
+            if self.library.percepts != self.percepts:
+                raise ValueError(
+                    f"the library's percept set ({self.library.percepts!r}) differs from the learner's "
+                    f"({self.percepts!r}); a library only transfers between tasks over the same percepts"
+                )
+
+    def fit(
+        self, demonstrations: Sequence[Demonstration | DemonstrationAnalysis], *, task: str | None = None
+    ) -> "GoalLearner":
+        """Learn the goal.
+
+        Args:
+            demonstrations: the task's demonstrations, or their analyses (from
+                `analyse_demonstration`, to skip re-analysing).
+            task: the task's name (default: the demonstrations' task field).
+
+        Returns:
+            self.
+
+        Raises:
+            NoUsableDemonstrationsError: every demonstration was rejected.
+        """
+        self._validate_params()
+        analyses = [
+            d if isinstance(d, DemonstrationAnalysis)
+            else analyse_demonstration(d, self.percepts, ambiguity_ratio=self.ambiguity_ratio)
+            for d in demonstrations
+        ]
+        self.task_ = task if task is not None else next((a.task for a in analyses if a.task), "task")
+        self.analyses_ = analyses
+        self.rejected_ = [a for a in analyses if not a.accepted]
+        table = DemonstrationTable.from_analyses(analyses, self.percepts)
+        if len(table) == 0:
+            raise NoUsableDemonstrationsError(self.task_, self.rejected_)
+        self.table_ = table
+        self.goal_, self.selections_ = self._fit_table(table)
+        return self
+
+    def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
+        """The goal and selections for the usable demonstrations in `table`."""
+        n = len(table)
+        criteria, expectations, selections = [], [], []
+        for name in self.percepts:
+            term, sel = self._model_term(name, CRITERION, table.start[name])
+            criteria.append(term)
+            selections.append(sel)
+        for name in self.percepts:
+            mask = table.changed[name]
+            if mask.sum() == 0 or mask.sum() < self.expectation_support * n:
+                continue
+            term, sel = self._model_term(name, EXPECTATION, table.end[name][mask])
+            expectations.append(term)
+            selections.append(sel)
+        teachers = tuple(sorted({a.teacher for a in table.analyses if a.teacher}))
+        goal = TaskGoal(self.task_, tuple(criteria), tuple(expectations), n_demonstrations=n, teachers=teachers)
+        return goal, selections
+
+    def _model_term(self, percept: str, role: str, X: npt.NDArray[np.float64]) -> tuple[GoalTerm, Selection]:
+        candidates = self.library.candidates(percept) if self.library is not None else []
+        scores = self._score_candidates(candidates, X) if candidates else []
+        chosen = next((s for s in scores if s.in_version_space), None)
+        selection = Selection(percept, role, tuple(scores), None if chosen is None else chosen.concept_id, len(X))
+        if chosen is not None:
+            concept = self.library[chosen.concept_id]
+            return GoalTerm(percept, role, concept.model, concept.id, concept.name), selection
+        eps = self.percepts[percept].eps
+        model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
+        return GoalTerm(percept, role, model), selection
+
+    def _score_candidates(self, candidates: Sequence[Concept], X: npt.NDArray[np.float64]) -> list[CandidateScore]:
+        likelihood = np.array([np.mean(c.model.membership(X)) for c in candidates])
+        log_volume = np.array([c.model.log_volume() for c in candidates])
+        log_prior = -log_volume - logsumexp(-log_volume)
+        in_v = likelihood >= self.consistency_tolerance - 1e-12
+        posterior = np.zeros(len(candidates))
+        if in_v.any():
+            log_post = np.where(in_v, np.log(np.maximum(likelihood, 1e-300)) + log_prior, -np.inf)
+            posterior = np.exp(log_post - logsumexp(log_post[in_v]))
+        # Rank: the version space by posterior (ties: the smaller region), then the rest by
+        # likelihood and specificity.
+        order = sorted(
+            range(len(candidates)),
+            key=lambda k: (not in_v[k], -posterior[k], -likelihood[k], log_volume[k], candidates[k].id),
+        )
+        return [
+            CandidateScore(
+                candidates[k].id,
+                candidates[k].name,
+                float(likelihood[k]),
+                float(log_prior[k]),
+                float(posterior[k]),
+                bool(in_v[k]),
+            )
+            for k in order
+        ]
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "goal_"):
+            raise RuntimeError("this GoalLearner is not fitted yet; call fit(demonstrations) first")
+
+    def ground(self, library: ConceptLibrary | None = None) -> list[Concept]:
+        """Ground the goal's continuous models into `library` (default: the learner's).
+
+        Every term that fell back to a continuous model becomes a new concept; concepts the
+        goal used record this task in `used_by`; the beliefs of every demonstration join
+        the library's observed values. `goal_` is updated to refer to the new concepts.
+
+        Returns:
+            The new concepts.
+        """
+        self._check_fitted()
+        library = library if library is not None else self.library
+        if library is None:
+            raise ValueError("no library to ground into: pass one, or construct the learner with library=")
+        if library.percepts != self.percepts:
+            raise ValueError("the library's percept set differs from the learner's")
+        teachers = self.goal_.teachers
+        new: list[Concept] = []
+
+        def grounded(term: GoalTerm) -> GoalTerm:
+            if term.concept_id is not None:
+                used = library[term.concept_id].used_by
+                if self.task_ not in used:
+                    used.append(self.task_)
+                return term
+            concept = library.add(
+                term.percept,
+                term.model,
+                task=self.task_,
+                role=term.role,
+                n_demonstrations=term.model.n_samples_,
+                teachers=teachers,
+            )
+            new.append(concept)
+            return dataclasses.replace(term, concept_id=concept.id, label=concept.name)
+
+        criteria = tuple(grounded(t) for t in self.goal_.criteria)
+        expectations = tuple(grounded(t) for t in self.goal_.expectations)
+        self.goal_ = dataclasses.replace(self.goal_, criteria=criteria, expectations=expectations)
+        states = [s for a in self.analyses_ if a.demonstration is not None for s in (a.demonstration.start, a.demonstration.end)]
+        library.observe(states)
+        return new
+
+    def summary(self) -> str:
+        """The learned goal, each term with the concept chosen, its posterior and the
+        candidates it beat."""
+        self._check_fitted()
+        lines = [
+            f"Task {self.task_}: learned from {len(self.table_)} of {len(self.analyses_)} demonstrations"
+            + (f" ({len(self.rejected_)} rejected)" if self.rejected_ else "")
+        ]
+        for role, title in ((CRITERION, "criteria hC (which objects)"), (EXPECTATION, "expectations hE (what must hold at the end)")):
+            lines.append(f"  {title}:")
+            for sel in (s for s in self.selections_ if s.role == role):
+                if sel.chosen is None:
+                    beaten = f"; no concept fit all data (best {sel.candidates[0].name} at {sel.candidates[0].likelihood:.0%})" if sel.candidates else ""
+                    lines.append(f"    - {sel.percept:15s} continuous model of {sel.n_values} values{beaten}")
+                    continue
+                best = sel.candidates[0]
+                others = ", ".join(f"{c.name} (P(D)={c.likelihood:.2f})" for c in sel.candidates[1:4])
+                lines.append(
+                    f"    - {sel.percept:15s} concept {best.concept_id} {best.name!r}, posterior {best.posterior:.2f}"
+                    + (f"; beat {others}" if others else "")
+                )
+        for a in self.rejected_:
+            lines.append(f"  rejected {a.demo_id or '?'}: {a.reason}")
+        return "\n".join(lines)

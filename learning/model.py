@@ -1,0 +1,225 @@
+"""The PCA model of one continuous percept (Chao, Cakmak & Thomaz 2011, eq. 1-4).
+
+Given n demonstration values of an m-dimensional percept, the model keeps the mean mu
+(the prototype), the eigen-decomposition of the 1/n covariance (components e_i, rows of
+V, eigenvalues sorted descending), sigma_i (the standard deviation of the demonstrations'
+projections on e_i) and tau_i = c * sigma_i. A value v projects to v'_i = (v - mu) . e_i;
+it is a member when |v'_i| < tau_i for every i, its activation (prototypicality) is
+(1/m) sum_i (1 - |v'_i| / tau_i) for members and 0 otherwise, and its margin is
+r = max_i |v'_i| / tau_i (r < 1 inside).
+
+With one demonstration, or none of the spread along a component, sigma_i would be 0 and
+the model would reject even its own data. sigma_i is floored at `sigma_floor`, which
+defaults to the percept's noise threshold divided by c (so the tolerance along a
+degenerate direction is the noise threshold itself). The floor is recorded in the model.
+"""
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from perception.files import DataFormatError, check_keys, check_number, check_vector
+
+DEFAULT_C = 2.5
+
+FloatArray = npt.NDArray[np.float64]
+
+
+class PerceptModel:
+    """PCA membership model of one percept's values.
+
+    Parameters:
+        c: threshold multiplier, tau_i = c * sigma_i (the paper's 2.5).
+        sigma_floor: lower bound of every sigma_i, in the percept's units. Required when the
+            data can be degenerate (n = 1 or no spread); `for_percept` sets the documented
+            default eps / c.
+
+    Attributes (after `fit`):
+        mean_: ndarray of shape (m,), the prototype.
+        components_: ndarray of shape (m, m), the eigenvectors e_i as rows, sorted by
+            decreasing eigenvalue.
+        eigenvalues_: ndarray of shape (m,), eigenvalues of the 1/n covariance, descending.
+        sigma_: ndarray of shape (m,), floored standard deviations of the projections.
+        tau_: ndarray of shape (m,), c * sigma_.
+        n_samples_: the number n of values fitted.
+        n_features_in_: the dimension m.
+    """
+
+    def __init__(self, c: float = DEFAULT_C, *, sigma_floor: float = 0.0) -> None:
+        self.c = c
+        self.sigma_floor = sigma_floor
+
+    @classmethod
+    def for_percept(cls, eps: float, *, c: float = DEFAULT_C) -> "PerceptModel":
+        """A model with the documented sigma floor of a percept with noise threshold eps."""
+        return cls(c=c, sigma_floor=eps / c)
+
+    def _validate_params(self) -> None:
+        if isinstance(self.c, bool) or not isinstance(self.c, numbers.Real) or not (
+            math.isfinite(self.c) and self.c > 0
+        ):
+            raise ValueError(f"c={self.c!r} must be a finite number > 0")
+        if isinstance(self.sigma_floor, bool) or not isinstance(self.sigma_floor, numbers.Real) or not (
+            math.isfinite(self.sigma_floor) and self.sigma_floor >= 0
+        ):
+            raise ValueError(f"sigma_floor={self.sigma_floor!r} must be a finite number >= 0")
+
+    def fit(self, X: npt.ArrayLike) -> "PerceptModel":
+        """Fit the model to demonstration values.
+
+        Args:
+            X: array-like of shape (n_samples, m): one row per demonstration (the paper's
+                m x n matrix M, transposed).
+
+        Returns:
+            self.
+        """
+        self._validate_params()
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim == 1:
+            X = X[:, None]
+        if X.ndim != 2 or X.shape[0] < 1 or X.shape[1] < 1:
+            raise ValueError(f"X must have shape (n_samples >= 1, m >= 1), got shape {X.shape}")
+        if not np.all(np.isfinite(X)):
+            raise ValueError("X must hold finite values (found NaN or inf)")
+        n, m = X.shape
+        mean = X.mean(axis=0)
+        centred = X - mean
+        covariance = centred.T @ centred / n
+        eigenvalues, vectors = np.linalg.eigh(covariance)
+        order = np.argsort(eigenvalues)[::-1]
+        eigenvalues = np.clip(eigenvalues[order], 0.0, None)
+        components = vectors[:, order].T
+        # Fix each component's sign (largest-magnitude entry positive) so a refit gives the
+        # same basis and files are reproducible.
+        signs = np.sign(components[np.arange(m), np.argmax(np.abs(components), axis=1)])
+        components *= np.where(signs == 0, 1.0, signs)[:, None]
+        projected = centred @ components.T
+        sigma = np.sqrt(np.mean(projected**2, axis=0))
+        sigma = np.maximum(sigma, self.sigma_floor)
+        if np.any(sigma <= 0):
+            raise ValueError(
+                "the data has no spread along some component and sigma_floor=0; set "
+                "sigma_floor > 0 (PerceptModel.for_percept(eps) uses eps / c)"
+            )
+        self.mean_ = mean
+        self.components_ = components
+        self.eigenvalues_ = eigenvalues
+        self.sigma_ = sigma
+        self.tau_ = self.c * sigma
+        self.n_samples_ = n
+        self.n_features_in_ = m
+        return self
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "tau_"):
+            raise RuntimeError("this PerceptModel is not fitted yet; call fit(X) first")
+
+    def _as_queries(self, V: npt.ArrayLike) -> tuple[FloatArray, bool]:
+        """Queries as a (k, m) batch, and whether a single value (a number or shape (m,))
+        was given; a batch is always 2-D."""
+        self._check_fitted()
+        Q = np.asarray(V, dtype=np.float64)
+        single = Q.ndim <= 1
+        Q = Q.reshape(1, -1) if single else Q
+        if Q.ndim != 2 or Q.shape[1] != self.n_features_in_:
+            raise ValueError(
+                f"values of shape {np.shape(V)} do not fit a model of dimension {self.n_features_in_}: "
+                f"give one value of shape ({self.n_features_in_},) or a batch of shape (k, {self.n_features_in_})"
+            )
+        return Q, single
+
+    def project(self, V: npt.ArrayLike) -> FloatArray:
+        """Eq. 1: v'_i = (v - mu) . e_i, for one value (m,) or a batch (k, m)."""
+        Q, single = self._as_queries(V)
+        P = (Q - self.mean_) @ self.components_.T
+        return P[0] if single else P
+
+    def _normalised(self, V: npt.ArrayLike) -> tuple[FloatArray, bool]:
+        Q, single = self._as_queries(V)
+        return np.abs((Q - self.mean_) @ self.components_.T) / self.tau_, single
+
+    def margin(self, V: npt.ArrayLike) -> FloatArray | float:
+        """r(v) = max_i |v'_i| / tau_i: below 1 inside the model, 0 at the prototype."""
+        Z, single = self._normalised(V)
+        r = Z.max(axis=1)
+        return float(r[0]) if single else r
+
+    def membership(self, V: npt.ArrayLike) -> FloatArray | int:
+        """Eq. 3: 1 when |v'_i| < tau_i for all i, else 0."""
+        Z, single = self._normalised(V)
+        member = np.all(Z < 1.0, axis=1).astype(int)
+        return int(member[0]) if single else member
+
+    def activation(self, V: npt.ArrayLike) -> FloatArray | float:
+        """Eq. 4: the mean of (1 - |v'_i| / tau_i) for members, 0 for non-members."""
+        Z, single = self._normalised(V)
+        a = np.where(np.all(Z < 1.0, axis=1), np.mean(1.0 - Z, axis=1), 0.0)
+        return float(a[0]) if single else a
+
+    def evaluate(self, value: npt.ArrayLike) -> tuple[int, float]:
+        """(M(v), a'(v)) for one value: the grounded percept's value and activation."""
+        Z, _ = self._normalised(np.asarray(value, dtype=np.float64).reshape(-1))
+        z = Z[0]
+        if np.all(z < 1.0):
+            return 1, float(np.mean(1.0 - z))
+        return 0, 0.0
+
+    def log_volume(self) -> float:
+        """log of prod_i (2 tau_i): the model region's volume (a box in PCA space)."""
+        self._check_fitted()
+        return float(np.sum(np.log(2.0 * self.tau_)))
+
+    def to_json(self) -> dict[str, Any]:
+        self._check_fitted()
+        return {
+            "c": self.c,
+            "sigma_floor": self.sigma_floor,
+            "mean": self.mean_.tolist(),
+            "components": self.components_.tolist(),
+            "eigenvalues": self.eigenvalues_.tolist(),
+            "sigma": self.sigma_.tolist(),
+            "n_samples": self.n_samples_,
+        }
+
+    @classmethod
+    def from_json(cls, data: Any, *, where: str = "model", dim: int | None = None) -> "PerceptModel":
+        check_keys(data, where, required=("c", "sigma_floor", "mean", "components", "eigenvalues", "sigma", "n_samples"))
+        c = check_number(data["c"], f"{where}.c", lo=1e-12)
+        floor = check_number(data["sigma_floor"], f"{where}.sigma_floor", lo=0.0)
+        mean = check_vector(data["mean"], f"{where}.mean", dim=dim)
+        m = mean.shape[0]
+        comps = data["components"]
+        if not isinstance(comps, list) or len(comps) != m:
+            raise DataFormatError(f"{where}.components", f"expected {m} rows of {m} numbers")
+        components = np.array([check_vector(r, f"{where}.components[{i}]", dim=m) for i, r in enumerate(comps)])
+        if not np.allclose(components @ components.T, np.eye(m), atol=1e-6):
+            raise DataFormatError(f"{where}.components", "the rows are not orthonormal; the model is corrupt")
+        eigenvalues = check_vector(data["eigenvalues"], f"{where}.eigenvalues", dim=m)
+        sigma = check_vector(data["sigma"], f"{where}.sigma", dim=m)
+        if np.any(sigma <= 0):
+            raise DataFormatError(f"{where}.sigma", f"every sigma must be > 0, got {sigma.tolist()}")
+        n = data["n_samples"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+            raise DataFormatError(f"{where}.n_samples", f"expected an integer >= 1, got {n!r}")
+        model = cls(c=c, sigma_floor=floor)
+        model.mean_ = mean
+        model.components_ = components
+        model.eigenvalues_ = eigenvalues
+        model.sigma_ = sigma
+        model.tau_ = c * sigma
+        model.n_samples_ = n
+        model.n_features_in_ = m
+        return model
+
+    def __repr__(self) -> str:
+        if not hasattr(self, "tau_"):
+            return f"PerceptModel(c={self.c!r}, sigma_floor={self.sigma_floor!r})"
+        return (
+            f"PerceptModel(m={self.n_features_in_}, n={self.n_samples_}, "
+            f"prototype={np.round(self.mean_[:4], 4).tolist()}{'...' if self.n_features_in_ > 4 else ''}, "
+            f"tau={np.round(self.tau_[:4], 4).tolist()}{'...' if self.n_features_in_ > 4 else ''})"
+        )
