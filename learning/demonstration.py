@@ -9,9 +9,9 @@ changed belief B_delta is the matched pair whose percepts changed most (the sum 
 value goes to E; every percept of B_delta at tS goes to C (DESIGN §2).
 
 A demonstration is rejected, with its reason kept, when nothing changed, when two
-beliefs changed about equally (which one was demonstrated is ambiguous), when another
-matching explains it equally well, when the belief counts differ (occlusion, merged
-blobs) or when the changed belief is incomplete or a merged blob.
+beliefs changed about equally (which one was demonstrated is ambiguous), when the belief
+counts differ (occlusion, merged blobs) or when the changed belief is incomplete or a
+merged blob.
 """
 
 import dataclasses
@@ -29,9 +29,6 @@ from perception.state import Belief, Demonstration
 # matchings with the same number of changed percepts.
 _MAGNITUDE_WEIGHT = 1e-3
 _MAGNITUDE_CAP = 100.0
-# Another matching within this many changed percepts of the best one is as good an
-# explanation of the demonstration.
-_MATCH_TIE_MARGIN = 0.5
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -112,7 +109,6 @@ def analyse_demonstration(
     changed_count, magnitude = _change_matrices(start, end, names, percepts)
     cost = changed_count + _MAGNITUDE_WEIGHT * np.minimum(magnitude, _MAGNITUDE_CAP).sum(axis=0)
     rows, cols = linear_sum_assignment(cost)
-    best_cost = float(cost[rows, cols].sum())
     matches = tuple((start[i].id, end[j].id) for i, j in zip(rows, cols))
     scores = np.array(
         [np.sum(np.where(magnitude[:, i, j] > 1.0, magnitude[:, i, j], 0.0)) for i, j in zip(rows, cols)]
@@ -132,16 +128,6 @@ def analyse_demonstration(
             **extra,
         )
     i, j = int(rows[k]), int(cols[k])
-    if len(start) > 1:
-        forbidden = cost.copy()
-        forbidden[i, j] = np.inf
-        alt_rows, alt_cols = linear_sum_assignment(forbidden)
-        if float(forbidden[alt_rows, alt_cols].sum()) <= best_cost + _MATCH_TIE_MARGIN:
-            return reject(
-                f"the moved object is ambiguous: another matching of the beliefs explains the change "
-                f"as well as {start[i].id} -> {end[j].id} (look-alike objects close together)",
-                **extra,
-            )
     b_start, b_end = start[i], end[j]
     if b_start.merged or b_end.merged:
         return reject(f"the changed belief {b_start.id} is a merged blob of touching objects", **extra)

@@ -23,7 +23,6 @@ from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
-from scipy.special import logsumexp
 
 from learning.concepts import Concept, ConceptLibrary
 from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
@@ -119,6 +118,13 @@ class DemonstrationTable:
             {k: v[idx] for k, v in self.end.items()},
             {k: v[idx] for k, v in self.changed.items()},
         )
+
+
+def _logsumexp(x: npt.NDArray[np.float64]) -> float:
+    # numpy's own: scipy.special.logsumexp costs ~100 us a call in array-API dispatch, which
+    # dominated learning curves.
+    top = float(np.max(x))
+    return top + float(np.log(np.sum(np.exp(x - top)))) if np.isfinite(top) else top
 
 
 class NoUsableDemonstrationsError(ValueError):
@@ -271,12 +277,12 @@ class GoalLearner:
     def _score_candidates(self, candidates: Sequence[Concept], X: npt.NDArray[np.float64]) -> list[CandidateScore]:
         likelihood = np.array([np.mean(c.model.membership(X)) for c in candidates])
         log_volume = np.array([c.model.log_volume() for c in candidates])
-        log_prior = -log_volume - logsumexp(-log_volume)
+        log_prior = -log_volume - _logsumexp(-log_volume)
         in_v = likelihood >= self.consistency_tolerance - 1e-12
         posterior = np.zeros(len(candidates))
         if in_v.any():
             log_post = np.where(in_v, np.log(np.maximum(likelihood, 1e-300)) + log_prior, -np.inf)
-            posterior = np.exp(log_post - logsumexp(log_post[in_v]))
+            posterior = np.exp(log_post - _logsumexp(log_post[in_v]))
         # Rank: the version space by posterior (ties: the smaller region), then the rest by
         # likelihood and specificity.
         order = sorted(

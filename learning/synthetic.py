@@ -188,12 +188,12 @@ def _layout(spec: SyntheticTask, shelf: _Shelf, count: int, rng: np.random.Gener
                 p = shelf.to_world(rng.uniform([-0.06, -0.1], [0.06, 0.1]))
             else:
                 p = rng.uniform([TABLE_X[0], TABLE_Y[0]], [TABLE_X[1], TABLE_Y[1]])
-                if shelf.contains(p, margin=-0.06):
-                    continue
                 if spec.target in ("right", "left") and kind in spec.kinds and colour in spec.colours:
                     # Qualifying objects start on the far side, so the task is not yet done.
                     if (p[1] < 0) == (spec.target == "right"):
                         p[1] = -p[1]
+                if shelf.contains(p, margin=-0.06):
+                    continue
             if free(p):
                 objects.append(_Object(kind, colour, p))
                 return

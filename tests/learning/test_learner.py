@@ -1,0 +1,200 @@
+"""Goal learning with and without a concept library (eq. 5), grounding, and transfer."""
+
+import numpy as np
+import pytest
+
+from learning import (
+    ConceptLibrary,
+    GoalLearner,
+    NoUsableDemonstrationsError,
+    TaskGoal,
+    coverage,
+    learning_curve,
+    learning_curves_by_teacher,
+)
+from learning.model import PerceptModel
+from learning.synthetic import make_demonstrations
+from perception.percepts import PerceptSet, PerceptSpec
+from perception.state import Belief, Demonstration, WorldState
+
+# A three-task world in numbers only: coloured objects start in a band near the robot and
+# are moved into one of two zones.
+PERCEPTS = PerceptSet([PerceptSpec("colour", 3, 0.1), PerceptSpec("location", 2, 0.02)])
+COLOURS = {"red": [1.0, 0.0, 0.0], "blue": [0.0, 0.0, 1.0], "green": [0.0, 1.0, 0.0]}
+START_BAND = ([0.10, -0.40], [0.30, 0.40])
+# Zones are elongated so their models' principal axes follow the zone's sides.
+ZONES = {"Z1": ([0.50, 0.22], [0.62, 0.28]), "Z2": ([0.50, -0.28], [0.62, -0.22])}
+TASKS = {"A": ("red", "Z1"), "B": ("blue", "Z2"), "C": ("red", "Z2")}
+
+
+def _demos(task: str, n: int, seed: int, teacher: str = "t1") -> list[Demonstration]:
+    colour, zone = TASKS[task]
+    rng = np.random.default_rng(seed)
+    noise = 0.05  # of eps: well inside the sensor noise floor
+    demos = []
+    for k in range(n):
+        colours = [colour] + list(rng.choice(list(COLOURS), 3))
+        spots = rng.uniform(*START_BAND, (4, 2))
+
+        def observe(locations):
+            return WorldState(tuple(
+                Belief(f"b{i}", {"colour": np.add(COLOURS[c], rng.normal(0, noise * 0.1, 3)),
+                                 "location": np.add(p, rng.normal(0, noise * 0.02, 2))})
+                for i, (c, p) in enumerate(zip(colours, locations))
+            ))
+
+        start = observe(spots)
+        moved = spots.copy()
+        moved[0] = rng.uniform(*ZONES[zone])
+        demos.append(Demonstration(start, observe(moved), teacher=teacher, task=task, id=f"{task}{k}"))
+    return demos
+
+
+@pytest.fixture(scope="module")
+def library() -> ConceptLibrary:
+    lib = ConceptLibrary(PERCEPTS)
+    for seed, task in enumerate("AB"):
+        GoalLearner(percepts=PERCEPTS).fit(_demos(task, 40, seed)).ground(lib)
+    return lib
+
+
+def test_grounding_makes_one_concept_per_continuous_model(library):
+    assert len(library) == 6  # per task: colour and location criteria, location expectation
+    by = {(c.task, c.role, c.base_percept): c for c in library}
+    assert by[("A", "expectation", "location")].model.mean_ == pytest.approx([0.55, 0.25], abs=0.02)
+    assert by[("B", "criterion", "colour")].model.mean_ == pytest.approx(COLOURS["blue"], abs=0.01)
+    assert all(c.n_demonstrations == 40 and c.teachers == ("t1",) for c in library)
+
+
+def test_transfer_a_grounded_concept_gives_full_coverage_from_one_demonstration(library):
+    data = _demos("C", 30, seed=7)
+    for first in range(10):
+        learner = GoalLearner(percepts=PERCEPTS, library=library).fit([data[first]])
+        assert coverage(learner.goal_, data, learner=learner) == 1.0
+        chosen = {(s.role, s.percept): library[s.chosen] for s in learner.selections_}
+        assert (chosen["criterion", "colour"].task, chosen["criterion", "colour"].role) == ("A", "criterion")  # red
+        assert (chosen["expectation", "location"].task, chosen["expectation", "location"].role) == ("B", "expectation")  # Z2
+    grounded = learning_curve(data, library=library, orderings=20, seed=0, learner=GoalLearner(percepts=PERCEPTS))
+    continuous = learning_curve(data, orderings=20, seed=0, learner=GoalLearner(percepts=PERCEPTS))
+    assert np.all(grounded.coverage == 1.0)
+    assert continuous.coverage[0] < 0.2  # one demonstration: a tiny region around it
+    assert continuous.coverage[4] < 0.9  # still far from full after five
+    first_full = int(np.argmax(continuous.coverage >= 0.95))
+    assert continuous.coverage[first_full] >= 0.95 and first_full >= 8  # "needs many"
+
+
+def test_version_space_prior_prefers_the_more_specific_concept():
+    lib = ConceptLibrary(PERCEPTS)
+    wide = PerceptModel(sigma_floor=1e-3).fit(np.random.default_rng(0).uniform([0, -1], [1, 1], (300, 2)))
+    narrow = PerceptModel(sigma_floor=1e-3).fit(np.random.default_rng(1).uniform([0.4, -0.1], [0.6, 0.1], (300, 2)))
+    off = PerceptModel(sigma_floor=1e-3).fit(np.random.default_rng(2).uniform([0.8, 0.8], [0.9, 0.9], (300, 2)))
+    for model, task in ((wide, "W"), (narrow, "N"), (off, "O")):
+        lib.add("location", model, task=task, role="expectation", n_demonstrations=300)
+    learner = GoalLearner(percepts=PERCEPTS, library=lib)
+    scores = learner._score_candidates(lib.candidates("location"), np.array([[0.5, 0.0], [0.55, 0.05]]))
+    assert [s.concept_id for s in scores] == ["c2", "c1", "c3"]
+    assert [s.in_version_space for s in scores] == [True, True, False]
+    assert scores[0].posterior + scores[1].posterior == pytest.approx(1.0)
+    assert scores[0].posterior > 0.9  # the narrow region is ~25x smaller
+    assert scores[2].likelihood == 0.0 and scores[2].posterior == 0.0
+    # A value only the wide concept explains leaves it alone in the version space.
+    scores = learner._score_candidates(lib.candidates("location"), np.array([[0.5, 0.0], [0.2, 0.7]]))
+    assert scores[0].concept_id == "c1" and scores[0].posterior == pytest.approx(1.0)
+    assert scores[1].likelihood == 0.5 and not scores[1].in_version_space
+    # With a tolerance of one half, the narrow concept is back in and wins on its prior.
+    tolerant = GoalLearner(percepts=PERCEPTS, library=lib, consistency_tolerance=0.5)
+    assert tolerant._score_candidates(lib.candidates("location"), np.array([[0.5, 0.0], [0.2, 0.7]]))[0].concept_id == "c2"
+
+
+def test_fallback_when_no_concept_explains_the_data(library):
+    # Green objects to Z1: no colour concept covers green, so colour falls back.
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_green_demos())
+    sel = {(s.role, s.percept): s for s in learner.selections_}
+    assert sel["criterion", "colour"].fallback and sel["criterion", "colour"].candidates[0].likelihood == 0.0
+    assert not sel["expectation", "location"].fallback
+    before = len(library)
+    new = learner.ground(library)
+    assert [(c.base_percept, c.role) for c in new] == [("colour", "criterion")] and len(library) == before + 1
+    assert learner.goal_.term("criterion", "colour").concept_id == new[0].id
+    assert "G" in library[learner.goal_.term("expectation", "location").concept_id].used_by
+    library.remove(new[0].id)
+
+
+def _green_demos():
+    demos = _demos("A", 6, seed=11)
+    out = []
+    for d in demos:
+        def recolour(state):
+            beliefs = list(state.beliefs)
+            beliefs[0] = beliefs[0].replace(values={**beliefs[0].values, "colour": COLOURS["green"]})
+            return WorldState(tuple(beliefs))
+        out.append(Demonstration(recolour(d.start), recolour(d.end), teacher="t2", task="G", id=d.id))
+    return out
+
+
+def test_goal_evaluation_names_the_failing_model(library):
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_demos("C", 3, seed=5))
+    goal = learner.goal_
+    red_in_z2 = Belief("x", {"colour": COLOURS["red"], "location": [0.55, -0.25]})
+    blue_in_z1 = Belief("y", {"colour": COLOURS["blue"], "location": [0.55, 0.25]})
+    assert goal.evaluate_expectations(red_in_z2).satisfied
+    ev = goal.evaluate_expectations(blue_in_z1)
+    assert not ev.satisfied and ev.failed == ("location",) and ev.margin > 1.0
+    crit = goal.evaluate_criteria(blue_in_z1)
+    assert not crit.satisfied and "colour" in crit.failed
+    missing = goal.evaluate_criteria(Belief("z", {"colour": COLOURS["red"]}))
+    assert missing.failed == ("location",) and missing.margin == float("inf")
+
+
+def test_goal_json_round_trip(tmp_path, library):
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_demos("C", 3, seed=5))
+    path = learner.goal_.save(tmp_path / "goal.json", selections=[s.to_json() for s in learner.selections_])
+    again = TaskGoal.load(path)
+    assert again.to_json() == learner.goal_.to_json()
+
+
+def test_rejected_demonstrations_are_kept_with_reasons():
+    good = _demos("A", 3, seed=1)
+    still = Demonstration(good[0].start, good[0].start, id="still", task="A")
+    learner = GoalLearner(percepts=PERCEPTS).fit(good + [still])
+    assert [a.demo_id for a in learner.rejected_] == ["still"]
+    assert "no belief changed" in learner.rejected_[0].reason
+    assert learner.goal_.n_demonstrations == 3
+    assert "rejected still" in learner.summary()
+    with pytest.raises(NoUsableDemonstrationsError, match="none of the 1 demonstrations is usable.*no belief changed"):
+        GoalLearner(percepts=PERCEPTS).fit([still])
+    with pytest.raises(NoUsableDemonstrationsError, match="there were none"):
+        GoalLearner(percepts=PERCEPTS).fit([], task="A")
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"c": -1}, "c=-1"),
+        ({"consistency_tolerance": 1.5}, r"consistency_tolerance=1.5 must be a finite number in \(0, 1.0\]"),
+        ({"expectation_support": 0}, "expectation_support=0"),
+        ({"library": "lib.json"}, "library='lib.json' must be a ConceptLibrary"),
+    ],
+)
+def test_learner_parameters_are_validated(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        GoalLearner(percepts=PERCEPTS, **kwargs).fit(_demos("A", 1, seed=0))
+
+
+def test_a_library_of_other_percepts_cannot_be_used():
+    with pytest.raises(ValueError, match="percept set"):
+        GoalLearner(library=ConceptLibrary(PERCEPTS)).fit(make_demonstrations("T1", n=1, teachers=1))
+
+
+def test_the_synthetic_paper_tasks_transfer():
+    library = ConceptLibrary()
+    for task, seed in (("T1", 1), ("T2", 2)):
+        GoalLearner().fit(make_demonstrations(task, seed=seed)).ground(library)
+    for task in ("T3", "T4", "T5"):
+        data = make_demonstrations(task, seed=10)
+        continuous = coverage(GoalLearner().fit(data).goal_, data)
+        grounded = coverage(GoalLearner(library=library).fit(data).goal_, data)
+        assert grounded >= continuous, task
+    curves = learning_curves_by_teacher(make_demonstrations("T5", seed=4), library=library, orderings=5)
+    assert sorted(curves) == [f"teacher{k}" for k in range(1, 6)]
+    assert all(len(c.n) == 8 for c in curves.values())

@@ -1,0 +1,179 @@
+"""The PCA percept model, eq. 1-4, on hand-computed cases and as properties."""
+
+import json
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from learning.model import DEFAULT_C, PerceptModel
+
+
+def test_one_dimensional_hand_computed():
+    # X = [1, 3]: mean 2, 1/n variance 1, sigma 1, tau = 2.5.
+    model = PerceptModel().fit([[1.0], [3.0]])
+    assert model.mean_ == pytest.approx([2.0])
+    assert model.eigenvalues_ == pytest.approx([1.0])
+    assert model.sigma_ == pytest.approx([1.0])
+    assert model.tau_ == pytest.approx([2.5])
+    assert model.project([3.0]) == pytest.approx([1.0])
+    assert model.activation([3.0]) == pytest.approx(0.6)  # 1 - 1/2.5
+    assert model.margin([3.0]) == pytest.approx(0.4)
+    assert model.activation([4.4]) == pytest.approx(0.04)
+    # Membership is strict: |v'| = tau is outside (eq. 3).
+    assert model.membership([4.5]) == 0 and model.activation([4.5]) == 0.0
+    assert model.membership([-0.4]) == 1 and model.membership([-0.5]) == 0
+
+
+def test_two_dimensional_hand_computed():
+    # 1/n covariance of these four points is diag(0.5, 2): components (0, 1) then (1, 0).
+    X = np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 2.0], [0.0, -2.0]])
+    model = PerceptModel().fit(X)
+    assert model.mean_ == pytest.approx([0.0, 0.0])
+    assert model.eigenvalues_ == pytest.approx([2.0, 0.5])
+    assert np.abs(model.components_) == pytest.approx(np.array([[0.0, 1.0], [1.0, 0.0]]))
+    assert model.tau_ == pytest.approx([2.5 * np.sqrt(2.0), 2.5 * np.sqrt(0.5)])
+    v = [0.5, 1.0]
+    assert np.abs(model.project(v)) == pytest.approx([1.0, 0.5])
+    ratio = 1.0 / (2.5 * np.sqrt(2.0))  # both components: 1/3.536 = 0.5/1.768
+    assert model.margin(v) == pytest.approx(ratio)
+    assert model.activation(v) == pytest.approx(1.0 - ratio)
+    # Inside along e_1 (|v'_1| = 0) but outside along e_2: the conjunction rejects it.
+    assert model.membership([2.0, 0.0]) == 0
+    assert model.margin([2.0, 0.0]) == pytest.approx(2.0 / (2.5 * np.sqrt(0.5)))
+    assert model.log_volume() == pytest.approx(np.log(2 * model.tau_[0]) + np.log(2 * model.tau_[1]))
+
+
+def test_batch_queries_match_single_queries():
+    rng = np.random.default_rng(0)
+    model = PerceptModel().fit(rng.normal(size=(30, 3)))
+    V = rng.normal(size=(25, 3))
+    assert model.membership(V).tolist() == [model.membership(v) for v in V]
+    assert model.activation(V) == pytest.approx([model.activation(v) for v in V])
+    assert model.margin(V) == pytest.approx([model.margin(v) for v in V])
+    assert [model.evaluate(v) for v in V] == [(m, pytest.approx(a)) for m, a in zip(model.membership(V), model.activation(V))]
+
+
+def test_single_demonstration_uses_the_sigma_floor():
+    eps = 0.02
+    model = PerceptModel.for_percept(eps).fit([[0.4, -0.1]])
+    assert model.sigma_floor == pytest.approx(eps / DEFAULT_C)
+    # The tolerance along every direction is the noise threshold itself.
+    assert model.tau_ == pytest.approx([eps, eps])
+    assert model.membership([0.4, -0.1]) == 1 and model.activation([0.4, -0.1]) == pytest.approx(1.0)
+    assert model.membership([0.4 + 0.019, -0.1]) == 1
+    assert model.membership([0.4 + 0.021, -0.1]) == 0
+
+
+def test_zero_variance_component_is_floored_and_others_are_not():
+    X = np.array([[0.0, 1.0], [2.0, 1.0], [4.0, 1.0]])  # no spread in y
+    model = PerceptModel(sigma_floor=0.01).fit(X)
+    assert model.sigma_ == pytest.approx([np.sqrt(8.0 / 3.0), 0.01])
+    assert all(model.membership(x) == 1 for x in X)
+
+
+def test_degenerate_data_without_a_floor_is_an_error_that_says_the_fix():
+    with pytest.raises(ValueError, match="sigma_floor"):
+        PerceptModel().fit([[1.0, 2.0]])
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [({"c": 0}, r"c=0 must be"), ({"c": float("nan")}, r"c=nan"), ({"sigma_floor": -1.0}, r"sigma_floor=-1.0")],
+)
+def test_parameters_are_validated_quoting_the_bad_value(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        PerceptModel(**kwargs).fit([[1.0], [2.0]])
+
+
+def test_bad_data_and_queries_are_refused():
+    with pytest.raises(ValueError, match="finite"):
+        PerceptModel().fit([[1.0], [np.nan]])
+    with pytest.raises(ValueError, match="shape"):
+        PerceptModel().fit(np.zeros((0, 2)))
+    model = PerceptModel(sigma_floor=0.1).fit([[0.0, 0.0], [1.0, 1.0]])
+    with pytest.raises(ValueError, match="dimension 2"):
+        model.membership([1.0, 2.0, 3.0])
+    with pytest.raises(RuntimeError, match="not fitted"):
+        PerceptModel().activation([0.0])
+
+
+def test_agrees_with_an_independent_eigh_computation():
+    rng = np.random.default_rng(0)
+    for m in (1, 2, 5, 16):
+        X = rng.normal(size=(40, m)) @ rng.normal(size=(m, m))
+        model = PerceptModel().fit(X)
+        mean = X.mean(axis=0)
+        C = (X - mean).T @ (X - mean) / len(X)
+        w, V = np.linalg.eigh(C)
+        w, V = w[::-1], V[:, ::-1]
+        assert model.mean_ == pytest.approx(mean)
+        assert model.eigenvalues_ == pytest.approx(w, abs=1e-12)
+        # Same component subspaces: each component is +- the eigenvector (distinct eigenvalues).
+        assert np.abs(np.sum(model.components_ * V.T, axis=1)) == pytest.approx(np.ones(m))
+        assert model.sigma_ == pytest.approx(np.sqrt(np.clip(w, 0, None)), rel=1e-9)
+
+
+def test_refit_is_reproducible_including_component_signs():
+    X = np.random.default_rng(1).normal(size=(10, 4))
+    a, b = PerceptModel().fit(X), PerceptModel().fit(X.copy())
+    assert np.array_equal(a.components_, b.components_)
+
+
+def _rotation(angles):
+    R = np.eye(3)
+    for axis, angle in enumerate(angles):
+        c, s = np.cos(angle), np.sin(angle)
+        G = np.eye(3)
+        i, j = [k for k in range(3) if k != axis]
+        G[i, i], G[i, j], G[j, i], G[j, j] = c, -s, s, c
+        R = R @ G
+    return R
+
+
+well_spread = arrays(np.float64, (12, 3), elements=st.floats(-1, 1, allow_nan=False)).filter(
+    lambda X: np.min(np.diff(np.sort(np.linalg.eigvalsh(np.cov(X.T, bias=True))))) > 1e-3
+)
+
+
+@settings(max_examples=60, deadline=None)
+@given(X=well_spread, angles=st.tuples(*[st.floats(-np.pi, np.pi)] * 3), q=arrays(np.float64, (3,), elements=st.floats(-2, 2)))
+def test_membership_and_activation_are_rotation_invariant(X, angles, q):
+    R = _rotation(angles)
+    model = PerceptModel(sigma_floor=1e-6).fit(X)
+    rotated = PerceptModel(sigma_floor=1e-6).fit(X @ R.T)
+    assert rotated.activation(R @ q) == pytest.approx(model.activation(q), abs=1e-7)
+    if abs(model.margin(q) - 1.0) > 1e-7:
+        assert rotated.membership(R @ q) == model.membership(q)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    X=arrays(np.float64, st.tuples(st.integers(1, 15), st.integers(1, 4)), elements=st.floats(-5, 5)),
+    direction=arrays(np.float64, (4,), elements=st.floats(-1, 1)),
+)
+def test_activation_is_one_at_the_prototype_and_falls_along_a_ray(X, direction):
+    model = PerceptModel(sigma_floor=0.05).fit(X)
+    m = X.shape[1]
+    d = direction[:m]
+    if np.linalg.norm(d) < 1e-6:
+        d = np.ones(m)
+    assert model.activation(model.mean_) == pytest.approx(1.0)
+    assert model.membership(model.mean_) == 1
+    steps = np.linspace(0.0, 3.0 * model.tau_.max() / np.linalg.norm(d), 40)
+    a = model.activation(model.mean_ + steps[:, None] * d)
+    assert np.all((a >= 0.0) & (a <= 1.0))
+    assert np.all(np.diff(a) <= 1e-12)
+    assert a[-1] == 0.0  # far enough out it is outside the model
+
+
+@settings(max_examples=40, deadline=None)
+@given(X=arrays(np.float64, st.tuples(st.integers(1, 10), st.integers(1, 5)), elements=st.floats(-3, 3)))
+def test_json_round_trip_is_identity(X):
+    model = PerceptModel(sigma_floor=0.01).fit(X)
+    again = PerceptModel.from_json(json.loads(json.dumps(model.to_json())))
+    for name in ("mean_", "components_", "eigenvalues_", "sigma_", "tau_"):
+        assert np.array_equal(getattr(model, name), getattr(again, name))
+    assert again.n_samples_ == model.n_samples_ and again.c == model.c
