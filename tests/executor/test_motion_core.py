@@ -1,0 +1,87 @@
+"""Path planning (OMPL RRTConnect) and ruckig timing on toy joint spaces."""
+
+import numpy as np
+import pytest
+
+from executor.planning import PlannerParams, PlanningError, edge_is_free, first_collision, plan_path
+from executor.timing import JointLimits, time_path
+
+
+def wall_with_gap(q: np.ndarray) -> bool:
+    """A 2-D joint space with a wall at x in [0.45, 0.55] except for a gap at y in [0.8, 0.95]."""
+    x, y = q[0], q[1]
+    return not (0.45 <= x <= 0.55 and not 0.8 <= y <= 0.95)
+
+
+LO, HI = np.zeros(2), np.ones(2)
+
+
+def test_straight_edge_when_free():
+    path = plan_path([0.1, 0.1], [0.3, 0.9], wall_with_gap, LO, HI, seed=0)
+    assert path.tolist() == [[0.1, 0.1], [0.3, 0.9]]
+
+
+def test_rrt_connect_finds_the_gap_and_every_edge_is_free():
+    path = plan_path([0.1, 0.1], [0.9, 0.1], wall_with_gap, LO, HI, seed=1, params=PlannerParams(edge_step=0.005))
+    assert path[0].tolist() == [0.1, 0.1] and path[-1].tolist() == [0.9, 0.1]
+    assert all(edge_is_free(a, b, wall_with_gap, step=0.002) for a, b in zip(path[:-1], path[1:]))
+    assert len(path) >= 3
+    # The same seed gives the same path.
+    again = plan_path([0.1, 0.1], [0.9, 0.1], wall_with_gap, LO, HI, seed=1, params=PlannerParams(edge_step=0.005))
+    assert np.array_equal(path, again)
+
+
+def test_planning_failures_name_the_stage_and_reason():
+    with pytest.raises(PlanningError, match="transit: the goal configuration is in collision"):
+        plan_path([0.1, 0.1], [0.5, 0.1], wall_with_gap, LO, HI, seed=0, stage="transit")
+    with pytest.raises(PlanningError, match=r"outside the joint limits at joints \[1\]"):
+        plan_path([0.1, 1.2], [0.2, 0.1], wall_with_gap, LO, HI, seed=0)
+    closed = lambda q: not (0.45 <= q[0] <= 0.55)  # noqa: E731 - a wall without a gap
+    with pytest.raises(PlanningError, match="no collision-free path within 0.2 s"):
+        plan_path([0.1, 0.1], [0.9, 0.1], closed, LO, HI, seed=0, params=PlannerParams(time_limit=0.2))
+
+
+LIMITS = JointLimits(velocity=[1.0, 2.0, 1.5], acceleration=[3.0, 4.0, 3.0], jerk=[20.0, 30.0, 25.0])
+
+
+def test_timed_path_respects_velocity_acceleration_and_jerk_limits():
+    W = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, -0.3], [1.0, 0.5, -0.3], [0.2, 1.0, 0.0], [0.2, 1.2, 0.4]])
+    path = time_path(W, LIMITS, dt=0.002)
+    assert np.all(np.abs(path.v) <= LIMITS.velocity + 1e-9)
+    assert np.all(np.abs(path.a) <= LIMITS.acceleration + 1e-9)
+    assert np.all(np.abs(path.jerk()) <= LIMITS.jerk + 1e-6)
+    # Rest to rest at every waypoint, reached exactly.
+    for k, t in enumerate(path.waypoint_times):
+        i = int(np.argmin(np.abs(path.t - t)))
+        assert path.q[i] == pytest.approx(W[k]) and np.allclose(path.v[i], 0.0)
+    # Phase synchronisation keeps each segment on its straight, checked edge.
+    for k in range(1, len(W)):
+        seg = path.q[(path.t >= path.waypoint_times[k - 1]) & (path.t <= path.waypoint_times[k])]
+        e = W[k] - W[k - 1]
+        if np.linalg.norm(e) == 0:
+            continue
+        s = (seg - W[k - 1]) @ e / (e @ e)
+        assert np.max(np.abs(seg - W[k - 1] - np.outer(s, e))) < 1e-9
+        assert np.all(np.diff(s) >= -1e-12)
+
+
+def test_at_least_one_joint_reaches_a_limit_on_a_long_move():
+    path = time_path([[0.0, 0.0, 0.0], [3.0, 0.1, 0.1]], LIMITS)
+    assert np.max(np.abs(path.v[:, 0])) == pytest.approx(1.0)
+
+
+def test_timing_rejects_bad_input():
+    with pytest.raises(ValueError, match=r"shape \(n, 3\)"):
+        time_path(np.zeros((2, 2)), LIMITS)
+    with pytest.raises(ValueError, match="jerk limits must be finite and > 0"):
+        JointLimits([1.0], [1.0], [0.0])
+
+
+def test_dense_check_catches_a_trajectory_made_to_collide():
+    path = time_path([[0.1, 0.5, 0.0], [0.9, 0.5, 0.0]], LIMITS)
+    k = first_collision(path.q[:, :2], wall_with_gap)
+    assert k is not None and 0.40 <= path.q[k, 0] <= 0.55
+    safe = time_path([[0.1, 0.5, 0.0], [0.4, 0.5, 0.0]], LIMITS)
+    assert first_collision(safe.q[:, :2], wall_with_gap) is None
+    # A collision strictly between two samples is still found.
+    assert first_collision(np.array([[0.4, 0.5], [0.6, 0.5]]), wall_with_gap) == 0
