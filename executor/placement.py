@@ -1,0 +1,234 @@
+"""Placement targets: where to put an object so that it satisfies hE.
+
+Candidates start at the prototypes of hE's location models and go outward in order of
+decreasing activation: each location model (robot frame, or the shelf's frame mapped
+through the perceived shelf pose) is sampled uniformly in its own PCA box, every sample is
+scored by all of hE's location terms, non-members are dropped, and the rest are ranked
+by mean activation. `choose_placement` walks that list and rejects poses whose footprint
+collides with other objects or fixtures, overhangs its support (table or shelf top), or
+that the robot cannot reach, counting each reason so a failure can say why.
+"""
+
+import dataclasses
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from executor.planning import PlanningError
+from learning.goal import GoalTerm
+
+FloatArray = npt.NDArray[np.float64]
+Pose2 = tuple[float, float, float]  # (x, y, yaw) on the table plane
+
+
+def to_frame(pose: Pose2, p_W: npt.ArrayLike) -> FloatArray:
+    """Points (n, 2) in W expressed in the frame whose pose in W is `pose`."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    d = np.atleast_2d(np.asarray(p_W, dtype=np.float64)) - [x, y]
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+
+
+def from_frame(pose: Pose2, p_F: npt.ArrayLike) -> FloatArray:
+    """Points (n, 2) given in the frame `pose`, expressed in W."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    P = np.atleast_2d(np.asarray(p_F, dtype=np.float64))
+    return np.column_stack([x + c * P[:, 0] - s * P[:, 1], y + s * P[:, 0] + c * P[:, 1]])
+
+
+@dataclasses.dataclass(frozen=True)
+class Footprint:
+    """A rectangle on the table plane: centre, side lengths (along its own x and y), yaw."""
+
+    x: float
+    y: float
+    length: float
+    width: float
+    yaw: float = 0.0
+
+    @property
+    def pose(self) -> Pose2:
+        return (self.x, self.y, self.yaw)
+
+    def corners(self) -> FloatArray:
+        hx, hy = self.length / 2, self.width / 2
+        return from_frame(self.pose, [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+
+    def contains_points(self, p_W: npt.ArrayLike, *, margin: float = 0.0) -> npt.NDArray[np.bool_]:
+        """Which points lie inside, at least `margin` from the edges."""
+        p = to_frame(self.pose, p_W)
+        return (np.abs(p[:, 0]) <= self.length / 2 - margin) & (np.abs(p[:, 1]) <= self.width / 2 - margin)
+
+    def inside(self, other: "Footprint", *, margin: float = 0.0) -> bool:
+        """Whether this rectangle lies within `other`, at least `margin` from its edges."""
+        return bool(np.all(other.contains_points(self.corners(), margin=margin)))
+
+    def overlaps(self, other: "Footprint", *, clearance: float = 0.0) -> bool:
+        """Whether the rectangles come closer than `clearance` (separating-axis test on
+        the rectangles grown by clearance / 2 each)."""
+        a, b = self.grown(clearance / 2), other.grown(clearance / 2)
+        ca, cb = a.corners(), b.corners()
+        for yaw in (a.yaw, a.yaw + math.pi / 2, b.yaw, b.yaw + math.pi / 2):
+            axis = np.array([math.cos(yaw), math.sin(yaw)])
+            pa, pb = ca @ axis, cb @ axis
+            if pa.max() < pb.min() or pb.max() < pa.min():
+                return False
+        return True
+
+    def grown(self, by: float) -> "Footprint":
+        return dataclasses.replace(self, length=self.length + 2 * by, width=self.width + 2 * by)
+
+    def moved(self, x: float, y: float, yaw: float | None = None) -> "Footprint":
+        return dataclasses.replace(self, x=x, y=y, yaw=self.yaw if yaw is None else yaw)
+
+
+@dataclasses.dataclass(frozen=True)
+class Support:
+    """A surface objects can rest on: its top rectangle and height (z in W)."""
+
+    name: str
+    top: Footprint
+    z: float
+
+
+@dataclasses.dataclass(frozen=True)
+class PlacementCandidate:
+    """A target point with its hE score."""
+
+    p_W: FloatArray
+    activation: float
+    margin: float
+
+
+def _location_terms(expectations: Sequence[GoalTerm]) -> list[GoalTerm]:
+    return [t for t in expectations if t.percept in ("location", "shelf_location")]
+
+
+def _in_world(term: GoalTerm, p_F: FloatArray, shelf_pose: Pose2 | None) -> FloatArray | None:
+    if term.percept == "location":
+        return p_F
+    return None if shelf_pose is None else from_frame(shelf_pose, p_F)
+
+
+def _score(terms: Sequence[GoalTerm], p_W: FloatArray, shelf_pose: Pose2 | None) -> tuple[FloatArray, FloatArray]:
+    """Mean activation (0 for non-members of any term) and max margin of world points."""
+    activation = np.zeros((len(terms), len(p_W)))
+    margin = np.zeros((len(terms), len(p_W)))
+    for k, t in enumerate(terms):
+        values = p_W if t.percept == "location" else to_frame(shelf_pose, p_W)
+        activation[k] = t.model.activation(values)
+        margin[k] = t.model.margin(values)
+    mean = np.where(np.all(activation > 0, axis=0), activation.mean(axis=0), 0.0)
+    return mean, margin.max(axis=0)
+
+
+def placement_candidates(
+    expectations: Sequence[GoalTerm],
+    shelf_pose: Pose2 | None,
+    *,
+    rng: np.random.Generator,
+    samples_per_model: int = 300,
+) -> list[PlacementCandidate]:
+    """Target points satisfying every location term of hE, best (most prototypical) first.
+
+    Args:
+        expectations: hE's terms (non-location terms cannot be changed by placing and are
+            ignored here).
+        shelf_pose: the perceived shelf pose (x, y, yaw), needed for shelf-frame terms.
+        rng: seeded generator for the samples.
+        samples_per_model: uniform samples drawn in each model's PCA box.
+
+    Returns:
+        Candidates ordered by decreasing mean activation; the prototypes come first when
+        they satisfy every term.
+    """
+    terms = _location_terms(expectations)
+    if not terms:
+        raise PlanningError("place", "the goal expects no location, so there is nowhere to place the object")
+    if shelf_pose is None and any(t.percept == "shelf_location" for t in terms):
+        raise PlanningError("place", "the goal expects a place relative to the shelf, but the shelf was not seen")
+    points = []
+    for t in terms:
+        box = rng.uniform(-1.0, 1.0, (samples_per_model, 2)) * t.model.tau_
+        local = np.vstack([t.model.mean_, t.model.mean_ + box @ t.model.components_])
+        points.append(_in_world(t, local, shelf_pose))
+    P = np.vstack(points)
+    activation, margin = _score(terms, P, shelf_pose)
+    keep = activation > 0
+    order = np.argsort(-activation[keep], kind="stable")
+    P, activation, margin = P[keep][order], activation[keep][order], margin[keep][order]
+    return [PlacementCandidate(P[k].copy(), float(activation[k]), float(margin[k])) for k in range(len(P))]
+
+
+@dataclasses.dataclass(frozen=True)
+class Placement:
+    """A chosen placement and what was rejected before it.
+
+    Attributes:
+        footprint: the object's footprint at the target.
+        support: the surface it will rest on.
+        candidate: the target point and its hE score.
+        rejected: counts of rejected candidates by reason.
+    """
+
+    footprint: Footprint
+    support: Support
+    candidate: PlacementCandidate
+    rejected: dict[str, int]
+
+
+def choose_placement(
+    candidates: Sequence[PlacementCandidate],
+    footprint: Footprint,
+    supports: Sequence[Support],
+    obstacles: Sequence[Footprint],
+    *,
+    reachable: Callable[[Footprint, Support], bool] | None = None,
+    clearance: float = 0.015,
+    edge_margin: float = 0.01,
+    max_reach_checks: int = 40,
+) -> Placement:
+    """The first candidate whose footprint is supported, free and reachable.
+
+    Args:
+        candidates: target points, best first (from `placement_candidates`).
+        footprint: the object's footprint (its centre is ignored; its yaw is kept).
+        supports: surfaces, most specific first (the shelf top before the table): a target
+            rests on the first support whose top contains it.
+        obstacles: footprints the object must keep `clearance` from (other objects, the
+            shelf's base when the target is on the table).
+        reachable: whether the robot can place there (e.g. inverse kinematics); checked
+            last, being the most expensive.
+        clearance: minimum gap to obstacles (m).
+        edge_margin: how far inside its support's edges the footprint must stay (m).
+        max_reach_checks: give up after this many unreachable candidates.
+
+    Raises:
+        PlanningError: no candidate passed, with the count of each reason.
+    """
+    rejected = {"collides": 0, "overhangs": 0, "unreachable": 0}
+    for cand in candidates:
+        placed = footprint.moved(float(cand.p_W[0]), float(cand.p_W[1]))
+        support = next((s for s in supports if s.top.contains_points(cand.p_W[None])[0]), None)
+        if support is None or not placed.inside(support.top, margin=edge_margin):
+            rejected["overhangs"] += 1
+            continue
+        if any(placed.overlaps(o, clearance=clearance) for o in obstacles):
+            rejected["collides"] += 1
+            continue
+        if reachable is not None and not reachable(placed, support):
+            rejected["unreachable"] += 1
+            if rejected["unreachable"] >= max_reach_checks:
+                break
+            continue
+        return Placement(placed, support, cand, rejected)
+    detail = ", ".join(f"{n} {reason}" for reason, n in rejected.items() if n)
+    raise PlanningError(
+        "place",
+        f"no free placement inside the goal's region ({len(candidates)} candidates"
+        + (f": {detail}" if detail else "")
+        + ")",
+    )

@@ -1,0 +1,85 @@
+"""Placement sampling: prototype first, outward by activation, rejections counted."""
+
+import math
+
+import numpy as np
+import pytest
+
+from executor.placement import (
+    Footprint,
+    PlacementCandidate,
+    Support,
+    choose_placement,
+    from_frame,
+    placement_candidates,
+    to_frame,
+)
+from executor.planning import PlanningError
+from learning.goal import EXPECTATION, GoalTerm
+from learning.model import PerceptModel
+
+RNG = np.random.default_rng(0)
+RIGHT = GoalTerm("location", EXPECTATION, PerceptModel(sigma_floor=1e-3).fit(RNG.uniform([0.25, -0.4], [0.5, -0.1], (200, 2))))
+SHELF_TOP = GoalTerm("shelf_location", EXPECTATION, PerceptModel(sigma_floor=1e-3).fit(RNG.uniform([-0.06, -0.1], [0.04, 0.1], (200, 2))))
+TABLE = Support("table", Footprint(0.36, 0.0, 0.40, 0.90), 0.75)
+SHELF_POSE = (0.40, 0.05, 0.3)
+SHELF = Support("shelf", Footprint(*SHELF_POSE[:2], 0.20, 0.30, SHELF_POSE[2]), 0.87)
+
+
+def test_frames_round_trip():
+    p = np.array([[0.5, -0.2], [0.1, 0.3]])
+    assert from_frame(SHELF_POSE, to_frame(SHELF_POSE, p)) == pytest.approx(p)
+    assert to_frame((1.0, 0.0, math.pi / 2), [[1.0, 1.0]]) == pytest.approx(np.array([[1.0, 0.0]]))
+
+
+def test_candidates_start_at_the_prototype_and_fall_in_activation():
+    cands = placement_candidates([RIGHT], None, rng=np.random.default_rng(1))
+    assert cands[0].p_W == pytest.approx(RIGHT.model.mean_) and cands[0].activation == pytest.approx(1.0)
+    a = [c.activation for c in cands]
+    assert all(x >= y for x, y in zip(a, a[1:]))
+    assert all(RIGHT.model.membership(c.p_W) == 1 for c in cands)
+    assert len(cands) > 250  # most of the box samples are inside the model
+
+
+def test_shelf_frame_expectations_are_placed_through_the_shelf_pose():
+    cands = placement_candidates([SHELF_TOP], SHELF_POSE, rng=np.random.default_rng(1))
+    assert cands[0].p_W == pytest.approx(from_frame(SHELF_POSE, SHELF_TOP.model.mean_[None])[0])
+    assert all(SHELF.top.contains_points(c.p_W[None])[0] for c in cands[:50])
+    with pytest.raises(PlanningError, match="shelf was not seen"):
+        placement_candidates([SHELF_TOP], None, rng=np.random.default_rng(1))
+
+
+def test_choose_rejects_collisions_overhangs_and_unreachable_poses_in_order():
+    bag = Footprint(0.0, 0.0, 0.075, 0.065, 0.2)
+    proto = RIGHT.model.mean_
+    blocker = bag.moved(*proto)
+    cands = placement_candidates([RIGHT], None, rng=np.random.default_rng(2))
+    unreachable = {"n": 0}
+
+    def reach(fp, support):
+        unreachable["n"] += 1
+        return unreachable["n"] > 3  # the first three free spots cannot be reached
+
+    chosen = choose_placement(cands, bag, [SHELF, TABLE], [blocker], reachable=reach)
+    assert chosen.support.name == "table"
+    assert chosen.rejected["collides"] >= 1 and chosen.rejected["unreachable"] == 3
+    assert not chosen.footprint.overlaps(blocker, clearance=0.015)
+    assert chosen.footprint.inside(TABLE.top, margin=0.01)
+
+
+def test_no_free_placement_names_the_reasons():
+    bag = Footprint(0.0, 0.0, 0.075, 0.065)
+    cands = [PlacementCandidate(np.array([0.36, -0.45]), 0.9, 0.1), PlacementCandidate(np.array([0.3, -0.2]), 0.5, 0.5)]
+    wall = Footprint(0.3, -0.2, 0.2, 0.2)
+    with pytest.raises(PlanningError, match=r"place: no free placement .*2 candidates: 1 collides, 1 overhangs"):
+        choose_placement(cands, bag, [TABLE], [wall])
+
+
+def test_footprint_geometry():
+    a = Footprint(0.0, 0.0, 0.2, 0.1)
+    assert a.overlaps(Footprint(0.15, 0.0, 0.2, 0.1))
+    assert not a.overlaps(Footprint(0.25, 0.0, 0.2, 0.1))
+    assert a.overlaps(Footprint(0.21, 0.0, 0.2, 0.1), clearance=0.02)
+    assert not a.overlaps(Footprint(0.15, 0.15, 0.1, 0.1, math.pi / 4))
+    assert Footprint(0.0, 0.0, 0.05, 0.05, 0.7).inside(a)
+    assert not Footprint(0.09, 0.0, 0.05, 0.05).inside(a)
