@@ -1,0 +1,140 @@
+# The default world, as in the paper (Chao, Cakmak & Thomaz 2011): a humanoid behind a
+# small table with a transportable shelf, eleven objects of four kinds, an overhead RGB-D
+# camera, and the five tasks T1-T5 with their true predicates. Units: m, rad (degrees
+# where a key says so); poses in the robot frame W (x forward, y left, z up).
+name: default
+description: >-
+  Upper-torso humanoid at a 0.38 x 0.90 m table (top at 0.75 m) with a 12 cm shelf,
+  tea bags, markers, pill bottles and books, seen by an overhead camera 1 m above the table.
+
+plant_config:
+  time_step: 0.002
+  contact_model: hydroelastic_with_fallback
+  discrete_contact_approximation: lagged
+
+floor_file: package://grounded_goals/furniture/floor.sdf
+
+robot:
+  file: package://grounded_goals/humanoid/humanoid.sdf
+  base_frame: torso
+  base_xyz: [0.0, 0.0, 0.0]
+  arms: [left, right]
+  # Arms hanging slightly behind the torso, fingers half open: out of the camera's view.
+  home:
+    left_shoulder_pitch: -0.25
+    left_shoulder_roll: 0.12
+    left_elbow: 0.25
+    left_finger_1_joint: 0.02
+    left_finger_2_joint: 0.02
+    right_shoulder_pitch: -0.25
+    right_shoulder_roll: 0.12
+    right_elbow: 0.25
+    right_finger_1_joint: 0.02
+    right_finger_2_joint: 0.02
+
+table:
+  file: package://grounded_goals/furniture/table.sdf
+  center_xy: [0.34, 0.0]
+  top_z: 0.75
+  size: [0.38, 0.90]
+
+shelf:
+  file: package://grounded_goals/furniture/shelf.sdf
+  size: [0.20, 0.30]
+  height: 0.12
+  marker_center: [0.065, 0.0]
+  marker_size: [0.03, 0.08]
+  marker_colour: magenta
+  x_range: [0.32, 0.36]
+  y_range: [-0.05, 0.05]
+  yaw_range_deg: [-20.0, 20.0]
+  default_pose: [0.34, 0.0, 0.0]
+
+# Straight down from 1 m above the table top: image top = far side (+x), image right =
+# the robot's right (-y). 40 degrees vertically (about 52 horizontally) covers the top.
+camera:
+  name: overhead
+  width: 640
+  height: 480
+  focal: !FovDegrees {y: 40.0}
+  clipping_near: 0.05
+  clipping_far: 5.0
+  z_near: 0.1
+  z_far: 3.0
+  X_PB:
+    base_frame: world
+    translation: [0.34, 0.0, 1.75]
+    rotation: !Rpy {deg: [180.0, 0.0, -90.0]}
+  renderer_name: overhead_vtk
+  renderer_class: !RenderEngineVtkParams {backend: ""}
+  rgb: true
+  depth: true
+  label: true
+
+# Saturated colours whose OpenCV hue (0-180) sits at the centre of one of 16 bins.
+colours:
+  red: [0.850, 0.263, 0.128]
+  orange: [0.850, 0.534, 0.128]
+  yellow: [0.850, 0.805, 0.128]
+  green: [0.128, 0.850, 0.173]
+  blue: [0.128, 0.444, 0.850]
+  purple: [0.624, 0.128, 0.850]
+  magenta: [0.950, 0.095, 0.570]
+
+kinds:
+  teabag: {shape: box, size: [0.075, 0.065, 0.02]}
+  marker: {shape: cylinder_x, size: [0.135, 0.018, 0.018]}
+  pill_bottle: {shape: cylinder_z, size: [0.042, 0.042, 0.075]}
+  book: {shape: box, size: [0.13, 0.085, 0.025]}
+
+objects:
+  - {name: teabag_green_1, kind: teabag, colour: green, file: package://grounded_goals/objects/teabag_green.sdf}
+  - {name: teabag_green_2, kind: teabag, colour: green, file: package://grounded_goals/objects/teabag_green.sdf}
+  - {name: teabag_red, kind: teabag, colour: red, file: package://grounded_goals/objects/teabag_red.sdf}
+  - {name: teabag_yellow, kind: teabag, colour: yellow, file: package://grounded_goals/objects/teabag_yellow.sdf}
+  - {name: teabag_blue, kind: teabag, colour: blue, file: package://grounded_goals/objects/teabag_blue.sdf}
+  - {name: marker_red, kind: marker, colour: red, file: package://grounded_goals/objects/marker_red.sdf}
+  - {name: marker_blue, kind: marker, colour: blue, file: package://grounded_goals/objects/marker_blue.sdf}
+  - {name: marker_green, kind: marker, colour: green, file: package://grounded_goals/objects/marker_green.sdf}
+  - {name: marker_purple, kind: marker, colour: purple, file: package://grounded_goals/objects/marker_purple.sdf}
+  - {name: pill_bottle_orange, kind: pill_bottle, colour: orange, file: package://grounded_goals/objects/pill_bottle_orange.sdf}
+  - {name: book_blue, kind: book, colour: blue, file: package://grounded_goals/objects/book_blue.sdf}
+
+# The paper's tasks. Empty kinds/colours = any. Table regions exclude the shelf's footprint.
+tasks:
+  T1:
+    description: place markers on the shelf
+    kinds: [marker]
+    source: table
+    target: shelf_top
+  T2:
+    description: place green tea bags on the right side of the table
+    kinds: [teabag]
+    colours: [green]
+    source: table
+    target: table_right
+  T3:
+    description: place green tea bags on the shelf
+    kinds: [teabag]
+    colours: [green]
+    source: table
+    target: shelf_top
+  T4:
+    description: place tea bags on the right side of the table
+    kinds: [teabag]
+    source: table
+    target: table_right
+  T5:
+    description: place objects from the shelf to the left side of the table
+    source: shelf
+    target: table_left
+
+layout:
+  shelf_share: 0.2
+  object_clearance: 0.02
+  table_margin: 0.02
+  shelf_margin: 0.005
+  shelf_clearance: 0.02
+  region_margin: 0.02
+  attempts_per_object: 300
+  restarts: 50
