@@ -217,12 +217,18 @@ class TaskGoal:
             for i, t in enumerate(terms[key]):
                 if t.role != role:
                     raise DataFormatError(f"{key}[{i}].role", f"expected {role!r}, got {t.role!r}")
+        n = data.get("n_demonstrations", 0)
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise DataFormatError("n_demonstrations", f"expected an integer >= 0, got {n!r}")
+        teachers = data.get("teachers", [])
+        if not isinstance(teachers, list) or not all(isinstance(t, str) for t in teachers):
+            raise DataFormatError("teachers", f"expected a list of names, got {teachers!r:.60}")
         return cls(
             task=check_str(data["task"], "task"),
             criteria=terms["criteria"],
             expectations=terms["expectations"],
-            n_demonstrations=int(data.get("n_demonstrations", 0)),
-            teachers=tuple(data.get("teachers", [])),
+            n_demonstrations=n,
+            teachers=tuple(teachers),
         )
 
     def save(self, path, **extra: Any):

@@ -125,7 +125,10 @@ class Belief:
                 )
             values[name] = check_vector(value, f"{where}.values.{name}", dim=percepts[name].dim)
         grounded = {}
-        for cid, pair in (data.get("grounded") or {}).items():
+        grounded_data = data.get("grounded", {})
+        if not isinstance(grounded_data, dict):
+            raise DataFormatError(f"{where}.grounded", "expected an object of concept id: [value, activation]")
+        for cid, pair in grounded_data.items():
             if not (isinstance(pair, list) and len(pair) == 2):
                 raise DataFormatError(f"{where}.grounded.{cid}", "expected [value, activation]")
             grounded[cid] = (
