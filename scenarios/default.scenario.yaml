@@ -66,7 +66,17 @@ camera:
     translation: [0.34, 0.0, 1.75]
     rotation: !Rpy {deg: [180.0, 0.0, -90.0]}
   renderer_name: overhead_vtk
-  renderer_class: !RenderEngineVtkParams {backend: ""}
+  # Headless VTK (EGL). A light from straight above plus four from 30 degrees above the
+  # horizon, summing to 1 on up-facing surfaces (their colours render as specified, no
+  # clipping of hue), so that the objects' sides are shaded, not black.
+  renderer_class: !RenderEngineVtkParams
+    backend: ""
+    lights:
+      - {type: directional, frame: world, intensity: 0.5, direction: [0.0, 0.0, -1.0]}
+      - {type: directional, frame: world, intensity: 0.25, direction: [0.866, 0.0, -0.5]}
+      - {type: directional, frame: world, intensity: 0.25, direction: [-0.866, 0.0, -0.5]}
+      - {type: directional, frame: world, intensity: 0.25, direction: [0.0, 0.866, -0.5]}
+      - {type: directional, frame: world, intensity: 0.25, direction: [0.0, -0.866, -0.5]}
   rgb: true
   depth: true
   label: true
