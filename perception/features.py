@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 import numpy.typing as npt
 
-from perception.calibration import Calibration, world_to_shelf
+from perception.calibration import Calibration
 from perception.segmentation import Blob, MarkerPixels
 
 FloatArray = npt.NDArray[np.float64]
@@ -93,30 +93,67 @@ class BlobFeatures:
     support_height: float
 
 
-def pixel_heights(
-    calibration: Calibration,
-    rows: npt.NDArray[np.intp],
-    cols: npt.NDArray[np.intp],
-    depth: npt.NDArray[np.floating],
-    table_depth: npt.NDArray[np.float32],
-) -> FloatArray:
-    """Heights above the table (m) of the points seen at the given pixels, from depth;
-    NaN where the depth is not valid (not finite or not positive)."""
-    z = depth[rows, cols].astype(np.float64)
-    h = calibration.camera_height * (1.0 - z / table_depth[rows, cols])
-    h[~(np.isfinite(z) & (z > 0))] = np.nan
-    return h
+@dataclasses.dataclass(frozen=True, eq=False)
+class PixelGeometry:
+    """The calibration unrolled per pixel, so a frame's blobs need no homography algebra.
 
+    Attributes:
+        table_x: ndarray of shape (H, W), float32: x in W of the table point each pixel
+            sees (through the homography H_WI).
+        table_y: ndarray of shape (H, W), float32: its y.
+        table_depth: ndarray of shape (H, W), float32: the table plane's depth per pixel.
+        p_WC: (x, y) of the camera centre in W.
+        camera_height: the camera's height above the table (m).
+        pixel_size: one pixel's footprint on the table plane (m).
+    """
 
-def metric_points(
-    calibration: Calibration,
-    rows: npt.NDArray[np.intp],
-    cols: npt.NDArray[np.intp],
-    heights: FloatArray,
-) -> FloatArray:
-    """(x, y) in W of the points seen at the given pixels, at the given heights; (n, 2)."""
-    uv = np.column_stack([cols, rows]).astype(np.float64)
-    return calibration.correct_for_height(calibration.table_point(uv), heights)
+    table_x: npt.NDArray[np.float32]
+    table_y: npt.NDArray[np.float32]
+    table_depth: npt.NDArray[np.float32]
+    p_WC: tuple[float, float]
+    camera_height: float
+    pixel_size: float
+
+    @classmethod
+    def from_calibration(cls, calibration: Calibration) -> "PixelGeometry":
+        width, height = calibration.image_size
+        u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
+        p = calibration.table_point(np.column_stack([u.ravel(), v.ravel()]))
+        return cls(
+            table_x=p[:, 0].reshape(height, width).astype(np.float32),
+            table_y=p[:, 1].reshape(height, width).astype(np.float32),
+            table_depth=calibration.table_depth_image(),
+            p_WC=(float(calibration.p_WC[0]), float(calibration.p_WC[1])),
+            camera_height=calibration.camera_height,
+            pixel_size=calibration.pixel_size(),
+        )
+
+    def height_image(self, depth: npt.NDArray[np.float32]) -> npt.NDArray[np.float32]:
+        """Height above the table (m) of what each pixel sees, from a depth image; NaN
+        where the depth is not valid (not finite or not positive)."""
+        h = self.camera_height * (1.0 - cv2.divide(depth, self.table_depth))
+        h[~((depth > 0) & (depth < np.inf))] = np.nan
+        return h
+
+    def heights(self, depth: npt.NDArray[np.floating], flat: npt.NDArray[np.intp]) -> FloatArray:
+        """Heights above the table (m) of the points seen at some pixels, given by their
+        flat indices (row * width + column), from a depth image; NaN where the depth is
+        not valid."""
+        z = np.take(depth.reshape(-1), flat).astype(np.float64)
+        h = self.camera_height * (1.0 - z / np.take(self.table_depth.reshape(-1), flat))
+        h[~((z > 0) & (z < np.inf))] = np.nan
+        return h
+
+    def points(self, flat: npt.NDArray[np.intp], heights: npt.ArrayLike) -> FloatArray:
+        """(x, y) in W (n, 2) of the points seen at some pixels (flat indices), at their
+        heights above the table: the table point behind each, pulled towards the camera's
+        nadir by (H - h) / H."""
+        scale = 1.0 - np.asarray(heights, dtype=np.float64) / self.camera_height
+        cx, cy = self.p_WC
+        out = np.empty((len(flat), 2))
+        out[:, 0] = cx + (np.take(self.table_x.reshape(-1), flat) - cx) * scale
+        out[:, 1] = cy + (np.take(self.table_y.reshape(-1), flat) - cy) * scale
+        return out
 
 
 def footprint_mask(points: FloatArray, cell: float, spacing: float) -> tuple[npt.NDArray[np.uint8], FloatArray]:
@@ -137,15 +174,19 @@ def footprint_mask(points: FloatArray, cell: float, spacing: float) -> tuple[npt
     """
     gap = max(1, int(math.ceil(spacing / cell)))
     pad = gap + 2
-    origin = np.floor(points.min(axis=0) / cell) * cell - pad * cell
-    index = np.rint((points - origin) / cell).astype(np.intp)
-    shape = (int(index[:, 1].max()) + pad + 1, int(index[:, 0].max()) + pad + 1)
-    mask = np.zeros(shape, np.uint8)
-    mask[index[:, 1], index[:, 0]] = 1
+    xs, ys = points[:, 0], points[:, 1]
+    # Per column, not with min(axis=0): numpy's reduction across rows of an (n, 2) array
+    # is several times slower.
+    origin = np.array([math.floor(xs.min() / cell) - pad, math.floor(ys.min() / cell) - pad]) * cell
+    columns = np.rint((xs - origin[0]) * (1.0 / cell)).astype(np.intp)
+    rows = np.rint((ys - origin[1]) * (1.0 / cell)).astype(np.intp)
+    mask = np.zeros((int(rows.max()) + pad + 1, int(columns.max()) + pad + 1), np.uint8)
+    mask[rows, columns] = 1
     close = 2 * gap - 1
     mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, np.ones((close, close), np.uint8))
-    # A filled cell already reaches half a cell beyond its point.
-    grow = int(round(0.5 * spacing / cell - 0.5))
+    # The outline is traced through the centres of the outermost cells, where the outermost
+    # pixel centres fell: half a pixel inside the object's edge.
+    grow = int(round(0.5 * spacing / cell))
     if grow > 0:
         mask = cv2.dilate(mask, cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1)))
     return mask, origin
@@ -176,14 +217,16 @@ def shape_features(mask: npt.NDArray[np.uint8], origin: FloatArray, cell: float,
     Returns:
         The features, or None when the footprint is too small to fit an ellipse.
     """
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
     if not contours:
         return None
     contour = max(contours, key=cv2.contourArea)
     if len(contour) < 3:
         return None
     polygon = cv2.approxPolyDP(contour, epsilon * cv2.arcLength(contour, True), True)
-    moments = cv2.moments(mask, binaryImage=True)
+    # The region's moments from its outline (Green's theorem): a few hundred points
+    # instead of every cell of the grid.
+    moments = cv2.moments(contour)
     if moments["m00"] <= 0:
         return None
     cx, cy = moments["m10"] / moments["m00"], moments["m01"] / moments["m00"]
@@ -210,30 +253,42 @@ def shape_features(mask: npt.NDArray[np.uint8], origin: FloatArray, cell: float,
     )
 
 
-def hue_histogram(hsv_pixels: npt.NDArray[np.uint8], bins: int, *, saturation_min: int = 60, value_min: int = 40) -> FloatArray:
-    """Normalised hue histogram of pixels (n, 3) in OpenCV HSV (hue 0-180), k bins.
+def hue_histogram(hsv_roi: npt.NDArray[np.uint8], mask: npt.NDArray[np.bool_], bins: int, *, saturation_min: int = 60, value_min: int = 40) -> FloatArray:
+    """Normalised k-bin hue histogram of the masked pixels of an HSV image (hue 0-180).
 
     Pixels that are too grey or too dark have no meaningful hue and are left out; when
-    nearly all are (a grey object) every pixel counts, so the histogram still sums to 1.
+    nearly all are (a grey object) every masked pixel counts, so the histogram still sums
+    to 1.
+
+    Args:
+        hsv_roi: ndarray of shape (h, w, 3), uint8, in OpenCV's HSV.
+        mask: ndarray of shape (h, w), bool: the blob.
+        bins: k.
+        saturation_min: least saturation of a hued pixel (0-255).
+        value_min: least value of a hued pixel (0-255).
     """
-    if len(hsv_pixels) == 0:
+    blob = mask.astype(np.uint8)
+    hued = cv2.inRange(hsv_roi, np.array([0, saturation_min, value_min], np.uint8), np.array([180, 255, 255], np.uint8))
+    hued &= blob * 255
+    count = cv2.countNonZero(hued)
+    if count < 0.1 * cv2.countNonZero(blob):
+        hued = blob * 255
+        count = cv2.countNonZero(hued)
+    if count == 0:
         return np.full(bins, 1.0 / bins)
-    hued = (hsv_pixels[:, 1] >= saturation_min) & (hsv_pixels[:, 2] >= value_min)
-    hues = hsv_pixels[hued, 0] if np.count_nonzero(hued) >= 0.1 * len(hsv_pixels) else hsv_pixels[:, 0]
-    index = np.minimum(hues.astype(np.intp) * bins // 180, bins - 1)
-    hist = np.bincount(index, minlength=bins).astype(np.float64)
+    hist = cv2.calcHist([hsv_roi], [0], hued, [bins], [0, 180]).reshape(-1).astype(np.float64)
     return hist / hist.sum()
 
 
 def blob_features(
     blob: Blob,
     *,
-    calibration: Calibration,
+    geometry: PixelGeometry,
     hsv: npt.NDArray[np.uint8],
     hue_bins: int,
-    heights: FloatArray | None,
+    depth: npt.NDArray[np.float32] | None,
     support_height: float,
-    depth_valid: npt.NDArray[np.bool_] | None,
+    object_depth: npt.NDArray[np.bool_] | None,
     shelf_pose: tuple[float, float, float] | None,
     params: FeatureParams = FeatureParams(),
 ) -> BlobFeatures | None:
@@ -241,40 +296,63 @@ def blob_features(
 
     Args:
         blob: the region.
-        calibration: the camera's calibration.
+        geometry: the calibration per pixel.
         hsv: ndarray of shape (H, W, 3), uint8, the frame in OpenCV's HSV.
         hue_bins: k, the hue histogram's bin count.
-        heights: ndarray of shape (n,), the heights above the table of the blob's pixels
-            (in `blob.pixels()` order) from depth, NaN where unknown; None without depth.
+        depth: ndarray of shape (H, W), the depth image (m), or None without depth.
         support_height: height of the surface under the blob (table 0, shelf top), used
-            for pixels without a height.
-        depth_valid: ndarray of shape (n,), bool: pixels whose depth shows the object
-            (nearer than the background) and may shape its footprint; None to use all.
+            for pixels without a valid depth.
+        object_depth: ndarray of shape (H, W), bool: pixels whose depth shows an object
+            (nearer than the background), which alone shape the footprint when most of the
+            blob's pixels are such; None to use every pixel.
         shelf_pose: (x, y, yaw) of the shelf in W, or None when it was not found.
         params: how to compute.
 
     Returns:
         The features, or None when the blob has too few usable pixels.
     """
-    rows, cols = blob.pixels()
-    if heights is None:
-        point_heights = np.full(len(rows), support_height)
-        top_height = None
+    rows, cols = np.nonzero(blob.mask)
+    centroid_px = (float(cols.mean()) + blob.x0, float(rows.mean()) + blob.y0)
+    flat = (rows + blob.y0) * geometry.table_x.shape[1] + (cols + blob.x0)
+    top_height = None
+    if depth is None:
+        heights: FloatArray | float = support_height
     else:
-        point_heights = np.where(np.isfinite(heights), heights, support_height)
-        finite = heights[np.isfinite(heights)]
-        top_height = float(np.percentile(finite, params.top_percentile)) if finite.size else None
-    use = np.ones(len(rows), bool) if depth_valid is None else depth_valid
-    # Too few pixels with object depth (a depth/colour mismatch): the colour decides.
-    if np.count_nonzero(use) < 0.5 * len(rows):
-        use = np.ones(len(rows), bool)
-    points = metric_points(calibration, rows[use], cols[use], point_heights[use])
-    spacing = calibration.pixel_size(float(np.median(point_heights[use])))
+        heights = geometry.heights(depth, flat)
+        known = np.isfinite(heights)
+        if known.any():
+            finite = heights[known]
+            k = min(len(finite) - 1, int(params.top_percentile / 100.0 * (len(finite) - 1) + 0.5))
+            top_height = float(np.partition(finite, k)[k])
+        heights[~known] = support_height
+    if object_depth is not None:
+        use = np.take(object_depth.reshape(-1), flat)
+        # Too few pixels with object depth (a depth/colour mismatch): the colour decides.
+        if np.count_nonzero(use) >= 0.5 * len(flat):
+            flat = flat[use]
+            if not np.isscalar(heights):
+                heights = heights[use]
+    points = geometry.points(flat, heights)
+    mean_height = float(np.mean(heights))
+    spacing = geometry.pixel_size * (1.0 - mean_height / geometry.camera_height)
     mask, origin = footprint_mask(points, params.cell_m, spacing)
     shape = shape_features(mask, origin, params.cell_m, params.polygon_epsilon)
     if shape is None:
         return None
-    hue = hue_histogram(hsv[rows, cols], hue_bins, saturation_min=params.saturation_min, value_min=params.value_min)
+    x0, y0, w, h = blob.bbox
+    hue = hue_histogram(
+        hsv[y0 : y0 + h, x0 : x0 + w],
+        blob.mask,
+        hue_bins,
+        saturation_min=params.saturation_min,
+        value_min=params.value_min,
+    )
+    shelf_location = None
+    if shelf_pose is not None:
+        sx, sy, yaw = shelf_pose
+        dx, dy = shape.centroid[0] - sx, shape.centroid[1] - sy
+        c, s = math.cos(yaw), math.sin(yaw)
+        shelf_location = np.array([c * dx + s * dy, -s * dx + c * dy])
     return BlobFeatures(
         width=shape.width,
         height=shape.height,
@@ -282,8 +360,8 @@ def blob_features(
         area=shape.area,
         hue=hue,
         location=shape.centroid,
-        shelf_location=None if shelf_pose is None else world_to_shelf(shelf_pose, shape.centroid),
-        centroid_px=(float(cols.mean()), float(rows.mean())),
+        shelf_location=shelf_location,
+        centroid_px=centroid_px,
         axis_angle=shape.axis_angle,
         top_height=top_height,
         support_height=support_height,
@@ -311,21 +389,25 @@ class MarkerPose:
 
 def marker_pose(
     marker: MarkerPixels,
-    calibration: Calibration,
+    geometry: PixelGeometry,
     *,
-    heights: FloatArray | None,
+    top_height: float,
+    depth: npt.NDArray[np.floating] | None,
 ) -> MarkerPose:
     """Locate the marker strip on the table plane from its pixels.
 
     Args:
         marker: its pixels.
-        calibration: the camera's calibration (its shelf spec gives the top's height).
-        heights: ndarray of shape (n,), heights of its pixels from depth (NaN where
-            unknown), or None to use the shelf spec's top height.
+        geometry: the calibration per pixel.
+        top_height: the shelf top's height above the table (m), for pixels without depth.
+        depth: the frame's depth image, or None to place every pixel at `top_height`.
     """
-    top = calibration.shelf.top_height if calibration.shelf is not None else 0.0
-    h = np.full(marker.area_px, top) if heights is None else np.where(np.isfinite(heights), heights, top)
-    points = metric_points(calibration, marker.rows, marker.cols, h)
+    flat = marker.rows * geometry.table_x.shape[1] + marker.cols
+    h = np.full(marker.area_px, top_height)
+    if depth is not None:
+        measured = geometry.heights(depth, flat)
+        h = np.where(np.isfinite(measured), measured, top_height)
+    points = geometry.points(flat, h)
     centre = points.mean(axis=0)
     cov = np.cov((points - centre).T)
     eigenvalues, eigenvectors = np.linalg.eigh(cov)
@@ -337,7 +419,7 @@ def marker_pose(
         angle += math.pi
     # A strip of length L sampled by pixel centres has variance (L^2 - pixel^2) / 12
     # along it: within a fraction of a pixel of L^2 / 12.
-    pixel = calibration.pixel_size(float(np.median(h)))
+    pixel = geometry.pixel_size * (1.0 - float(np.mean(h)) / geometry.camera_height)
     length = math.sqrt(12.0 * max(eigenvalues[1], 0.0))
     width = math.sqrt(12.0 * max(eigenvalues[0], 0.0))
     return MarkerPose(p_WM=centre, axis_angle=angle, length=length, width=width, area=marker.area_px * pixel * pixel)

@@ -26,18 +26,18 @@ from perception.features import (
     BlobFeatures,
     FeatureParams,
     MarkerPose,
+    PixelGeometry,
     blob_features,
     marker_pose,
-    pixel_heights,
 )
 from perception.percepts import BASE_PERCEPTS, PerceptSet
 from perception.segmentation import (
     Blob,
     MarkerPixels,
     SegmentationParams,
+    colour_foreground,
     depth_foreground,
     find_marker,
-    foreground_mask,
     segment,
 )
 from perception.state import Belief, GroundedPercept, WorldState
@@ -149,7 +149,7 @@ class Perceiver:
             if background_depth is None
             else _check_depth(background_depth, calibration.image_size, what="background_depth")
         )
-        self._table_depth = calibration.table_depth_image()
+        self._geometry = PixelGeometry.from_calibration(calibration)
         self._support = self._support_heights()
         background_hsv = cv2.cvtColor(self.background_rgb, cv2.COLOR_RGB2HSV)
         self._background_shelf = self._sight_shelf(background_hsv, self.background_depth, roi=None)
@@ -186,10 +186,10 @@ class Perceiver:
         if depth is not None:
             depth = _check_depth(depth, self.calibration.image_size, what="depth")
         issues: list[str] = []
-        if not rgb.any():
+        if cv2.countNonZero(rgb.reshape(rgb.shape[0], -1)) == 0:
             issues.append("the frame is all black (no light or no render): nothing perceived")
             return WorldState((), time=time, issues=tuple(issues))
-        if depth is not None and not np.any(np.isfinite(depth) & (depth > 0)):
+        if depth is not None and not _has_valid_depth(depth):
             issues.append("the depth image has no valid pixel: perceived from colour alone")
             depth = None
         hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
@@ -198,14 +198,11 @@ class Perceiver:
 
         seg = self.params.segmentation
         with_depth = depth is not None and self.background_depth is not None
-        foreground = foreground_mask(
-            rgb,
-            self.background_rgb,
-            depth=depth if with_depth else None,
-            background_depth=self.background_depth,
-            params=seg,
-        )
-        object_depth = depth_foreground(depth, self.background_depth, params=seg) if with_depth else None
+        foreground = colour_foreground(rgb, self.background_rgb, params=seg)
+        object_depth = None
+        if with_depth:
+            object_depth = depth_foreground(depth, self.background_depth, params=seg)
+            foreground |= object_depth
         blobs = segment(foreground, hsv, params=seg)
 
         beliefs: list[Belief] = []
@@ -230,23 +227,20 @@ class Perceiver:
         self,
         blob: Blob,
         hsv: npt.NDArray[np.uint8],
-        depth: npt.NDArray[np.floating] | None,
+        depth: npt.NDArray[np.float32] | None,
         object_depth: npt.NDArray[np.bool_] | None,
         shelf_pose: tuple[float, float, float] | None,
         belief_id: str,
         issues: list[str],
     ) -> Belief | None:
-        rows, cols = blob.pixels()
-        heights = None if depth is None else pixel_heights(self.calibration, rows, cols, depth, self._table_depth)
-        support = self._support_height(rows, cols, shelf_pose)
         features = blob_features(
             blob,
-            calibration=self.calibration,
+            geometry=self._geometry,
             hsv=hsv,
             hue_bins=self.percepts["hue"].dim if "hue" in self.percepts else 16,
-            heights=heights,
-            support_height=support,
-            depth_valid=None if object_depth is None else object_depth[rows, cols],
+            depth=depth,
+            support_height=self._support_height(blob, shelf_pose),
+            object_depth=object_depth,
             shelf_pose=shelf_pose,
             params=self.params.features,
         )
@@ -291,21 +285,21 @@ class Perceiver:
         top), from the background depth; None without it."""
         if self.background_depth is None:
             return None
-        with np.errstate(invalid="ignore"):
-            h = self.calibration.camera_height * (1.0 - self.background_depth / self._table_depth)
+        h = self._geometry.height_image(self.background_depth)
         return np.where(np.isfinite(h), h, 0.0).astype(np.float32)
 
-    def _support_height(
-        self, rows: npt.NDArray[np.intp], cols: npt.NDArray[np.intp], shelf_pose: tuple[float, float, float] | None
-    ) -> float:
-        """Height of the surface an object rests on: from the background depth, else the
-        shelf top when its centre pixel falls on the shelf, else the table."""
+    def _support_height(self, blob: Blob, shelf_pose: tuple[float, float, float] | None) -> float:
+        """Height of the surface an object rests on, seen at the centre of its blob: from
+        the background depth, else the shelf top when that point is on the shelf, else
+        the table."""
+        x0, y0, w, h = blob.bbox
+        u, v = x0 + w // 2, y0 + h // 2
         if self._support is not None:
-            return float(np.median(self._support[rows, cols]))
+            return float(self._support[v, u])
         shelf = self.calibration.shelf
         if shelf is None or shelf_pose is None:
             return 0.0
-        uv = np.array([cols.mean(), rows.mean()])
+        uv = np.array([float(u), float(v)])
         p_W = self.calibration.correct_for_height(self.calibration.table_point(uv), shelf.top_height)
         x, y, yaw = shelf_pose
         c, s = math.cos(yaw), math.sin(yaw)
@@ -327,10 +321,7 @@ class Perceiver:
         pixels = find_marker(hsv, roi=roi, params=self.params.segmentation)
         if pixels is None:
             return None
-        heights = None
-        if depth is not None:
-            heights = pixel_heights(self.calibration, pixels.rows, pixels.cols, depth, self._table_depth)
-        pose = marker_pose(pixels, self.calibration, heights=heights)
+        pose = marker_pose(pixels, self._geometry, top_height=spec.top_height, depth=depth)
         ratio = pose.area / spec.marker_area()
         whole = abs(ratio - 1.0) <= self.params.marker_area_tolerance and not pixels.touches_border
         return _ShelfSighting(
@@ -373,6 +364,13 @@ class Perceiver:
             return current
         issues.append("shelf marker not found: no shelf pose, shelf_location left out of every belief")
         return None
+
+
+def _has_valid_depth(depth: npt.NDArray[np.float32]) -> bool:
+    """Whether a depth image has valid (finite, positive) pixels; a sparse grid of them
+    decides, a whole-frame test costing a tenth of the frame budget."""
+    sample = depth[::4, ::4]
+    return bool(np.any((sample > 0) & (sample < np.inf))) or bool(np.any((depth > 0) & (depth < np.inf)))
 
 
 def _bbox(pixels: MarkerPixels) -> tuple[int, int, int, int]:

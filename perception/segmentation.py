@@ -125,7 +125,8 @@ def foreground_mask(
     background_depth: npt.NDArray[np.floating] | None = None,
     params: SegmentationParams = SegmentationParams(),
 ) -> npt.NDArray[np.bool_]:
-    """Pixels that differ from the background frame, before any clean-up.
+    """Pixels that differ from the background frame, before any clean-up: in colour, or
+    (with both depth images) in depth.
 
     Args:
         rgb: ndarray of shape (H, W, 3), uint8, the current frame.
@@ -137,13 +138,21 @@ def foreground_mask(
     Returns:
         ndarray of shape (H, W), bool.
     """
-    # The largest channel difference, with OpenCV: numpy's max over the channel axis is
-    # some twenty times slower and would take half the frame's time budget.
-    red, green, blue = cv2.split(cv2.absdiff(rgb, background_rgb))
-    colour = cv2.max(cv2.max(red, green), blue) > params.colour_threshold
+    colour = colour_foreground(rgb, background_rgb, params=params)
     if depth is None or background_depth is None:
         return colour
     return colour | depth_foreground(depth, background_depth, params=params)
+
+
+def colour_foreground(
+    rgb: UInt8Image, background_rgb: UInt8Image, *, params: SegmentationParams = SegmentationParams()
+) -> npt.NDArray[np.bool_]:
+    """Pixels where some colour channel differs from the background's by more than the
+    colour threshold."""
+    # The largest channel difference, with OpenCV: numpy's max over the channel axis is
+    # some twenty times slower and would take half the frame's time budget.
+    red, green, blue = cv2.split(cv2.absdiff(rgb, background_rgb))
+    return cv2.max(cv2.max(red, green), blue) > params.colour_threshold
 
 
 def depth_foreground(
@@ -154,8 +163,11 @@ def depth_foreground(
 ) -> npt.NDArray[np.bool_]:
     """Pixels nearer the camera than the background by more than the depth threshold
     (pixels without a valid depth in either image are not)."""
-    with np.errstate(invalid="ignore"):
-        return (background_depth - depth) > params.depth_threshold_m
+    nearer = cv2.subtract(
+        background_depth.astype(np.float32, copy=False), depth.astype(np.float32, copy=False)
+    )
+    # NaN compares false: pixels without depth are not foreground by depth.
+    return nearer > params.depth_threshold_m
 
 
 def segment(
@@ -211,10 +223,10 @@ def _split(
     return out
 
 
-def _hue_peaks(hues: npt.NDArray[np.uint8], params: SegmentationParams) -> list[float]:
-    """Distinct hue modes of a set of pixel hues (OpenCV units), strongest first."""
+def _hue_peaks(hist180: npt.NDArray[np.float64], params: SegmentationParams) -> list[float]:
+    """Distinct hue modes (OpenCV units) of a 180-bin hue histogram, strongest first."""
     bins = 90
-    hist = np.bincount(hues.astype(np.intp) // 2, minlength=bins)[:bins].astype(np.float64)
+    hist = hist180.reshape(bins, 2).sum(axis=1)
     # Circular smoothing: a colour's pixels spread over neighbouring bins with shading.
     smooth = (np.roll(hist, 1) + 2 * hist + np.roll(hist, -1)) / 4.0
     total = smooth.sum()
@@ -253,13 +265,24 @@ def _split_by_hue(
     component: npt.NDArray[np.bool_], hsv_roi: UInt8Image, params: SegmentationParams
 ) -> list[npt.NDArray[np.bool_]]:
     """The component cut into one part per distinct colour (itself when one colour)."""
-    hued = component & (hsv_roi[:, :, 1] >= params.saturation_min) & (hsv_roi[:, :, 2] >= params.value_min)
-    hues = hsv_roi[:, :, 0][hued]
-    if hues.size < 2 * params.min_area_px:
+    hued_u8 = cv2.inRange(
+        hsv_roi,
+        np.array([0, params.saturation_min, params.value_min], np.uint8),
+        np.array([180, 255, 255], np.uint8),
+    )
+    hued_u8 &= component.astype(np.uint8) * 255
+    count = cv2.countNonZero(hued_u8)
+    if count < 2 * params.min_area_px:
         return [component]
-    peaks = _hue_peaks(hues, params)
+    hist = cv2.calcHist([hsv_roi], [0], hued_u8, [180], [0, 180]).reshape(-1).astype(np.float64)
+    # Nearly every blob is one colour: most of its hues within a few units of the mode.
+    mode = int(np.argmax(hist))
+    if hist[(mode + np.arange(-5, 6)) % 180].sum() >= (1.0 - params.hue_mode_min_fraction) * count:
+        return [component]
+    peaks = _hue_peaks(hist, params)
     if len(peaks) < 2:
         return [component]
+    hued = hued_u8 > 0
     # Hued pixels go to the nearest colour; pixels without hue (dark edges, highlights)
     # to the part of the nearest hued pixel.
     hue = hsv_roi[:, :, 0].astype(np.float64)
