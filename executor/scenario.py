@@ -164,6 +164,9 @@ class LayoutSpec:
 class Scenario:
     """The YAML format of one tabletop world."""
 
+    # Another scenario file (relative to this one) that this file amends: its keys are read
+    # first, then this file's; mappings merge key by key, lists are replaced.
+    base: str = ""
     # A name and a sentence for people.
     name: str = "default"
     description: str = ""
@@ -232,15 +235,33 @@ def load_scenario(path: str | os.PathLike | None = None, *, overrides: str | Non
     if not file.is_file():
         problem = "no such scenario file" if not file.exists() else "expected a file, found a folder"
         raise ScenarioError("file", problem, path=file)
-    text = file.read_text(encoding="utf-8")
-    _check_document(text, where=file)
-    scenario = _load_typed(text, file, defaults=Scenario())
+    scenario = _load_file(file, chain=())
     if overrides:
         _check_document(overrides, where=f"{file} (overrides)")
         scenario = _load_typed(overrides, f"{file} (overrides)", defaults=scenario)
     scenario.source_path = str(file)
     _resolve_files(scenario, file.parent)
     validate(scenario, where=file)
+    return scenario
+
+
+def _load_file(file: Path, *, chain: tuple[Path, ...]) -> Scenario:
+    """Load one file, on top of its `base` file if it names one."""
+    if file.resolve() in chain:
+        raise ScenarioError("base", f"the scenarios' bases form a cycle: {' -> '.join(map(str, chain + (file,)))}",
+                            path=file)
+    text = file.read_text(encoding="utf-8")
+    document = _check_document(text, where=file)
+    defaults = Scenario()
+    base = document.get("base") if isinstance(document, dict) else None
+    if base:
+        base_file = (file.parent / str(base)).resolve()
+        if not base_file.is_file():
+            raise ScenarioError("base", f"no such scenario file {base!r} (relative to this file)", path=file)
+        defaults = _load_file(base_file, chain=chain + (file.resolve(),))
+        _resolve_files(defaults, base_file.parent)
+    scenario = _load_typed(text, file, defaults=defaults)
+    scenario.base = ""
     return scenario
 
 
@@ -396,7 +417,7 @@ def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> 
 _TagKeepingLoader.add_multi_constructor("!", _construct_tagged)
 
 
-def _check_document(text: str, *, where: str | os.PathLike) -> None:
+def _check_document(text: str, *, where: str | os.PathLike) -> Any:
     try:
         document = yaml.load(text, Loader=_TagKeepingLoader)
     except yaml.YAMLError as err:
@@ -405,11 +426,12 @@ def _check_document(text: str, *, where: str | os.PathLike) -> None:
         problem = getattr(err, "problem", None) or str(err)
         raise ScenarioError(at, f"malformed YAML ({problem})", path=where) from None
     if document is None:
-        return
+        return {}
     if not isinstance(document, dict):
         raise ScenarioError("document", f"expected a mapping of scenario keys, got {type(document).__name__}",
                             path=where)
     _check_node(document, Scenario, "", where)
+    return document
 
 
 def _fields_of(schema: Any) -> dict[str, Any] | None:
