@@ -1,0 +1,83 @@
+"""Reachability: top-down grasps over the task regions solve by IK for at least one arm."""
+
+import math
+
+import numpy as np
+import pytest
+
+from executor.ik import GraspIk, top_down_pose
+from executor.scenario import load_scenario
+from executor.tasks import ShelfPose, region
+
+# Grasp yaws tried at each point, in order; the gripper is symmetric (x and x + 180 deg).
+YAWS = (0.0, math.pi / 2, math.pi / 4, -math.pi / 4)
+# Grid points keep the distance from the table's edge and the shelf that the centre of the
+# smallest object keeps in a layout.
+INSET = 0.03
+# The gripper frame G sits 2 cm above the support surface (a flat object's grasp height).
+GRASP_HEIGHT = 0.02
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario()
+
+
+@pytest.fixture(scope="module")
+def ik(scenario):
+    return GraspIk(scenario, random_restarts=2)
+
+
+def grid_points(scenario, shelf: ShelfPose, step: float = 0.05) -> list[np.ndarray]:
+    points = []
+    for name in ("table_left", "table_right"):
+        area = region(name, scenario, shelf)
+        lo, hi = area.bounds()
+        xs = np.arange(lo[0] + INSET, hi[0] - INSET + 1e-9, step)
+        ys = np.arange(lo[1] + INSET, hi[1] - INSET + 1e-9, step)
+        P = np.array([[x, y] for x in xs for y in ys])
+        P = P[np.asarray(area.signed_distance(P)) >= INSET]
+        points += [np.r_[p, scenario.table.top_z + GRASP_HEIGHT] for p in P]
+    hx, hy = 0.5 * np.asarray(scenario.shelf.size) - INSET
+    S = np.array([[x, y] for x in np.linspace(-hx, hx, 4) for y in np.linspace(-hy, hy, 5)])
+    points += [np.r_[p, scenario.shelf_z() + GRASP_HEIGHT] for p in shelf.to_world(S)]
+    return points
+
+
+@pytest.mark.parametrize("shelf_index", [0, 1])
+def test_top_down_grasps_reach_95_percent_of_the_task_regions(scenario, ik, shelf_index):
+    shelves = [ShelfPose.default(scenario), ShelfPose(0.36, 0.05, math.radians(20.0))]
+    shelf = shelves[shelf_index]
+    points = grid_points(scenario, shelf)
+    reached, missed = 0, []
+    for p in points:
+        if any(ik.solve_any_arm(top_down_pose(p, yaw), shelf_pose=shelf).success for yaw in YAWS):
+            reached += 1
+        else:
+            missed.append(np.round(p, 3).tolist())
+    rate = reached / len(points)
+    print(f"shelf {shelf}: {reached}/{len(points)} = {rate:.1%} reached; missed {missed}")
+    assert len(points) > 60
+    assert rate >= 0.95
+
+
+def test_ik_solution_puts_the_gripper_at_the_pose(scenario, ik):
+    X_WG = top_down_pose([0.40, -0.30, 0.77], math.radians(30))
+    result = ik.solve("right", X_WG)
+    assert result.success, result.reason
+    plant, context = ik.plant, ik.plant.GetMyContextFromRoot(ik.context)
+    X = plant.GetFrameByName("right_tool").CalcPoseInWorld(context)
+    assert np.abs(X.translation() - X_WG.translation()).max() <= 0.002 + 1e-6
+    z_G = X.rotation().matrix()[:, 2]
+    assert np.degrees(np.arccos(np.clip(-z_G[2], -1, 1))) < 1.5
+    # The fingers close along y_G, which is along the requested line (either way round).
+    y_G, y_wanted = X.rotation().matrix()[:, 1], X_WG.rotation().matrix()[:, 1]
+    assert abs(abs(y_G @ y_wanted) - 1) < 1e-3
+    assert result.q.shape == (18,)
+
+
+def test_ik_failure_says_why(scenario, ik):
+    far = ik.solve("left", top_down_pose([1.2, 0.2, 0.77], 0.0))
+    assert not far.success and far.q is None and "out of reach" in far.reason
+    inside_shelf = ik.solve("left", top_down_pose([0.34, 0.0, 0.80], 0.0))
+    assert not inside_shelf.success and "clearance" in inside_shelf.reason
