@@ -90,7 +90,7 @@ def test_each_object_appears_where_the_camera_model_projects_it(world, scenario,
     camera = world.camera_model()
     assert rgb.shape == (480, 640, 3) and rgb.dtype == np.uint8
     assert depth.shape == (480, 640) and depth.dtype == np.float32
-    errors = {}
+    errors, centre_errors = {}, {}
     for name, X_WO in world.object_poses(context).items():
         kind = scenario.kinds[scenario.object(name).kind]
         mask = labels == world.object_label(name)
@@ -101,10 +101,14 @@ def test_each_object_appears_where_the_camera_model_projects_it(world, scenario,
         v, u = np.nonzero(top)
         assert len(u) > 50, f"{name} is hardly visible ({len(u)} px)"
         errors[name] = float(np.linalg.norm(np.array([u.mean(), v.mean()]) - camera.project(p_top)))
+        # The whole silhouette's centroid against the projection of the object's origin.
+        v_all, u_all = np.nonzero(mask)
+        centre_errors[name] = float(np.linalg.norm([u_all.mean(), v_all.mean()] - camera.project(X_WO.translation())))
         # And the depth image holds the camera-frame z there.
         assert np.median(depth[top]) == pytest.approx(camera.depth_of(p_top), abs=0.003)
-    print(f"pixel errors (px): max {max(errors.values()):.2f}, {errors}")
+    print(f"pixel errors (px): top face max {max(errors.values()):.2f}, silhouette max {max(centre_errors.values()):.2f}")
     assert max(errors.values()) < 3.0, errors
+    assert max(centre_errors.values()) < 3.0, centre_errors
 
 
 def test_colours_render_with_their_hue(world, scenario):
