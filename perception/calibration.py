@@ -229,6 +229,7 @@ class Calibration:
         shelf: ShelfSpec | None = None,
         grid: int = 7,
         margin_px: float = 20.0,
+        pixel_centre: float = 0.0,
     ) -> "Calibration":
         """Calibrate from a camera model: a grid of table points projected into the image.
 
@@ -241,6 +242,10 @@ class Calibration:
             shelf: the shelf's known geometry, if the scene has one.
             grid: points per image side in the correspondence grid (>= 2).
             margin_px: distance of the outermost grid points from the image border (px).
+            pixel_centre: where the centre of pixel (0, 0) lies in the camera model's
+                image coordinates: 0 when K follows OpenCV, 0.5 when it follows Drake's
+                renderer (whose K puts the top-left pixel's centre at (0.5, 0.5)). The
+                homography maps pixel indices, as images are indexed.
         """
         if grid < 2:
             raise ValueError(f"grid={grid!r} must be >= 2 (at least four correspondences)")
@@ -250,7 +255,7 @@ class Calibration:
         vs = np.linspace(margin_px, camera.height - 1 - margin_px, grid)
         uv_seed = np.array([(u, v) for v in vs for u in us])
         p_W = _table_points_of_pixels(camera, uv_seed, table_z)
-        uv = camera.project(p_W)
+        uv = camera.project(p_W) - pixel_centre
         depths = camera.depth_of(p_W)
         if np.any(depths <= 0.0):
             raise ValueError("the table plane is behind the camera for some pixels; check X_WC and table_z")
@@ -298,6 +303,10 @@ class Calibration:
             raise ValueError(f"a homography needs at least 4 correspondences, got {len(UV)}")
         if not (np.all(np.isfinite(UV)) and np.all(np.isfinite(P)) and np.all(np.isfinite(z)) and np.all(z > 0)):
             raise ValueError("correspondences must be finite and depths positive")
+        for name, points in (("pixels", UV), ("table points", P)):
+            spread = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+            if spread[1] <= 1e-9 * max(spread[0], 1e-300):
+                raise ValueError(f"the {name} of the correspondences are collinear; spread them over the table")
         H_WI, _ = cv2.findHomography(UV.astype(np.float32), P.astype(np.float32), 0)
         if H_WI is None:
             raise ValueError("cv2.findHomography found no homography: are the table points collinear?")
@@ -332,7 +341,8 @@ class Calibration:
         image centre (an overhead camera's scale is nearly uniform)."""
         u0, v0 = (self.image_size[0] - 1) / 2.0, (self.image_size[1] - 1) / 2.0
         p = _apply_homography(self.H_WI, np.array([[u0, v0], [u0 + 1.0, v0], [u0, v0 + 1.0]]))
-        side = math.sqrt(abs(np.cross(p[1] - p[0], p[2] - p[0])))
+        a, b = p[1] - p[0], p[2] - p[0]
+        side = math.sqrt(abs(a[0] * b[1] - a[1] * b[0]))
         return side * (self.camera_height - height) / self.camera_height
 
     def table_point(self, uv: npt.ArrayLike) -> FloatArray:

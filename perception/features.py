@@ -38,25 +38,41 @@ class FeatureParams:
 
     Attributes:
         cell_m: side of a cell of the metric footprint grid (m); well under a pixel.
-        polygon_epsilon: tolerance of the polygon simplification, as a fraction of the
-            footprint contour's perimeter.
+        polygon_area_tolerance: a convex footprint's polygon has the fewest vertices whose
+            area exceeds the footprint's convex hull by at most this fraction
+            (cv2.approxPolyN). A distance tolerance (Douglas-Peucker) does poorly on thin
+            footprints: a marker's polygon, 18 mm wide, varied by 8 cm^2 in area from pose
+            to pose, as its vertices landed anywhere on the staircase of its pixel outline.
+        polygon_epsilon: a non-convex footprint's (touching objects) polygon is simplified
+            by cv2.approxPolyDP with this tolerance, as a fraction of its perimeter.
+        convex_solidity: footprints whose area is at least this fraction of their convex
+            hull's count as convex.
         saturation_min: pixels less saturated than this are left out of the hue
             histogram, their hue being noise (0-255).
         value_min: ... and pixels darker than this (0-255).
         top_percentile: the top height is this percentile of the blob's pixel heights.
+        object_depth_margin_m: a blob's pixel shows the object, not the surface behind it,
+            when it is nearer the camera than the background by more than this (m).
     """
 
     cell_m: float = 0.0005
+    polygon_area_tolerance: float = 0.06
     polygon_epsilon: float = 0.02
+    convex_solidity: float = 0.8
     saturation_min: int = 60
     value_min: int = 40
     top_percentile: float = 95.0
+    object_depth_margin_m: float = 0.001
 
     def __post_init__(self) -> None:
         if not 0 < self.cell_m < 0.05:
             raise ValueError(f"cell_m={self.cell_m!r} must lie in (0, 0.05) m")
         if not 0 < self.polygon_epsilon < 0.5:
             raise ValueError(f"polygon_epsilon={self.polygon_epsilon!r} must lie in (0, 0.5)")
+        if not 0 < self.polygon_area_tolerance < 1:
+            raise ValueError(f"polygon_area_tolerance={self.polygon_area_tolerance!r} must lie in (0, 1)")
+        if not 0 < self.convex_solidity <= 1:
+            raise ValueError(f"convex_solidity={self.convex_solidity!r} must lie in (0, 1]")
         if not 0 < self.top_percentile <= 100:
             raise ValueError(f"top_percentile={self.top_percentile!r} must lie in (0, 100]")
 
@@ -205,14 +221,16 @@ class ShapeFeatures:
     contour: FloatArray
 
 
-def shape_features(mask: npt.NDArray[np.uint8], origin: FloatArray, cell: float, epsilon: float) -> ShapeFeatures | None:
+def shape_features(
+    mask: npt.NDArray[np.uint8], origin: FloatArray, cell: float, params: FeatureParams = FeatureParams()
+) -> ShapeFeatures | None:
     """Ellipse, simplified polygon, centroid and major axis of a footprint grid.
 
     Args:
         mask: uint8 0/1 grid from `footprint_mask` (rows along y, columns along x).
         origin: (x, y) of cell (0, 0)'s centre (m).
         cell: grid cell side (m).
-        epsilon: polygon simplification tolerance as a fraction of the perimeter.
+        params: the polygon simplification's tolerances.
 
     Returns:
         The features, or None when the footprint is too small to fit an ellipse.
@@ -223,33 +241,82 @@ def shape_features(mask: npt.NDArray[np.uint8], origin: FloatArray, cell: float,
     contour = max(contours, key=cv2.contourArea)
     if len(contour) < 3:
         return None
-    polygon = cv2.approxPolyDP(contour, epsilon * cv2.arcLength(contour, True), True)
+    polygon = simplified_polygon(contour, params)
     # The region's moments from its outline (Green's theorem): a few hundred points
     # instead of every cell of the grid.
     moments = cv2.moments(contour)
-    if moments["m00"] <= 0:
+    if abs(moments["m00"]) < 1.0:
         return None
     cx, cy = moments["m10"] / moments["m00"], moments["m01"] / moments["m00"]
-    # The best-fitting ellipse is the one with the region's second moments: a filled
-    # ellipse of axis 2a has variance a^2 / 4 along it, so each axis is 4 sqrt(lambda).
-    # (cv2.fitEllipse on the contour stretches thin shapes: 1.45x the length of a marker,
-    # varying by a centimetre with its pose.)
-    mu20, mu02, mu11 = (moments[k] / moments["m00"] for k in ("mu20", "mu02", "mu11"))
+    width, height, angle = ellipse_of_moments(moments)
+    return ShapeFeatures(
+        width=width * cell,
+        height=height * cell,
+        corners=int(len(polygon)),
+        area=float(cv2.contourArea(polygon.astype(np.float32))) * cell * cell,
+        centroid=origin + np.array([cx, cy]) * cell,
+        axis_angle=angle,
+        contour=origin + contour.reshape(-1, 2).astype(np.float64) * cell,
+    )
+
+
+def simplified_polygon(contour: npt.NDArray[np.int32], params: FeatureParams = FeatureParams()) -> npt.NDArray[np.int32]:
+    """The simplified polygon (k, 1, 2) of a footprint's outline.
+
+    A convex outline gets the polygon of fewest vertices around its convex hull whose
+    added area stays within `params.polygon_area_tolerance` (cv2.approxPolyN): a box's
+    footprint gives 4 corners in every pose, a disc 8. A non-convex one (objects that
+    touch) is simplified with cv2.approxPolyDP.
+    """
+    hull = cv2.convexHull(contour)
+    hull_area = cv2.contourArea(hull)
+    if len(hull) >= 3 and hull_area > 0 and cv2.contourArea(contour) >= params.convex_solidity * hull_area:
+        polygon = cv2.approxPolyN(hull, 3, epsilon_percentage=params.polygon_area_tolerance, ensure_convex=True)
+        return polygon.reshape(-1, 1, 2)
+    return cv2.approxPolyDP(contour, params.polygon_epsilon * cv2.arcLength(contour, True), True)
+
+
+def ellipse_of_moments(moments: dict[str, float]) -> tuple[float, float, float]:
+    """The best-fitting ellipse of a region from its moments (cv2.moments).
+
+    It is the ellipse with the region's second moments: a filled ellipse of axis 2a has
+    variance a^2 / 4 along it, so each axis is 4 sqrt(lambda) for the eigenvalues lambda
+    of the region's covariance. (cv2.fitEllipse on the contour stretches thin shapes: it
+    gives a marker 1.45 times its length, varying by a centimetre with its pose.)
+
+    Returns:
+        (minor axis, major axis, angle of the major axis from the x axis in (-pi/2, pi/2]),
+        in the units of the moments' coordinates.
+    """
+    m00 = moments["m00"]
+    mu20, mu02, mu11 = moments["mu20"] / m00, moments["mu02"] / m00, moments["mu11"] / m00
     spread = math.hypot(0.5 * (mu20 - mu02), mu11)
     lambda_major = 0.5 * (mu20 + mu02) + spread
     lambda_minor = max(0.5 * (mu20 + mu02) - spread, 0.0)
-    # The grid's columns are x and its rows y of W, so the angle is in the world frame.
     angle = 0.5 * math.atan2(2.0 * mu11, mu20 - mu02)
     if angle <= -math.pi / 2:
         angle += math.pi
+    return 4.0 * math.sqrt(lambda_minor), 4.0 * math.sqrt(lambda_major), float(angle)
+
+
+def polygon_shape(polygon: npt.ArrayLike) -> ShapeFeatures:
+    """The shape features of an exact footprint polygon (k, 2) in metres (on the table
+    plane, world frame): what perfect perception would report, the ground truth of the
+    accuracy figures. Its corners are the polygon's vertices."""
+    P = np.asarray(polygon, dtype=np.float64).reshape(-1, 2)
+    centre = P.mean(axis=0)
+    # Moments about the vertices' mean, in millimetres: float32 keeps its precision there.
+    local = ((P - centre) * 1000.0).astype(np.float32).reshape(-1, 1, 2)
+    moments = cv2.moments(local)
+    width, height, angle = ellipse_of_moments(moments)
     return ShapeFeatures(
-        width=4.0 * math.sqrt(lambda_minor) * cell,
-        height=4.0 * math.sqrt(lambda_major) * cell,
-        corners=int(len(polygon)),
-        area=float(cv2.contourArea(polygon)) * cell * cell,
-        centroid=origin + np.array([cx, cy]) * cell,
-        axis_angle=float(angle),
-        contour=origin + contour.reshape(-1, 2).astype(np.float64) * cell,
+        width=width / 1000.0,
+        height=height / 1000.0,
+        corners=len(P),
+        area=abs(moments["m00"]) / 1e6,
+        centroid=centre + np.array([moments["m10"], moments["m01"]]) / moments["m00"] / 1000.0,
+        axis_angle=angle,
+        contour=P,
     )
 
 
@@ -288,7 +355,7 @@ def blob_features(
     hue_bins: int,
     depth: npt.NDArray[np.float32] | None,
     support_height: float,
-    object_depth: npt.NDArray[np.bool_] | None,
+    background_depth: npt.NDArray[np.float32] | None,
     shelf_pose: tuple[float, float, float] | None,
     params: FeatureParams = FeatureParams(),
 ) -> BlobFeatures | None:
@@ -302,9 +369,10 @@ def blob_features(
         depth: ndarray of shape (H, W), the depth image (m), or None without depth.
         support_height: height of the surface under the blob (table 0, shelf top), used
             for pixels without a valid depth.
-        object_depth: ndarray of shape (H, W), bool: pixels whose depth shows an object
-            (nearer than the background), which alone shape the footprint when most of the
-            blob's pixels are such; None to use every pixel.
+        background_depth: ndarray of shape (H, W), the background frame's depth (m):
+            pixels whose depth is the background's (a colour edge the depth does not
+            share) are left out of the footprint, when most of the blob's pixels are not
+            such; None to use every pixel.
         shelf_pose: (x, y, yaw) of the shelf in W, or None when it was not found.
         params: how to compute.
 
@@ -325,8 +393,9 @@ def blob_features(
             k = min(len(finite) - 1, int(params.top_percentile / 100.0 * (len(finite) - 1) + 0.5))
             top_height = float(np.partition(finite, k)[k])
         heights[~known] = support_height
-    if object_depth is not None:
-        use = np.take(object_depth.reshape(-1), flat)
+    if depth is not None and background_depth is not None:
+        nearer = np.take(background_depth.reshape(-1), flat) - np.take(depth.reshape(-1), flat)
+        use = nearer > params.object_depth_margin_m
         # Too few pixels with object depth (a depth/colour mismatch): the colour decides.
         if np.count_nonzero(use) >= 0.5 * len(flat):
             flat = flat[use]
@@ -336,7 +405,7 @@ def blob_features(
     mean_height = float(np.mean(heights))
     spacing = geometry.pixel_size * (1.0 - mean_height / geometry.camera_height)
     mask, origin = footprint_mask(points, params.cell_m, spacing)
-    shape = shape_features(mask, origin, params.cell_m, params.polygon_epsilon)
+    shape = shape_features(mask, origin, params.cell_m, params)
     if shape is None:
         return None
     x0, y0, w, h = blob.bbox

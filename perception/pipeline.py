@@ -66,6 +66,8 @@ class PerceptionParams:
             fraction of the shelf spec's; otherwise it is partly covered.
         shelf_moved_m: a marker found this far from its place in the background frame
             means the shelf moved since that frame (m).
+        hidden_share: a blob whose surroundings are nearer the camera than its top along
+            at least this share of its outline is partly hidden (say, by the shelf's edge).
     """
 
     segmentation: SegmentationParams = SegmentationParams()
@@ -75,6 +77,7 @@ class PerceptionParams:
     marker_search_margin_px: int = 40
     marker_area_tolerance: float = 0.35
     shelf_moved_m: float = 0.01
+    hidden_share: float = 0.05
 
     def __post_init__(self) -> None:
         if not 0 <= self.min_object_area_m2 < self.max_object_area_m2:
@@ -199,15 +202,13 @@ class Perceiver:
         seg = self.params.segmentation
         with_depth = depth is not None and self.background_depth is not None
         foreground = colour_foreground(rgb, self.background_rgb, params=seg)
-        object_depth = None
         if with_depth:
-            object_depth = depth_foreground(depth, self.background_depth, params=seg)
-            foreground |= object_depth
+            foreground |= depth_foreground(depth, self.background_depth, params=seg)
         blobs = segment(foreground, hsv, params=seg)
 
         beliefs: list[Belief] = []
         for blob in blobs:
-            belief = self._belief(blob, hsv, depth, object_depth, shelf_pose, f"b{len(beliefs)}", issues)
+            belief = self._belief(blob, hsv, depth, shelf_pose, f"b{len(beliefs)}", issues)
             if belief is not None:
                 beliefs.append(belief)
         if not beliefs and not blobs:
@@ -228,7 +229,6 @@ class Perceiver:
         blob: Blob,
         hsv: npt.NDArray[np.uint8],
         depth: npt.NDArray[np.float32] | None,
-        object_depth: npt.NDArray[np.bool_] | None,
         shelf_pose: tuple[float, float, float] | None,
         belief_id: str,
         issues: list[str],
@@ -240,15 +240,22 @@ class Perceiver:
             hue_bins=self.percepts["hue"].dim if "hue" in self.percepts else 16,
             depth=depth,
             support_height=self._support_height(blob, shelf_pose),
-            object_depth=object_depth,
+            background_depth=self.background_depth if depth is not None else None,
             shelf_pose=shelf_pose,
             params=self.params.features,
         )
         if features is None or features.area < self.params.min_object_area_m2:
             return None
         where = f"belief {belief_id} at ({features.location[0]:.3f}, {features.location[1]:.3f})"
-        merged = blob.merged
-        if blob.merged:
+        hidden = 0.0 if depth is None else self._hidden_share(blob, depth)
+        if hidden >= self.params.hidden_share:
+            issues.append(
+                f"{where} is partly hidden behind something nearer the camera (the shelf?) along "
+                f"{hidden:.0%} of its outline: its footprint and percepts are cut"
+            )
+        # One notch next to a nearer surface is the occluder's edge, not a second object.
+        merged = blob.merged and not (hidden >= self.params.hidden_share and blob.notches <= 1)
+        if merged:
             issues.append(f"{where} is probably several touching objects ({blob.reason}); its percepts are not one object's")
         elif features.area > self.params.max_object_area_m2:
             merged = True
@@ -266,6 +273,27 @@ class Perceiver:
             top_height=features.top_height,
             merged=merged,
         )
+
+    def _hidden_share(self, blob: Blob, depth: npt.NDArray[np.float32]) -> float:
+        """The share of the pixels just outside a blob that are nearer the camera than the
+        blob's own top: an occluder (such as the shelf's edge) hiding part of it."""
+        height, width = depth.shape
+        x0, y0, w, h = blob.bbox
+        pad = 2
+        ex0, ey0 = max(0, x0 - pad), max(0, y0 - pad)
+        ex1, ey1 = min(width, x0 + w + pad), min(height, y0 + h + pad)
+        inside = np.zeros((ey1 - ey0, ex1 - ex0), np.uint8)
+        inside[y0 - ey0 : y0 - ey0 + h, x0 - ex0 : x0 - ex0 + w] = blob.mask
+        ring = cv2.dilate(inside, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)) > inside
+        window = depth[ey0:ey1, ex0:ex1]
+        own = window[inside > 0]
+        own = own[(own > 0) & (own < np.inf)]
+        if own.size == 0 or not ring.any():
+            return 0.0
+        # The object's nearest points, robustly (a few stray pixels aside).
+        top = float(np.partition(own, own.size // 50)[own.size // 50])
+        around = window[ring]
+        return float(np.count_nonzero(around < top - self.params.segmentation.depth_threshold_m) / around.size)
 
     def _values(self, features: BlobFeatures) -> dict[str, npt.NDArray[np.float64]]:
         values = {

@@ -87,6 +87,8 @@ class Blob:
         merged: the region looks like several touching objects that could not be split.
         reason: why it is flagged merged, for people ("" when not merged).
         split: the region was cut out of a larger component.
+        notches: how many deep concave notches its outline has (0 for a convex object;
+            one alone is also what an object partly hidden behind another looks like).
     """
 
     x0: int
@@ -95,6 +97,7 @@ class Blob:
     merged: bool = False
     reason: str = ""
     split: bool = False
+    notches: int = 0
 
     @property
     def area_px(self) -> int:
@@ -204,22 +207,22 @@ def segment(
         if np.count_nonzero(component) < params.min_area_px:
             continue
         hsv_roi = hsv[y0 : y0 + h, x0 : x0 + w]
-        for part, merged, reason, was_split in _split(component, hsv_roi, params):
-            blobs.append(_crop(part, x0, y0, merged=merged, reason=reason, split=was_split))
+        for part, merged, reason, was_split, notches in _split(component, hsv_roi, params):
+            blobs.append(_crop(part, x0, y0, merged=merged, reason=reason, split=was_split, notches=notches))
     blobs.sort(key=lambda b: (b.y0, b.x0))
     return blobs
 
 
 def _split(
     component: npt.NDArray[np.bool_], hsv_roi: UInt8Image, params: SegmentationParams
-) -> list[tuple[npt.NDArray[np.bool_], bool, str, bool]]:
-    """Parts of one component: (mask, merged, reason, was split) for each."""
+) -> list[tuple[npt.NDArray[np.bool_], bool, str, bool, int]]:
+    """Parts of one component: (mask, merged, reason, was split, notches) for each."""
     colour_parts = _split_by_hue(component, hsv_roi, params)
     was_split = len(colour_parts) > 1
     out = []
     for part in colour_parts:
-        for piece, merged, reason in _split_by_shape(part, params, params.max_splits):
-            out.append((piece, merged, reason, was_split or piece is not part))
+        for piece, merged, reason, notches in _split_by_shape(part, params, params.max_splits):
+            out.append((piece, merged, reason, was_split or piece is not part, notches))
     return out
 
 
@@ -304,11 +307,12 @@ def _split_by_hue(
 
 def _split_by_shape(
     mask: npt.NDArray[np.bool_], params: SegmentationParams, budget: int
-) -> list[tuple[npt.NDArray[np.bool_], bool, str]]:
-    """Cut a one-colour region at necks between convex objects: (mask, merged, reason)."""
+) -> list[tuple[npt.NDArray[np.bool_], bool, str, int]]:
+    """Cut a one-colour region at necks between convex objects: (mask, merged, reason,
+    notches) for each part."""
     contour = _largest_contour(mask)
     if contour is None or len(contour) < 5:
-        return [(mask, False, "")]
+        return [(mask, False, "", 0)]
     hull = cv2.convexHull(contour, returnPoints=False)
     try:
         defects = cv2.convexityDefects(contour, hull)
@@ -316,16 +320,16 @@ def _split_by_shape(
         # Self-touching contours (one-pixel bridges) have no defects OpenCV can compute.
         defects = None
     if defects is None:
-        return [(mask, False, "")]
+        return [(mask, False, "", 0)]
     defects = defects.reshape(-1, 4)
     depths = defects[:, 3] / 256.0
     deep = np.flatnonzero(depths >= params.defect_min_px)
     if len(deep) == 0:
-        return [(mask, False, "")]
+        return [(mask, False, "", 0)]
     points = contour.reshape(-1, 2)
     reason = f"{len(deep)} concave notch(es) up to {depths.max():.0f} px deep"
     if len(deep) < 2 or budget <= 0:
-        return [(mask, True, reason + " that do not pair into a cut")]
+        return [(mask, True, reason + " that do not pair into a cut", len(deep))]
     # The cut joins the two notches nearest each other: the neck between two objects.
     best = None
     for a in range(len(deep)):
@@ -340,7 +344,7 @@ def _split_by_shape(
     count, labels, stats, _ = cv2.connectedComponentsWithStats(cut, connectivity=4)
     big = [label for label in range(1, count) if stats[label, cv2.CC_STAT_AREA] >= params.min_area_px]
     if len(big) < 2:
-        return [(mask, True, reason + "; cutting between them left one part")]
+        return [(mask, True, reason + "; cutting between them left one part", len(deep))]
     # Pixels the cut removed go back to the nearer part, so no object loses an edge.
     reach = np.stack([cv2.distanceTransform((labels != label).astype(np.uint8), cv2.DIST_L2, 3) for label in big])
     owner = np.argmin(reach, axis=0)

@@ -230,3 +230,44 @@ def render(camera: CameraModel, objects=(), shelf: Shelf | None = None, *, noise
     rgb = np.clip(np.rint(colour), 0, 255).astype(np.uint8).reshape(camera.height, camera.width, 3)
     depth = best_t.astype(np.float32).reshape(camera.height, camera.width)
     return rgb, depth
+
+
+def rectangle(centre, size, yaw: float = 0.0) -> np.ndarray:
+    """Corners (4, 2) of a rectangle of `size` (along its x, y) centred at `centre`, turned by yaw."""
+    hx, hy = size[0] / 2.0, size[1] / 2.0
+    corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+    c, s = math.cos(yaw), math.sin(yaw)
+    return corners @ np.array([[c, -s], [s, c]]).T + np.asarray(centre, dtype=np.float64)
+
+
+def draw_polygons(
+    image: np.ndarray, calibration: Calibration, polygons, *, height: float = 0.0
+) -> np.ndarray:
+    """Paint flat polygons lying `height` above the table into an image, through the
+    calibration's homography, with sub-pixel vertices. `polygons` holds (corners (k, 2) in
+    W, rgb) pairs; returns the image (painted in place)."""
+    for corners, rgb in polygons:
+        p_W = np.column_stack([corners, np.full(len(corners), calibration.table_z + height)])
+        uv = calibration.world_to_pixel(p_W)
+        # Vertices in 1/16 px: cv2.fillPoly rounds integer coordinates otherwise.
+        points = np.rint(uv * 16.0).astype(np.int32).reshape(-1, 1, 2)
+        cv2.fillPoly(image, [points], tuple(int(v) for v in rgb), lineType=cv2.LINE_8, shift=4)
+    return image
+
+
+def drawn_background(calibration: Calibration, shelf: Shelf | None = None) -> np.ndarray:
+    """A flat table (and the top of a shelf with its marker, seen from above) drawn with
+    OpenCV: no perspective of walls, no depth."""
+    width, height = calibration.image_size
+    image = np.empty((height, width, 3), np.uint8)
+    image[:] = TABLE_RGB
+    if shelf is not None:
+        spec = shelf.spec
+        top = rectangle((shelf.x, shelf.y), spec.size, shelf.yaw)
+        draw_polygons(image, calibration, [(top, SHELF_RGB)], height=spec.top_height)
+        c, s = math.cos(shelf.yaw), math.sin(shelf.yaw)
+        ox, oy = spec.marker_offset
+        centre = (shelf.x + c * ox - s * oy, shelf.y + s * ox + c * oy)
+        marker = rectangle(centre, spec.marker_size, shelf.yaw + spec.marker_yaw)
+        draw_polygons(image, calibration, [(marker, rgb_of_hue(MARKER_HUE, 230, 235))], height=spec.top_height)
+    return image

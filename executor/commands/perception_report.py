@@ -1,0 +1,125 @@
+"""`grounded perception-report`: how well perception sees the simulated scenes."""
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "perception-report",
+        help="measure perception against the simulator's ground truth",
+        description=(
+            "Render seeded random layouts with the overhead camera, run the perception pipeline on "
+            "each, match its beliefs to the objects' true poses and report recall, precision, "
+            "location and size errors, corner counts, hue peaks, the pipeline's time per frame and "
+            "each percept's noise. Writes DIR/perception.json (and the camera's calibration, "
+            "DIR/calibration.json) and prints the same as a table."
+        ),
+        epilog="example: grounded perception-report --scenes 100 --seed 0 --out results/perception",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("--scenario", type=Path, default=None, help="scenario file (default: the default scenario)")
+    parser.add_argument("--scenes", type=int, default=100, help="how many random layouts (default 100)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the layouts (default 0)")
+    parser.add_argument("--out", type=Path, required=True, help="folder for perception.json")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from executor.cli import UserError
+
+    if args.scenes < 1:
+        raise UserError(f"--scenes {args.scenes} must be at least 1")
+    if args.out.exists() and not args.out.is_dir():
+        raise UserError(f"--out {args.out} is a file; give a folder for perception.json")
+
+    from executor.perception_eval import calibrate, evaluate_perception
+    from executor.scenario import load_scenario
+    from executor.world import build_world
+    from perception.files import write_json_atomic
+
+    scenario = load_scenario(args.scenario)
+    world = build_world(scenario)
+
+    def progress(done: int, total: int) -> None:
+        if sys.stderr.isatty() or done == total or done % 10 == 0:
+            print(f"\rperceived {done}/{total} scenes", end="" if done < total else "\n", file=sys.stderr, flush=True)
+
+    summary, _ = evaluate_perception(scenario, scenes=args.scenes, seed=args.seed, world=world, progress=progress)
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = write_json_atomic(args.out / "perception.json", summary)
+    calibrate(world).save(args.out / "calibration.json")
+    print(format_table(summary))
+    print(f"\nwrote {path}")
+    return 0
+
+
+def _fmt(value: Any, unit: str = "") -> str:
+    if value is None:
+        return "-"
+    if unit == "%":
+        return f"{100.0 * value:.1f} %"
+    if unit == "mm":
+        return f"{1000.0 * value:.2f} mm"
+    if unit == "ms":
+        return f"{value:.2f} ms"
+    if unit == "cm2":
+        return f"{1e4 * value:.2f} cm^2"
+    return str(value)
+
+
+def format_table(summary: dict[str, Any]) -> str:
+    """The report's figures as aligned text tables."""
+    targets = summary.get("targets", {})
+    rows = [
+        ("scenes", summary["scenes"], ""),
+        ("objects", summary["objects"], ""),
+        ("objects visible", summary["objects_visible"], ""),
+        ("beliefs", summary["beliefs"], ""),
+        ("merged beliefs", summary["merged_beliefs"], ""),
+        ("recall", summary["recall"], "%"),
+        ("precision", summary["precision"], "%"),
+        ("location_error_median_m", summary["location_error_median_m"], "mm"),
+        ("location_error_p95_m", summary["location_error_p95_m"], "mm"),
+        ("location_error_max_m", summary["location_error_max_m"], "mm"),
+        ("size_error_median_m", summary["size_error_median_m"], "mm"),
+        ("size_error_p95_m", summary["size_error_p95_m"], "mm"),
+        ("teabag_four_corners_rate", summary["teabag_four_corners_rate"], "%"),
+        ("hue_peak_accuracy", summary["hue_peak_accuracy"], "%"),
+        ("frame_ms_median", summary["frame_ms_median"], "ms"),
+        ("frame_ms_p95", summary["frame_ms_p95"], "ms"),
+        ("shelf_position_error_median_m", summary["shelf_position_error_median_m"], "mm"),
+        ("shelf_yaw_error_median_deg", summary["shelf_yaw_error_median_deg"], ""),
+    ]
+    lines = [f"Perception on {summary['scenes']} scenes of scenario {summary['scenario']!r} (seed {summary['seed']})", ""]
+    width = max(len(name) for name, _, _ in rows)
+    lines.append(f"{'figure':{width}s}  {'value':>14s}  target")
+    for name, value, unit in rows:
+        shown = f"{value:.2f}" if unit == "" and isinstance(value, float) else _fmt(value, unit)
+        target = targets.get(name)
+        mark = "" if target is None else f"{target['bound']:>8s}  {'met' if target['met'] else 'NOT MET'}"
+        lines.append(f"{name:{width}s}  {shown:>14s}  {mark}")
+    lines += ["", f"{'kind':12s} {'found':>9s} {'location':>10s} {'width bias':>11s} {'height bias':>12s} {'area bias':>12s}  corners"]
+    for kind, k in summary["kinds"].items():
+        corners = ", ".join(f"{c}: {n}" for c, n in k["corners"].items())
+        lines.append(
+            f"{kind:12s} {k['found']:>4d}/{k['visible']:<4d} {_fmt(k['location_error_median_m'], 'mm'):>10s} "
+            f"{_fmt(k['width_bias_m'], 'mm'):>11s} {_fmt(k['height_bias_m'], 'mm'):>12s} "
+            f"{_fmt(k['area_bias_m2'], 'cm2'):>12s}  {corners}"
+        )
+    lines += ["", f"{'percept':15s} {'eps':>9s} {'noise (pairs p99 / error p99)':>30s} {'noise max':>11s} {'unmoved max':>12s} {'suggested eps':>14s}"]
+    for name, n in summary["noise"].items():
+        stats = n.get("pair_delta") or n.get("error")
+        lines.append(
+            f"{name:15s} {n['eps']:>9.4g} {_num(stats['p99']):>30s} {_num(stats['max']):>11s} "
+            f"{_num(n['unmoved']['max']):>12s} {_num(n['recommended_eps']):>14s}"
+        )
+    if summary.get("issues_total"):
+        lines += ["", f"issues noticed: {summary['issues_total']} (first ones in perception.json)"]
+    return "\n".join(lines)
+
+
+def _num(value: float | None) -> str:
+    return "-" if value is None else f"{value:.4g}"

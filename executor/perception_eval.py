@@ -1,0 +1,567 @@
+"""Perception against the simulator's ground truth: set-up, matching, occlusion, metrics.
+
+`make_perceiver(world, context)` is how the rest of the executor gets a perception
+pipeline for a scene: it calibrates the overhead camera to the table (the homography of
+record, `perception.calibration`) and renders the background frame of the fixtures at
+the scene's shelf pose. `evaluate_perception(...)` renders seeded random layouts, runs
+the pipeline on each, matches the beliefs to the objects' true poses and measures what
+`grounded perception-report` prints (DESIGN §3): recall, precision, location and size
+errors, corner counts, hue peaks, the pipeline's time per frame, and each percept's noise.
+
+Ground truth of the shape percepts is the percept of the exact footprint (rectangle or
+disc, `perception.features.polygon_shape`), so the size error measures perception, not
+the definition of the ellipse (whose axes exceed a rectangle's sides by 2/sqrt(3)).
+"""
+
+import dataclasses
+import itertools
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+import cv2
+import numpy as np
+import numpy.typing as npt
+from pydrake.systems.framework import Context
+from scipy.optimize import linear_sum_assignment
+
+from executor.layout import Layout, sample_layout
+from executor.scenario import KindSpec, Scenario
+from executor.tasks import ShelfPose
+from executor.world import World
+from perception.calibration import Calibration, ShelfSpec
+from perception.camera import CameraModel
+from perception.features import polygon_shape
+from perception.percepts import BASE_PERCEPTS, PerceptSet
+from perception.pipeline import PerceptionParams, Perceiver
+from perception.segmentation import SegmentationParams
+from perception.state import Belief, WorldState
+
+FloatArray = npt.NDArray[np.float64]
+
+# A belief further than this from every object matches none (m).
+MATCH_GATE_M = 0.05
+# An object is occluded when less than this share of its silhouette shows its own label.
+VISIBLE_SHARE = 0.9
+# The hue window around the marker's colour in which the marker is searched (OpenCV units).
+MARKER_HUE_HALF_WIDTH = 10
+# Where Drake's renderer puts the centre of pixel (0, 0) in the image coordinates of the
+# intrinsics that `World.camera_model()` reports: (0.5, 0.5), half a pixel off OpenCV's
+# convention (measured: rendered pixels sit 0.50 px up and left of the projection).
+RENDERER_PIXEL_CENTRE = 0.5
+
+
+def shelf_spec(scenario: Scenario) -> ShelfSpec:
+    """What perception knows of the scenario's shelf: its height, size and marker."""
+    s = scenario.shelf
+    along_x, along_y = s.marker_size
+    lo, hi = (math.radians(v) for v in s.yaw_range_deg)
+    return ShelfSpec(
+        top_height=float(s.height),
+        size=(float(s.size[0]), float(s.size[1])),
+        marker_offset=(float(s.marker_center[0]), float(s.marker_center[1])),
+        # The strip's long axis in S: y when it is longer along y.
+        marker_yaw=math.pi / 2 if along_y >= along_x else 0.0,
+        marker_size=(float(max(along_x, along_y)), float(min(along_x, along_y))),
+        nominal_yaw=0.5 * (lo + hi),
+    )
+
+
+def opencv_hue(rgb: npt.ArrayLike) -> float:
+    """OpenCV's hue (0-180) of an RGB colour given in [0, 1]."""
+    pixel = np.clip(np.rint(np.asarray(rgb, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8).reshape(1, 1, 3)
+    return float(cv2.cvtColor(pixel, cv2.COLOR_RGB2HSV)[0, 0, 0])
+
+
+def perception_params(scenario: Scenario) -> PerceptionParams:
+    """Pipeline parameters for a scenario: the defaults, with the marker's hue window set
+    around the scenario's marker colour."""
+    hue = opencv_hue(scenario.colours[scenario.shelf.marker_colour])
+    lo = max(0, int(math.floor(hue - MARKER_HUE_HALF_WIDTH)))
+    hi = min(180, int(math.ceil(hue + MARKER_HUE_HALF_WIDTH)))
+    return PerceptionParams(segmentation=SegmentationParams(marker_hue=(lo, hi)))
+
+
+def calibrate(world: World) -> Calibration:
+    """The overhead camera's calibration to the table plane, from the world's camera."""
+    return Calibration.from_camera(
+        world.camera_model(),
+        world.scenario.table.top_z,
+        shelf=shelf_spec(world.scenario),
+        pixel_centre=RENDERER_PIXEL_CENTRE,
+    )
+
+
+def make_perceiver(
+    world: World,
+    context: Context,
+    *,
+    calibration: Calibration | None = None,
+    percepts: PerceptSet = BASE_PERCEPTS,
+    params: PerceptionParams | None = None,
+) -> Perceiver:
+    """A perception pipeline for the scene in `context`: its background frame is the
+    fixtures alone at the context's shelf pose (rendered now, objects hidden).
+
+    Args:
+        world: the simulated world.
+        context: a root context holding the scene (the shelf where it stands).
+        calibration: the camera's calibration (default: `calibrate(world)`).
+        percepts: the base percepts to compute.
+        params: pipeline parameters (default: `perception_params(world.scenario)`).
+    """
+    background_rgb, background_depth = world.render_background(context)
+    return Perceiver(
+        calibrate(world) if calibration is None else calibration,
+        background_rgb,
+        background_depth,
+        percepts=percepts,
+        params=perception_params(world.scenario) if params is None else params,
+    )
+
+
+def footprint_polygon(kind: KindSpec, X_WO: npt.ArrayLike, *, sides: int = 64) -> FloatArray:
+    """The exact outline (k, 2) on the table plane of an object resting upright: a
+    rectangle for boxes and lying cylinders, a disc (as a `sides`-gon) for upright ones."""
+    X = np.asarray(X_WO, dtype=np.float64)
+    centre = X[:2, 3]
+    if kind.shape == "cylinder_z":
+        angles = np.arange(sides) * 2.0 * math.pi / sides
+        return centre + 0.5 * kind.size[0] * np.column_stack([np.cos(angles), np.sin(angles)])
+    hx, hy = 0.5 * kind.size[0], 0.5 * kind.size[1]
+    corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+    return centre + corners @ X[:2, :2].T
+
+
+def silhouette_points(kind: KindSpec, X_WO: npt.ArrayLike, *, sides: int = 32) -> FloatArray:
+    """Points (n, 3) in W whose projections' convex hull is the object's silhouette."""
+    X = np.asarray(X_WO, dtype=np.float64)
+    hx, hy, hz = 0.5 * np.asarray(kind.size, dtype=np.float64)
+    if kind.shape == "box":
+        local = np.array(list(itertools.product((-hx, hx), (-hy, hy), (-hz, hz))))
+    else:
+        angles = np.arange(sides) * 2.0 * math.pi / sides
+        c, s = np.cos(angles), np.sin(angles)
+        if kind.shape == "cylinder_z":
+            ring = np.column_stack([hx * c, hy * s])
+            local = np.vstack([np.column_stack([ring, np.full(sides, z)]) for z in (-hz, hz)])
+        else:
+            ring = np.column_stack([hy * c, hz * s])
+            local = np.vstack([np.column_stack([np.full(sides, x), ring]) for x in (-hx, hx)])
+    return local @ X[:3, :3].T + X[:3, 3]
+
+
+def visible_shares(
+    world: World, context: Context, camera: CameraModel, labels: npt.NDArray[np.int32]
+) -> dict[str, float]:
+    """Each placed object's share of its silhouette that the camera sees (by the label
+    image): 1 for a fully visible object, less when occluded or out of view."""
+    out = {}
+    for name, X in world.object_poses(context).items():
+        kind = world.scenario.kinds[world.scenario.object(name).kind]
+        uv = camera.project(silhouette_points(kind, X.GetAsMatrix4()))
+        hull = cv2.convexHull(np.rint(uv).astype(np.int32).reshape(-1, 1, 2))
+        expected = max(cv2.contourArea(hull), 1.0)
+        mask = np.zeros(labels.shape, np.uint8)
+        cv2.fillConvexPoly(mask, hull, 1)
+        seen = np.count_nonzero((labels == world.object_label(name)) & (mask > 0))
+        out[name] = float(min(1.0, seen / expected))
+    return out
+
+
+def match_beliefs(
+    beliefs: tuple[Belief, ...], truths: dict[str, FloatArray], *, gate: float = MATCH_GATE_M
+) -> dict[str, str]:
+    """One-to-one matching of beliefs to objects by location (Hungarian, gated).
+
+    Args:
+        beliefs: the perceived beliefs (each with a `location`).
+        truths: each object's true (x, y) in W.
+        gate: beliefs further than this from an object never match it (m).
+
+    Returns:
+        belief id -> object name, for the matched pairs.
+    """
+    names = list(truths)
+    if not beliefs or not names:
+        return {}
+    cost = np.array([[np.hypot(*(b.values["location"] - truths[n])) for n in names] for b in beliefs])
+    rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, 1e6))
+    return {beliefs[r].id: names[c] for r, c in zip(rows, cols) if cost[r, c] <= gate}
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectRecord:
+    """One object of one scene, as the simulator has it and as perception saw it.
+
+    Attributes:
+        scene: the scene's index.
+        name: the object's name; kind and colour as in the scenario.
+        support: "table" or "shelf".
+        visible_share: share of its silhouette the camera sees.
+        true_xy: its true (x, y) in W; true_shelf_xy the same in the true shelf frame.
+        true_width, true_height, true_area: the percepts of its exact footprint.
+        hue_bin: the hue bin of its colour.
+        belief: the matched belief's percept values (None when missed) and its merged flag.
+    """
+
+    scene: int
+    name: str
+    kind: str
+    colour: str
+    support: str
+    visible_share: float
+    true_xy: tuple[float, float]
+    true_shelf_xy: tuple[float, float]
+    true_width: float
+    true_height: float
+    true_area: float
+    hue_bin: int
+    values: dict[str, list[float]] | None
+    merged: bool = False
+    top_height: float | None = None
+    true_top_height: float = 0.0
+
+    @property
+    def visible(self) -> bool:
+        return self.visible_share >= VISIBLE_SHARE
+
+    @property
+    def found(self) -> bool:
+        return self.values is not None
+
+    def location_error(self) -> float:
+        assert self.values is not None
+        return float(np.hypot(*(np.asarray(self.values["location"]) - self.true_xy)))
+
+    def size_error(self) -> float:
+        """The larger of the width and height errors against the exact footprint's (m)."""
+        assert self.values is not None
+        return max(abs(self.values["width"][0] - self.true_width), abs(self.values["height"][0] - self.true_height))
+
+
+@dataclasses.dataclass
+class EvaluationData:
+    """Everything `evaluate_perception` gathered, before it is summarised."""
+
+    objects: list[ObjectRecord] = dataclasses.field(default_factory=list)
+    beliefs: int = 0
+    unmatched_beliefs: int = 0
+    merged_beliefs: int = 0
+    frame_ms: list[float] = dataclasses.field(default_factory=list)
+    shelf_errors: list[tuple[float, float]] = dataclasses.field(default_factory=list)
+    issues: list[str] = dataclasses.field(default_factory=list)
+    # Percept differences of objects that did not move between two frames of one scene.
+    unmoved_deltas: dict[str, list[float]] = dataclasses.field(default_factory=dict)
+
+
+def evaluate_perception(
+    scenario: Scenario,
+    *,
+    scenes: int,
+    seed: int,
+    world: World | None = None,
+    percepts: PerceptSet = BASE_PERCEPTS,
+    progress: Callable[[int, int], None] | None = None,
+) -> tuple[dict[str, Any], EvaluationData]:
+    """Render `scenes` seeded random layouts, perceive each and compare with the truth.
+
+    In each scene one object is then taken away and the scene perceived again, to measure
+    how much the percepts of the objects that stayed put change between two frames.
+
+    Args:
+        scenario: the world.
+        scenes: how many layouts (>= 1).
+        seed: seed of the layouts (scene i uses the i-th draw of one seeded generator).
+        world: a world built from `scenario` (default: built here).
+        percepts: the base percepts to compute.
+        progress: called with (scenes done, scenes) after each scene.
+
+    Returns:
+        (summary, data): the figures as a JSON-ready dict (see `summarise`) and the raw
+        per-object records.
+    """
+    if scenes < 1:
+        raise ValueError(f"scenes={scenes!r} must be >= 1")
+    from executor.world import build_world
+
+    world = build_world(scenario) if world is None else world
+    context = world.create_context()
+    calibration = calibrate(world)
+    camera = world.camera_model()
+    params = perception_params(scenario)
+    hue_bins = percepts["hue"].dim
+    rng = np.random.default_rng(seed)
+    data = EvaluationData()
+    for scene in range(scenes):
+        layout = sample_layout(scenario, rng)
+        world.apply_layout(context, layout)
+        background_rgb, background_depth = world.render_background(context)
+        perceiver = Perceiver(calibration, background_rgb, background_depth, percepts=percepts, params=params)
+        rgb, depth = world.render(context)
+        labels = world.render_labels(context)
+        start = time.perf_counter()
+        state = perceiver.perceive(rgb, depth, time=float(scene))
+        data.frame_ms.append((time.perf_counter() - start) * 1000.0)
+        data.issues.extend(f"scene {scene}: {issue}" for issue in state.issues)
+        shares = visible_shares(world, context, camera, labels)
+        matches = _record_scene(data, scene, scenario, layout, state, shares, hue_bins)
+        _record_shelf(data, state, layout.shelf)
+        _record_unmoved(data, world, context, layout, perceiver, state, matches, rng)
+        if progress is not None:
+            progress(scene + 1, scenes)
+    return summarise(data, scenes=scenes, seed=seed, scenario=scenario, calibration=calibration), data
+
+
+def _record_scene(
+    data: EvaluationData,
+    scene: int,
+    scenario: Scenario,
+    layout: Layout,
+    state: WorldState,
+    shares: dict[str, float],
+    hue_bins: int,
+) -> dict[str, str]:
+    truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
+    matches = match_beliefs(state.beliefs, truths)
+    by_object = {name: belief_id for belief_id, name in matches.items()}
+    data.beliefs += len(state.beliefs)
+    data.unmatched_beliefs += len(state.beliefs) - len(matches)
+    data.merged_beliefs += sum(b.merged for b in state.beliefs)
+    for name, X in layout.poses.items():
+        spec = scenario.object(name)
+        kind = scenario.kinds[spec.kind]
+        ideal = polygon_shape(footprint_polygon(kind, X))
+        belief = state.belief(by_object[name]) if name in by_object else None
+        support = layout.supports[name]
+        base = scenario.shelf.height if support == "shelf" else 0.0
+        data.objects.append(
+            ObjectRecord(
+                scene=scene,
+                name=name,
+                kind=spec.kind,
+                colour=spec.colour,
+                support=support,
+                visible_share=shares.get(name, 0.0),
+                true_xy=(float(X[0, 3]), float(X[1, 3])),
+                true_shelf_xy=tuple(float(v) for v in layout.shelf.to_shelf(np.asarray(X)[:2, 3])),
+                true_width=ideal.width,
+                true_height=ideal.height,
+                true_area=ideal.area,
+                hue_bin=int(opencv_hue(scenario.colours[spec.colour]) * hue_bins // 180) % hue_bins,
+                values=None if belief is None else {k: v.tolist() for k, v in belief.values.items()},
+                merged=False if belief is None else belief.merged,
+                top_height=None if belief is None else belief.top_height,
+                true_top_height=base + float(kind.size[2]),
+            )
+        )
+    return matches
+
+
+def _record_shelf(data: EvaluationData, state: WorldState, truth: ShelfPose) -> None:
+    if "shelf" not in state.landmarks:
+        return
+    x, y, yaw = state.landmarks["shelf"]
+    data.shelf_errors.append(
+        (math.hypot(x - truth.x, y - truth.y), abs(math.remainder(yaw - truth.yaw, 2.0 * math.pi)))
+    )
+
+
+def _record_unmoved(
+    data: EvaluationData,
+    world: World,
+    context: Context,
+    layout: Layout,
+    perceiver: Perceiver,
+    state: WorldState,
+    matches: dict[str, str],
+    rng: np.random.Generator,
+) -> None:
+    """Take one object away, perceive again, and record how the others' percepts moved."""
+    names = list(layout.poses)
+    if len(names) < 2:
+        return
+    removed = names[int(rng.integers(len(names)))]
+    rest = Layout(
+        layout.shelf,
+        {n: X for n, X in layout.poses.items() if n != removed},
+        {n: s for n, s in layout.supports.items() if n != removed},
+    )
+    world.apply_layout(context, rest)
+    rgb, depth = world.render(context)
+    after = perceiver.perceive(rgb, depth)
+    truths = {name: np.asarray(X)[:2, 3] for name, X in rest.poses.items()}
+    after_matches = {name: belief_id for belief_id, name in match_beliefs(after.beliefs, truths).items()}
+    for belief_id, name in matches.items():
+        if name == removed or name not in after_matches:
+            continue
+        before, later = state.belief(belief_id), after.belief(after_matches[name])
+        for percept, value in before.values.items():
+            if percept in later.values:
+                data.unmoved_deltas.setdefault(percept, []).append(float(np.linalg.norm(later.values[percept] - value)))
+    world.apply_layout(context, layout)
+
+
+def _quantiles(values: list[float] | npt.NDArray[np.float64]) -> dict[str, float | None]:
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.size == 0:
+        return {"median": None, "p95": None, "p99": None, "max": None}
+    return {
+        "median": float(np.median(arr)),
+        "p95": float(np.percentile(arr, 95)),
+        "p99": float(np.percentile(arr, 99)),
+        "max": float(arr.max()),
+    }
+
+
+def _rate(hits: int, total: int) -> float | None:
+    return None if total == 0 else hits / total
+
+
+def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) -> dict[str, dict[str, Any]]:
+    """Each percept's measured noise, next to its threshold eps.
+
+    - Appearance percepts (width, height, corners, area, hue) should not change when an
+      object moves: their noise is the distribution of ||v_i - v_j|| over pairs of
+      observations of the same object in different scenes (other poses), and the pooled
+      within-object standard deviation.
+    - Locations change when an object moves; their noise is the error against the truth
+      (an unmoved object's two observations differ by at most about twice that).
+    - For every percept, `unmoved` is ||v(after) - v(before)|| for objects that stayed put
+      while another was taken away.
+
+    The recommendation is the smallest round value above 1.5 times the largest noise seen
+    (pairs, or twice the location error's 99th percentile), at least eps's own unit step
+    for the corner count.
+    """
+    found = [r for r in data.objects if r.found and r.visible and not r.merged]
+    out: dict[str, dict[str, Any]] = {}
+    for name in percepts:
+        entry: dict[str, Any] = {"eps": percepts[name].eps, "unmoved": _quantiles(data.unmoved_deltas.get(name, []))}
+        if name in ("location", "shelf_location"):
+            truth = "true_xy" if name == "location" else "true_shelf_xy"
+            errors = [float(np.hypot(*(np.asarray(r.values[name]) - getattr(r, truth)))) for r in found if name in r.values]
+            entry["error"] = _quantiles(errors)
+            largest = 2.0 * (entry["error"]["p99"] or 0.0)
+        else:
+            groups: dict[str, list[FloatArray]] = {}
+            for r in found:
+                if name in r.values:
+                    groups.setdefault(r.name, []).append(np.asarray(r.values[name], dtype=np.float64))
+            deltas, squares, count = [], 0.0, 0
+            for values in groups.values():
+                V = np.array(values)
+                squares += float(np.sum((V - V.mean(axis=0)) ** 2))
+                count += max(len(V) - 1, 0)
+                for i, j in itertools.combinations(range(len(V)), 2):
+                    deltas.append(float(np.linalg.norm(V[i] - V[j])))
+            entry["std"] = math.sqrt(squares / count) if count else None
+            entry["pair_delta"] = _quantiles(deltas)
+            largest = entry["pair_delta"]["max"] or 0.0
+        largest = max(largest, entry["unmoved"]["max"] or 0.0)
+        entry["recommended_eps"] = _round_up(1.5 * largest, percepts[name].eps) if largest > 0 else None
+        if name == "corners" and entry["recommended_eps"] is not None:
+            entry["recommended_eps"] = max(1.0, entry["recommended_eps"])
+        out[name] = entry
+    return out
+
+
+def _round_up(value: float, reference: float) -> float:
+    """`value` rounded up to one significant step of the reference's scale (so 0.0061 with
+    a reference of 0.008 gives 0.007)."""
+    step = 10.0 ** math.floor(math.log10(reference))
+    return round(math.ceil(value / step - 1e-9) * step, 10)
+
+
+def summarise(
+    data: EvaluationData,
+    *,
+    scenes: int,
+    seed: int,
+    scenario: Scenario,
+    calibration: Calibration,
+    percepts: PerceptSet = BASE_PERCEPTS,
+) -> dict[str, Any]:
+    """The report's figures (JSON types only).
+
+    recall counts the objects the camera sees (not occluded, `VISIBLE_SHARE`); precision
+    the beliefs that match some object. Errors are over the matched visible objects.
+    """
+    visible = [r for r in data.objects if r.visible]
+    found = [r for r in visible if r.found]
+    location = [r.location_error() for r in found]
+    size = [r.size_error() for r in found]
+    teabags = [r for r in found if r.kind == "teabag"]
+    hue_ok = [int(np.argmax(r.values["hue"])) == r.hue_bin for r in found if "hue" in r.values]
+    kinds = {}
+    for kind in sorted({r.kind for r in data.objects}):
+        of_kind = [r for r in found if r.kind == kind]
+        if not of_kind:
+            continue
+        corners = [int(round(r.values["corners"][0])) for r in of_kind]
+        kinds[kind] = {
+            "found": len(of_kind),
+            "visible": sum(r.kind == kind for r in visible),
+            "location_error_median_m": float(np.median([r.location_error() for r in of_kind])),
+            "width_bias_m": float(np.mean([r.values["width"][0] - r.true_width for r in of_kind])),
+            "height_bias_m": float(np.mean([r.values["height"][0] - r.true_height for r in of_kind])),
+            "area_bias_m2": float(np.mean([r.values["area"][0] - r.true_area for r in of_kind])),
+            "corners": {str(c): corners.count(c) for c in sorted(set(corners))},
+            "top_height_error_median_m": float(
+                np.median([abs(r.top_height - r.true_top_height) for r in of_kind if r.top_height is not None])
+            ),
+        }
+    shelf = np.array(data.shelf_errors) if data.shelf_errors else np.zeros((0, 2))
+    summary = {
+        "scenario": scenario.name,
+        "seed": seed,
+        "scenes": scenes,
+        "objects": len(data.objects),
+        "objects_visible": len(visible),
+        "beliefs": data.beliefs,
+        "recall": _rate(len(found), len(visible)),
+        "precision": _rate(data.beliefs - data.unmatched_beliefs, data.beliefs),
+        "merged_beliefs": data.merged_beliefs,
+        "location_error_median_m": _quantiles(location)["median"],
+        "location_error_p95_m": _quantiles(location)["p95"],
+        "location_error_max_m": _quantiles(location)["max"],
+        "size_error_median_m": _quantiles(size)["median"],
+        "size_error_p95_m": _quantiles(size)["p95"],
+        "teabag_four_corners_rate": _rate(sum(int(round(r.values["corners"][0])) == 4 for r in teabags), len(teabags)),
+        "hue_peak_accuracy": _rate(sum(hue_ok), len(hue_ok)),
+        "frame_ms_median": float(np.median(data.frame_ms)),
+        "frame_ms_p95": float(np.percentile(data.frame_ms, 95)),
+        "shelf_scenes_found": int(len(shelf)),
+        "shelf_position_error_median_m": float(np.median(shelf[:, 0])) if len(shelf) else None,
+        "shelf_yaw_error_median_deg": float(np.degrees(np.median(shelf[:, 1]))) if len(shelf) else None,
+        "kinds": kinds,
+        "noise": percept_noise(data, percepts),
+        "calibration_rms_m": calibration.reprojection_rms_m,
+        "issues": data.issues[:50],
+        "issues_total": len(data.issues),
+    }
+    summary["targets"] = targets(summary)
+    return summary
+
+
+# The issue's acceptance figures: (key, comparison, bound).
+TARGETS = (
+    ("recall", ">=", 0.98),
+    ("precision", ">=", 0.98),
+    ("location_error_median_m", "<=", 0.01),
+    ("location_error_p95_m", "<=", 0.02),
+    ("teabag_four_corners_rate", ">=", 0.95),
+    ("hue_peak_accuracy", ">=", 0.99),
+    ("frame_ms_median", "<=", 15.0),
+)
+
+
+def targets(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
+    """Each acceptance figure, its bound and whether it is met."""
+    out = {}
+    for key, op, bound in TARGETS:
+        value = summary.get(key)
+        met = value is not None and (value >= bound if op == ">=" else value <= bound)
+        out[key] = {"value": value, "bound": f"{op} {bound}", "met": bool(met)}
+    return out
