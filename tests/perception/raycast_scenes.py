@@ -10,6 +10,7 @@ not hue. Not a test module: the tests import it.
 """
 
 import dataclasses
+import functools
 import math
 
 import cv2
@@ -94,6 +95,7 @@ class Shelf:
     spec: ShelfSpec = SHELF
 
 
+@functools.lru_cache(maxsize=4)
 def _rays(camera: CameraModel) -> tuple[np.ndarray, np.ndarray]:
     u, v = np.meshgrid(np.arange(camera.width, dtype=np.float64), np.arange(camera.height, dtype=np.float64))
     pix = np.stack([u.ravel(), v.ravel(), np.ones(u.size)], axis=1)
@@ -170,34 +172,50 @@ def _hit_cylinder_lying(o, d, centre, radius, half_length, yaw):
             cap_ok = (py**2 + pz**2 <= radius**2) & (t_cap > 0) & (t_cap < t)
             t = np.where(cap_ok, t_cap, t)
             normal_l[cap_ok] = [sign, 0.0, 0.0]
+    normal_l[~np.isfinite(t)] = 0.0
     return t, normal_l @ R.T
+
+
+def _window(camera: CameraModel, centre, half_extent: float, height: float) -> np.ndarray:
+    """Flat indices of the pixels whose rays may hit a shape inside the vertical box of
+    half-width `half_extent` around `centre`, up to `height` above it."""
+    corners = np.array(
+        [[centre[0] + sx, centre[1] + sy, z] for sx in (-half_extent, half_extent) for sy in (-half_extent, half_extent)
+         for z in (centre[2], centre[2] + height)]
+    )
+    uv = camera.project(corners)
+    u0, v0 = np.maximum(np.floor(uv.min(axis=0)).astype(int) - 2, 0)
+    u1, v1 = np.minimum(np.ceil(uv.max(axis=0)).astype(int) + 2, [camera.width - 1, camera.height - 1])
+    u, v = np.meshgrid(np.arange(u0, u1 + 1), np.arange(v0, v1 + 1))
+    return (v * camera.width + u).ravel()
 
 
 def render(camera: CameraModel, objects=(), shelf: Shelf | None = None, *, noise: float = 0.0, seed: int = 0):
     """(rgb, depth) of the scene: (H, W, 3) uint8 and (H, W) float32 camera-frame z (m)."""
-    o, d = _rays(camera)
-    n = len(d)
-    best_t = (TABLE_Z - o[2]) / d[:, 2]
+    o, d_all = _rays(camera)
+    n = len(d_all)
+    best_t = (TABLE_Z - o[2]) / d_all[:, 2]
     colour = np.tile(np.array(TABLE_RGB, np.float64), (n, 1))
     light = np.array([0.2, 0.1, 1.0]) / np.linalg.norm([0.2, 0.1, 1.0])
 
-    def paint(t, normal, rgb):
-        nonlocal best_t
-        closer = t < best_t
+    def paint(index, t, normal, rgb):
+        closer = t < best_t[index]
         shade = 0.55 + 0.45 * np.abs(normal[closer] @ light)
-        colour[closer] = rgb[None, :] * shade[:, None]
-        best_t = np.where(closer, t, best_t)
-        return closer
+        colour[index[closer]] = rgb[None, :] * shade[:, None]
+        best_t[index[closer]] = t[closer]
+        return index[closer]
 
     if shelf is not None:
         spec = shelf.spec
         h = spec.top_height
+        index = _window(camera, (shelf.x, shelf.y, TABLE_Z), 0.5 * math.hypot(*spec.size), h)
         top = paint(
-            *_hit_box(o, d, np.array([shelf.x, shelf.y, TABLE_Z + h / 2]), np.array([*spec.size, h]) / 2, shelf.yaw),
+            index,
+            *_hit_box(o, d_all[index], np.array([shelf.x, shelf.y, TABLE_Z + h / 2]), np.array([*spec.size, h]) / 2, shelf.yaw),
             np.array(SHELF_RGB, np.float64),
         )
         # The marker strip is painted on the shelf top (flat, so it changes no depth).
-        p = o + best_t[:, None] * d
+        p = o + best_t[top, None] * d_all[top]
         c, s = math.cos(shelf.yaw), math.sin(shelf.yaw)
         dx, dy = p[:, 0] - shelf.x, p[:, 1] - shelf.y
         xs, ys = c * dx + s * dy, -s * dx + c * dy
@@ -206,23 +224,27 @@ def render(camera: CameraModel, objects=(), shelf: Shelf | None = None, *, noise
         mx, my = xs - ox, ys - oy
         along, across = cm * mx + sm * my, -sm * mx + cm * my
         on = (
-            top
-            & (np.abs(p[:, 2] - (TABLE_Z + h)) < 1e-6)
+            (np.abs(p[:, 2] - (TABLE_Z + h)) < 1e-6)
             & (np.abs(along) <= spec.marker_size[0] / 2)
             & (np.abs(across) <= spec.marker_size[1] / 2)
         )
-        colour[on] = rgb_of_hue(MARKER_HUE, 230, 235)
+        colour[top[on]] = rgb_of_hue(MARKER_HUE, 230, 235)
     for obj in objects:
         rgb = rgb_of_hue(obj.hue) if getattr(obj, "rgb", None) is None else np.array(obj.rgb, np.float64)
+        base = TABLE_Z + obj.base
         if isinstance(obj, Box):
-            centre = np.array([obj.x, obj.y, TABLE_Z + obj.base + obj.size[2] / 2])
-            paint(*_hit_box(o, d, centre, np.array(obj.size) / 2, obj.yaw), rgb)
+            reach = 0.5 * math.hypot(obj.size[0], obj.size[1])
+            index = _window(camera, (obj.x, obj.y, base), reach, obj.size[2])
+            centre = np.array([obj.x, obj.y, base + obj.size[2] / 2])
+            paint(index, *_hit_box(o, d_all[index], centre, np.array(obj.size) / 2, obj.yaw), rgb)
         elif isinstance(obj, Upright):
-            centre = np.array([obj.x, obj.y, TABLE_Z + obj.base + obj.length / 2])
-            paint(*_hit_cylinder_z(o, d, centre, obj.radius, obj.length / 2), rgb)
+            index = _window(camera, (obj.x, obj.y, base), obj.radius, obj.length)
+            centre = np.array([obj.x, obj.y, base + obj.length / 2])
+            paint(index, *_hit_cylinder_z(o, d_all[index], centre, obj.radius, obj.length / 2), rgb)
         elif isinstance(obj, Lying):
-            centre = np.array([obj.x, obj.y, TABLE_Z + obj.base + obj.radius])
-            paint(*_hit_cylinder_lying(o, d, centre, obj.radius, obj.length / 2, obj.yaw), rgb)
+            index = _window(camera, (obj.x, obj.y, base), 0.5 * obj.length + obj.radius, 2 * obj.radius)
+            centre = np.array([obj.x, obj.y, base + obj.radius])
+            paint(index, *_hit_cylinder_lying(o, d_all[index], centre, obj.radius, obj.length / 2, obj.yaw), rgb)
         else:
             raise TypeError(f"unknown shape {obj!r}")
     if noise > 0:

@@ -1,0 +1,127 @@
+"""Perception on frames rendered by the simulated world (Drake, VTK): objects found, in
+the right place, with the right shape and colour; and the perception-report command."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from executor import perception_eval
+from executor.cli import main
+from executor.layout import sample_layout
+from executor.scenario import load_scenario
+from executor.world import build_world
+
+REQUIRED = (
+    "scenes",
+    "objects",
+    "recall",
+    "precision",
+    "location_error_median_m",
+    "location_error_p95_m",
+    "size_error_median_m",
+    "teabag_four_corners_rate",
+    "hue_peak_accuracy",
+    "frame_ms_median",
+)
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario()
+
+
+@pytest.fixture(scope="module")
+def world(scenario):
+    return build_world(scenario)
+
+
+@pytest.fixture(scope="module")
+def scenes(world, scenario):
+    """Three seeded layouts: (layout, state) each."""
+    out = []
+    context = world.create_context()
+    for seed in (11, 12, 13):
+        layout = sample_layout(scenario, np.random.default_rng(seed))
+        world.apply_layout(context, layout)
+        perceiver = perception_eval.make_perceiver(world, context)
+        out.append((layout, perceiver.perceive(*world.render(context))))
+    return out
+
+
+def test_every_object_is_found_within_a_centimetre(scenes, scenario):
+    errors, offsets = [], []
+    for layout, state in scenes:
+        truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
+        matches = perception_eval.match_beliefs(state.beliefs, truths)
+        assert len(state) == len(truths) == len(matches), state.issues
+        assert not any(b.merged for b in state)
+        for belief_id, name in matches.items():
+            offset = state.belief(belief_id)["location"] - truths[name]
+            offsets.append(offset)
+            errors.append(float(np.hypot(*offset)))
+    assert max(errors) < 0.01
+    assert np.median(errors) < 0.002
+    # No systematic offset: the calibration gets the renderer's pixel convention right.
+    assert np.linalg.norm(np.mean(offsets, axis=0)) < 0.0004
+
+
+def test_shape_colour_height_and_shelf(scenes, scenario):
+    for layout, state in scenes:
+        x, y, yaw = state.landmarks["shelf"]
+        assert math.hypot(x - layout.shelf.x, y - layout.shelf.y) < 0.003
+        assert abs(math.remainder(yaw - layout.shelf.yaw, 2 * math.pi)) < math.radians(0.5)
+        truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
+        for belief_id, name in perception_eval.match_beliefs(state.beliefs, truths).items():
+            belief, spec = state.belief(belief_id), scenario.object(name)
+            kind = scenario.kinds[spec.kind]
+            X = np.asarray(layout.poses[name])
+            ideal = perception_eval.polygon_shape(perception_eval.footprint_polygon(kind, X))
+            assert belief["width"][0] == pytest.approx(ideal.width, abs=0.003), name
+            assert belief["height"][0] == pytest.approx(ideal.height, abs=0.003), name
+            assert belief["corners"][0] in ((7, 8) if kind.shape == "cylinder_z" else (4,)), name
+            hue_bin = int(perception_eval.opencv_hue(scenario.colours[spec.colour]) * 16 // 180)
+            assert int(np.argmax(belief["hue"])) == hue_bin, name
+            top = X[2, 3] + 0.5 * kind.size[2] - scenario.table.top_z
+            assert belief.top_height == pytest.approx(top, abs=0.003), name
+            np.testing.assert_allclose(belief["shelf_location"], layout.shelf.to_shelf(X[:2, 3]), atol=0.006)
+
+
+def test_the_renderer_puts_pixel_centres_where_the_calibration_says(world, scenario):
+    # Rendered pixels sit RENDERER_PIXEL_CENTRE (0.5) px up and left of the camera model's
+    # projection; should World.camera_model() ever absorb that, this fails first.
+    context = world.create_context()
+    layout = sample_layout(scenario, np.random.default_rng(5))
+    world.apply_layout(context, layout)
+    _, depth = world.render(context)
+    labels = world.render_labels(context)
+    camera = world.camera_model()
+    shifts = []
+    for name, X in world.object_poses(context).items():
+        if scenario.kinds[scenario.object(name).kind].shape != "box":
+            continue
+        top = X.translation() + [0.0, 0.0, 0.5 * scenario.kinds[scenario.object(name).kind].size[2]]
+        rows, cols = np.nonzero((labels == world.object_label(name)) & (np.abs(depth - camera.depth_of(top)) < 1e-4))
+        shifts.append(camera.project(top) - [cols.mean(), rows.mean()])
+    np.testing.assert_allclose(np.mean(shifts, axis=0), perception_eval.RENDERER_PIXEL_CENTRE, atol=0.05)
+
+
+def test_perception_report_writes_the_figures(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["perception-report", "--scenes", "2", "--seed", "3", "--out", str(out)]) == 0
+    summary = json.loads((out / "perception.json").read_text())
+    for key in REQUIRED:
+        assert summary[key] is not None, key
+    assert summary["scenes"] == 2 and summary["objects"] == 22
+    assert summary["recall"] == 1.0 and summary["precision"] == 1.0
+    assert summary["location_error_p95_m"] < 0.005
+    assert summary["noise"]["width"]["eps"] == 0.008
+    assert (out / "calibration.json").is_file()
+    table = capsys.readouterr().out
+    assert "location_error_median_m" in table and "suggested eps" in table
+
+
+def test_perception_report_refuses_bad_options(tmp_path, capsys):
+    assert main(["perception-report", "--scenes", "0", "--out", str(tmp_path)]) == 2
+    assert "--scenes 0 must be at least 1" in capsys.readouterr().err
