@@ -44,6 +44,8 @@ FloatArray = npt.NDArray[np.float64]
 MATCH_GATE_M = 0.05
 # An object is occluded when less than this share of its silhouette shows its own label.
 VISIBLE_SHARE = 0.9
+# Runs of the pipeline per frame for its timing (the best one counts).
+TIMING_RUNS = 3
 # The hue window around the marker's colour in which the marker is searched (OpenCV units).
 MARKER_HUE_HALF_WIDTH = 10
 # Where Drake's renderer puts the centre of pixel (0, 0) in the image coordinates of the
@@ -192,6 +194,35 @@ def match_beliefs(
 
 
 @dataclasses.dataclass(frozen=True)
+class CameraNoise:
+    """Sensor noise for rendered frames: independent Gaussian noise per pixel.
+
+    Attributes:
+        rgb_sigma: standard deviation added to each colour channel (0-255 scale).
+        depth_sigma: standard deviation added to each depth value (m).
+    """
+
+    rgb_sigma: float = 0.0
+    depth_sigma: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.rgb_sigma) and self.rgb_sigma >= 0):
+            raise ValueError(f"rgb_sigma={self.rgb_sigma!r} must be a finite number >= 0 (0-255 scale)")
+        if not (math.isfinite(self.depth_sigma) and self.depth_sigma >= 0):
+            raise ValueError(f"depth_sigma={self.depth_sigma!r} must be a finite number >= 0 (m)")
+
+    def apply(
+        self, rgb: npt.NDArray[np.uint8], depth: npt.NDArray[np.float32], rng: np.random.Generator
+    ) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
+        """Noisy copies of a frame (the frame itself when there is no noise)."""
+        if self.rgb_sigma > 0:
+            rgb = np.clip(rgb + rng.normal(0.0, self.rgb_sigma, rgb.shape), 0, 255).round().astype(np.uint8)
+        if self.depth_sigma > 0:
+            depth = (depth + rng.normal(0.0, self.depth_sigma, depth.shape)).astype(np.float32)
+        return rgb, depth
+
+
+@dataclasses.dataclass(frozen=True)
 class ObjectRecord:
     """One object of one scene, as the simulator has it and as perception saw it.
 
@@ -250,6 +281,8 @@ class EvaluationData:
     unmatched_beliefs: int = 0
     merged_beliefs: int = 0
     frame_ms: list[float] = dataclasses.field(default_factory=list)
+    frame_ms_first: list[float] = dataclasses.field(default_factory=list)
+    frame_cpu_ms: list[float] = dataclasses.field(default_factory=list)
     shelf_errors: list[tuple[float, float]] = dataclasses.field(default_factory=list)
     issues: list[str] = dataclasses.field(default_factory=list)
     # Percept differences of objects that did not move between two frames of one scene.
@@ -263,12 +296,14 @@ def evaluate_perception(
     seed: int,
     world: World | None = None,
     percepts: PerceptSet = BASE_PERCEPTS,
+    noise: "CameraNoise | None" = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, Any], EvaluationData]:
     """Render `scenes` seeded random layouts, perceive each and compare with the truth.
 
     In each scene one object is then taken away and the scene perceived again, to measure
-    how much the percepts of the objects that stayed put change between two frames.
+    how much the percepts of the objects that stayed put change between two frames. The
+    renderer is deterministic, so without camera noise they do not change at all.
 
     Args:
         scenario: the world.
@@ -276,6 +311,8 @@ def evaluate_perception(
         seed: seed of the layouts (scene i uses the i-th draw of one seeded generator).
         world: a world built from `scenario` (default: built here).
         percepts: the base percepts to compute.
+        noise: sensor noise added to every rendered frame (background frames included), as
+            a real camera has; None for the renderer's exact images.
         progress: called with (scenes done, scenes) after each scene.
 
     Returns:
@@ -293,25 +330,40 @@ def evaluate_perception(
     params = perception_params(scenario)
     hue_bins = percepts["hue"].dim
     rng = np.random.default_rng(seed)
+    # The sensor's own generator: layouts stay those of the seed with or without noise.
+    sensor = CameraNoise() if noise is None else noise
+    noise_rng = np.random.default_rng([seed, 1])
     data = EvaluationData()
     for scene in range(scenes):
         layout = sample_layout(scenario, rng)
         world.apply_layout(context, layout)
-        background_rgb, background_depth = world.render_background(context)
+        background_rgb, background_depth = sensor.apply(*world.render_background(context), noise_rng)
         perceiver = Perceiver(calibration, background_rgb, background_depth, percepts=percepts, params=params)
-        rgb, depth = world.render(context)
+        rgb, depth = sensor.apply(*world.render(context), noise_rng)
         labels = world.render_labels(context)
-        start = time.perf_counter()
-        state = perceiver.perceive(rgb, depth, time=float(scene))
-        data.frame_ms.append((time.perf_counter() - start) * 1000.0)
+        # The pipeline's own time: the first run straight after the render (caches cold),
+        # and the best of that and two more, which leaves out what other processes on the
+        # machine took from it.
+        # Its processor time too, which waiting for a busy processor does not inflate.
+        runs, cpu = [], []
+        for _ in range(TIMING_RUNS):
+            start, start_cpu = time.perf_counter(), time.process_time()
+            state = perceiver.perceive(rgb, depth, time=float(scene))
+            runs.append((time.perf_counter() - start) * 1000.0)
+            cpu.append((time.process_time() - start_cpu) * 1000.0)
+        data.frame_ms_first.append(runs[0])
+        data.frame_ms.append(min(runs))
+        data.frame_cpu_ms.append(min(cpu))
         data.issues.extend(f"scene {scene}: {issue}" for issue in state.issues)
         shares = visible_shares(world, context, camera, labels)
         matches = _record_scene(data, scene, scenario, layout, state, shares, hue_bins)
         _record_shelf(data, state, layout.shelf)
-        _record_unmoved(data, world, context, layout, perceiver, state, matches, rng)
+        _record_unmoved(data, world, context, layout, perceiver, state, matches, rng, sensor, noise_rng)
         if progress is not None:
             progress(scene + 1, scenes)
-    return summarise(data, scenes=scenes, seed=seed, scenario=scenario, calibration=calibration), data
+    summary = summarise(data, scenes=scenes, seed=seed, scenario=scenario, calibration=calibration, percepts=percepts)
+    summary["camera_noise"] = dataclasses.asdict(sensor)
+    return summary, data
 
 
 def _record_scene(
@@ -377,6 +429,8 @@ def _record_unmoved(
     state: WorldState,
     matches: dict[str, str],
     rng: np.random.Generator,
+    sensor: "CameraNoise",
+    noise_rng: np.random.Generator,
 ) -> None:
     """Take one object away, perceive again, and record how the others' percepts moved."""
     names = list(layout.poses)
@@ -389,7 +443,7 @@ def _record_unmoved(
         {n: s for n, s in layout.supports.items() if n != removed},
     )
     world.apply_layout(context, rest)
-    rgb, depth = world.render(context)
+    rgb, depth = sensor.apply(*world.render(context), noise_rng)
     after = perceiver.perceive(rgb, depth)
     truths = {name: np.asarray(X)[:2, 3] for name, X in rest.poses.items()}
     after_matches = {name: belief_id for belief_id, name in match_beliefs(after.beliefs, truths).items()}
@@ -487,6 +541,10 @@ def summarise(
 
     recall counts the objects the camera sees (not occluded, `VISIBLE_SHARE`); precision
     the beliefs that match some object. Errors are over the matched visible objects.
+    frame_ms_median is the median over frames of the pipeline's best of `TIMING_RUNS` runs
+    on the frame; frame_ms_first_run_median that of the first run alone;
+    frame_cpu_ms_median the processor time of the process during the best run (all its
+    threads), which does not grow when other processes keep the processors busy.
     """
     visible = [r for r in data.objects if r.visible]
     found = [r for r in visible if r.found]
@@ -532,6 +590,9 @@ def summarise(
         "hue_peak_accuracy": _rate(sum(hue_ok), len(hue_ok)),
         "frame_ms_median": float(np.median(data.frame_ms)),
         "frame_ms_p95": float(np.percentile(data.frame_ms, 95)),
+        "frame_ms_first_run_median": float(np.median(data.frame_ms_first)),
+        "frame_ms_first_run_p95": float(np.percentile(data.frame_ms_first, 95)),
+        "frame_cpu_ms_median": float(np.median(data.frame_cpu_ms)),
         "shelf_scenes_found": int(len(shelf)),
         "shelf_position_error_median_m": float(np.median(shelf[:, 0])) if len(shelf) else None,
         "shelf_yaw_error_median_deg": float(np.degrees(np.median(shelf[:, 1]))) if len(shelf) else None,

@@ -21,6 +21,7 @@ numpy and OpenCV only.
 
 import dataclasses
 import math
+import weakref
 
 import cv2
 import numpy as np
@@ -132,13 +133,30 @@ class PixelGeometry:
 
     @classmethod
     def from_calibration(cls, calibration: Calibration) -> "PixelGeometry":
+        """The unrolled calibration, computed once per calibration object (a frame-sized
+        grid of homography points costs some 20 ms; a scene set-up builds a perceiver)."""
+        cached = _PIXEL_GEOMETRY.get(calibration)
+        if cached is None:
+            cached = _PIXEL_GEOMETRY[calibration] = cls._compute(calibration)
+        return cached
+
+    @classmethod
+    def _compute(cls, calibration: Calibration) -> "PixelGeometry":
         width, height = calibration.image_size
         u, v = np.meshgrid(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64))
         p = calibration.table_point(np.column_stack([u.ravel(), v.ravel()]))
+        maps = [
+            p[:, 0].reshape(height, width).astype(np.float32),
+            p[:, 1].reshape(height, width).astype(np.float32),
+            calibration.table_depth_image(),
+        ]
+        # Shared by every perceiver of the calibration: read-only.
+        for array in maps:
+            array.setflags(write=False)
         return cls(
-            table_x=p[:, 0].reshape(height, width).astype(np.float32),
-            table_y=p[:, 1].reshape(height, width).astype(np.float32),
-            table_depth=calibration.table_depth_image(),
+            table_x=maps[0],
+            table_y=maps[1],
+            table_depth=maps[2],
             p_WC=(float(calibration.p_WC[0]), float(calibration.p_WC[1])),
             camera_height=calibration.camera_height,
             pixel_size=calibration.pixel_size(),
@@ -170,6 +188,10 @@ class PixelGeometry:
         out[:, 0] = cx + (np.take(self.table_x.reshape(-1), flat) - cx) * scale
         out[:, 1] = cy + (np.take(self.table_y.reshape(-1), flat) - cy) * scale
         return out
+
+
+# PixelGeometry per live Calibration (calibrations compare by identity).
+_PIXEL_GEOMETRY: "weakref.WeakKeyDictionary[Calibration, PixelGeometry]" = weakref.WeakKeyDictionary()
 
 
 def footprint_mask(points: FloatArray, cell: float, spacing: float) -> tuple[npt.NDArray[np.uint8], FloatArray]:

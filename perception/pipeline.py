@@ -247,7 +247,7 @@ class Perceiver:
         if features is None or features.area < self.params.min_object_area_m2:
             return None
         where = f"belief {belief_id} at ({features.location[0]:.3f}, {features.location[1]:.3f})"
-        hidden = 0.0 if depth is None else self._hidden_share(blob, depth)
+        hidden = 0.0 if depth is None else self._hidden_share(blob, depth, features.top_height)
         if hidden >= self.params.hidden_share:
             issues.append(
                 f"{where} is partly hidden behind something nearer the camera (the shelf?) along "
@@ -274,26 +274,30 @@ class Perceiver:
             merged=merged,
         )
 
-    def _hidden_share(self, blob: Blob, depth: npt.NDArray[np.float32]) -> float:
+    def _hidden_share(self, blob: Blob, depth: npt.NDArray[np.float32], top_height: float | None) -> float:
         """The share of the pixels just outside a blob that are nearer the camera than the
         blob's own top: an occluder (such as the shelf's edge) hiding part of it."""
+        if top_height is None:
+            return 0.0
         height, width = depth.shape
         x0, y0, w, h = blob.bbox
         pad = 2
         ex0, ey0 = max(0, x0 - pad), max(0, y0 - pad)
         ex1, ey1 = min(width, x0 + w + pad), min(height, y0 + h + pad)
-        inside = np.zeros((ey1 - ey0, ex1 - ex0), np.uint8)
+        window = depth[ey0:ey1, ex0:ex1]
+        # Nearer than the top by the depth threshold, at the blob's centre (the camera
+        # looks straight down: depth varies little across one object).
+        geometry = self._geometry
+        top_depth = float(geometry.table_depth[y0 + h // 2, x0 + w // 2]) * (
+            1.0 - (top_height + self.params.segmentation.depth_threshold_m) / geometry.camera_height
+        )
+        if not float(window.min()) < top_depth:
+            return 0.0
+        inside = np.zeros(window.shape, np.uint8)
         inside[y0 - ey0 : y0 - ey0 + h, x0 - ex0 : x0 - ex0 + w] = blob.mask
         ring = cv2.dilate(inside, np.ones((2 * pad + 1, 2 * pad + 1), np.uint8)) > inside
-        window = depth[ey0:ey1, ex0:ex1]
-        own = window[inside > 0]
-        own = own[(own > 0) & (own < np.inf)]
-        if own.size == 0 or not ring.any():
-            return 0.0
-        # The object's nearest points, robustly (a few stray pixels aside).
-        top = float(np.partition(own, own.size // 50)[own.size // 50])
         around = window[ring]
-        return float(np.count_nonzero(around < top - self.params.segmentation.depth_threshold_m) / around.size)
+        return float(np.count_nonzero(around < top_depth) / max(around.size, 1))
 
     def _values(self, features: BlobFeatures) -> dict[str, npt.NDArray[np.float64]]:
         values = {

@@ -152,10 +152,11 @@ def colour_foreground(
 ) -> npt.NDArray[np.bool_]:
     """Pixels where some colour channel differs from the background's by more than the
     colour threshold."""
-    # The largest channel difference, with OpenCV: numpy's max over the channel axis is
-    # some twenty times slower and would take half the frame's time budget.
-    red, green, blue = cv2.split(cv2.absdiff(rgb, background_rgb))
-    return cv2.max(cv2.max(red, green), blue) > params.colour_threshold
+    # Each channel thresholded, then "any channel" as a non-zero grey level (every channel
+    # has a positive weight in the grey conversion): a tenth of the time of numpy's max
+    # over the channel axis, which would take a large share of the frame's budget.
+    _, over = cv2.threshold(cv2.absdiff(rgb, background_rgb), params.colour_threshold, 255, cv2.THRESH_BINARY)
+    return cv2.cvtColor(over, cv2.COLOR_RGB2GRAY) > 0
 
 
 def depth_foreground(

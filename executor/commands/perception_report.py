@@ -24,6 +24,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--scenes", type=int, default=100, help="how many random layouts (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the layouts (default 0)")
     parser.add_argument("--out", type=Path, required=True, help="folder for perception.json")
+    parser.add_argument(
+        "--rgb-noise",
+        type=float,
+        default=0.0,
+        metavar="SIGMA",
+        help="Gaussian noise added to every colour channel, 0-255 scale (default 0: the renderer's exact images)",
+    )
+    parser.add_argument(
+        "--depth-noise", type=float, default=0.0, metavar="SIGMA", help="Gaussian noise added to depth, m (default 0)"
+    )
     parser.set_defaults(run=run)
 
 
@@ -35,11 +45,15 @@ def run(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise UserError(f"--out {args.out} is a file; give a folder for perception.json")
 
-    from executor.perception_eval import calibrate, evaluate_perception
+    from executor.perception_eval import CameraNoise, calibrate, evaluate_perception
     from executor.scenario import load_scenario
     from executor.world import build_world
     from perception.files import write_json_atomic
 
+    try:
+        noise = CameraNoise(args.rgb_noise, args.depth_noise)
+    except ValueError as err:
+        raise UserError(f"--rgb-noise/--depth-noise: {err}") from None
     scenario = load_scenario(args.scenario)
     world = build_world(scenario)
 
@@ -47,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
         if sys.stderr.isatty() or done == total or done % 10 == 0:
             print(f"\rperceived {done}/{total} scenes", end="" if done < total else "\n", file=sys.stderr, flush=True)
 
-    summary, _ = evaluate_perception(scenario, scenes=args.scenes, seed=args.seed, world=world, progress=progress)
+    summary, _ = evaluate_perception(
+        scenario, scenes=args.scenes, seed=args.seed, world=world, noise=noise, progress=progress
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     path = write_json_atomic(args.out / "perception.json", summary)
     calibrate(world).save(args.out / "calibration.json")
@@ -90,10 +106,16 @@ def format_table(summary: dict[str, Any]) -> str:
         ("hue_peak_accuracy", summary["hue_peak_accuracy"], "%"),
         ("frame_ms_median", summary["frame_ms_median"], "ms"),
         ("frame_ms_p95", summary["frame_ms_p95"], "ms"),
+        ("frame_ms_first_run_median", summary["frame_ms_first_run_median"], "ms"),
+        ("frame_cpu_ms_median", summary["frame_cpu_ms_median"], "ms"),
         ("shelf_position_error_median_m", summary["shelf_position_error_median_m"], "mm"),
         ("shelf_yaw_error_median_deg", summary["shelf_yaw_error_median_deg"], ""),
     ]
-    lines = [f"Perception on {summary['scenes']} scenes of scenario {summary['scenario']!r} (seed {summary['seed']})", ""]
+    lines = [f"Perception on {summary['scenes']} scenes of scenario {summary['scenario']!r} (seed {summary['seed']})"]
+    noise = summary.get("camera_noise") or {}
+    if noise.get("rgb_sigma") or noise.get("depth_sigma"):
+        lines.append(f"camera noise: rgb sigma {noise['rgb_sigma']:g}, depth sigma {noise['depth_sigma']:g} m")
+    lines.append("")
     width = max(len(name) for name, _, _ in rows)
     lines.append(f"{'figure':{width}s}  {'value':>14s}  target")
     for name, value, unit in rows:
