@@ -137,7 +137,7 @@ def _points_to_polygon_edges(points: FloatArray, poly: FloatArray) -> float:
     return float(np.linalg.norm(points[:, None, :] - (A[None] + t[..., None] * AB[None]), axis=2).min())
 
 
-def _inside(inner: FloatArray, outer: FloatArray, margin: float) -> bool:
+def polygon_inside(inner: FloatArray, outer: FloatArray, margin: float) -> bool:
     """Whether every vertex of `inner` lies at least `margin` inside convex `outer` (CCW)."""
     edges = np.roll(outer, -1, axis=0) - outer
     normals = np.column_stack([edges[:, 1], -edges[:, 0]])  # outward for CCW
@@ -346,12 +346,12 @@ def _fits(
     lay = scenario.layout
     outline = footprint(kind, center, yaw)
     if support == "shelf":
-        if not _inside(outline, shelf_outline, lay.shelf_margin):
+        if not polygon_inside(outline, shelf_outline, lay.shelf_margin):
             return False
         if convex_distance(outline, marker) < lay.shelf_margin:
             return False
     else:
-        if not _inside(outline, table, lay.table_margin):
+        if not polygon_inside(outline, table, lay.table_margin):
             return False
         if convex_distance(outline, shelf_outline) < lay.shelf_clearance:
             return False

@@ -417,7 +417,23 @@ def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> 
 _TagKeepingLoader.add_multi_constructor("!", _construct_tagged)
 
 
-def _check_document(text: str, *, where: str | os.PathLike) -> Any:
+def load_typed_file(schema: type, path: str | os.PathLike, *, what: str = "settings") -> Any:
+    """Load a YAML file into a dataclass `schema` (every field defaulted) with the same
+    checks as a scenario: a missing file, malformed YAML, an unknown or misspelt key or a
+    value of the wrong type raise ScenarioError naming the file and the key."""
+    file = Path(path)
+    if not file.is_file():
+        problem = f"no such {what} file" if not file.exists() else "expected a file, found a folder"
+        raise ScenarioError("file", problem, path=file)
+    text = file.read_text(encoding="utf-8")
+    _check_document(text, where=file, schema=schema)
+    try:
+        return yaml_load_typed(schema=schema, data=text, defaults=schema())
+    except (RuntimeError, ValueError, TypeError) as err:
+        raise ScenarioError("document", f"cannot load the {what}: {err}", path=file) from None
+
+
+def _check_document(text: str, *, where: str | os.PathLike, schema: type = Scenario) -> Any:
     try:
         document = yaml.load(text, Loader=_TagKeepingLoader)
     except yaml.YAMLError as err:
@@ -428,9 +444,9 @@ def _check_document(text: str, *, where: str | os.PathLike) -> Any:
     if document is None:
         return {}
     if not isinstance(document, dict):
-        raise ScenarioError("document", f"expected a mapping of scenario keys, got {type(document).__name__}",
-                            path=where)
-    _check_node(document, Scenario, "", where)
+        raise ScenarioError("document", f"expected a mapping of {schema.__name__} keys, got "
+                            f"{type(document).__name__}", path=where)
+    _check_node(document, schema, "", where)
     return document
 
 
@@ -520,5 +536,6 @@ __all__ = [
     "TableSpec",
     "TaskSpec",
     "load_scenario",
+    "load_typed_file",
     "validate",
 ]

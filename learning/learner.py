@@ -17,6 +17,7 @@ model of p_j is the fallback and is grounded as a new concept after the task.
 """
 
 import dataclasses
+import inspect
 import math
 import numbers
 from collections.abc import Sequence
@@ -24,7 +25,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from learning.concepts import Concept, ConceptLibrary
+from learning.concepts import DEFAULT_UNINFORMATIVE, Concept, ConceptLibrary
 from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
 from learning.model import DEFAULT_C, PerceptModel
@@ -42,7 +43,10 @@ class CandidateScore:
         likelihood: P(D|p'), the fraction of demonstrations consistent with it.
         log_prior: log P(p') (normalised over the candidates; larger = more specific).
         posterior: P(p'|D) within the version space (0 outside it).
-        in_version_space: whether it reached the consistency tolerance.
+        in_version_space: whether it reached the consistency tolerance (and is informative
+            enough).
+        informativeness: the share of observed values the concept rejects (None when the
+            library has observed nothing).
     """
 
     concept_id: str
@@ -51,6 +55,7 @@ class CandidateScore:
     log_prior: float
     posterior: float
     in_version_space: bool
+    informativeness: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -157,6 +162,12 @@ class GoalLearner:
             this (1.0: consistent with every demonstration, as in the paper).
         expectation_support: a percept enters E when it changed in at least this share of
             the usable demonstrations.
+        min_informativeness: as an expectation, a concept that rejects less than this share
+            of the values the library has observed ("anywhere on the table") stays out of
+            the version space: objects satisfy it before they are moved, so it cannot be
+            what a demonstration changed (the paper's stated future work on concepts that
+            are matched too easily). As a criterion such a concept is kept: "objects
+            anywhere" is a fine criterion. 0 keeps every concept, as the paper did.
         ambiguity_ratio: see `analyse_demonstration`.
 
     Attributes (after `fit`):
@@ -177,6 +188,7 @@ class GoalLearner:
         sigma_floor_scale: float = 1.0,
         consistency_tolerance: float = 1.0,
         expectation_support: float = 0.5,
+        min_informativeness: float = DEFAULT_UNINFORMATIVE,
         ambiguity_ratio: float = 0.8,
     ) -> None:
         self.percepts = percepts
@@ -185,7 +197,16 @@ class GoalLearner:
         self.sigma_floor_scale = sigma_floor_scale
         self.consistency_tolerance = consistency_tolerance
         self.expectation_support = expectation_support
+        self.min_informativeness = min_informativeness
         self.ambiguity_ratio = ambiguity_ratio
+
+    def clone(self, **changes: object) -> "GoalLearner":
+        """An unfitted learner with this one's parameters, `changes` applied."""
+        names = [n for n in inspect.signature(GoalLearner.__init__).parameters if n != "self"]
+        unknown = set(changes) - set(names)
+        if unknown:
+            raise TypeError(f"GoalLearner has no parameters {sorted(unknown)}")
+        return GoalLearner(**{**{n: getattr(self, n) for n in names}, **changes})
 
     def _validate_params(self) -> None:
         def positive(name: str, value: object, *, upper: float | None = None, allow_zero: bool = False) -> None:
@@ -200,6 +221,7 @@ class GoalLearner:
         positive("consistency_tolerance", self.consistency_tolerance, upper=1.0)
         positive("expectation_support", self.expectation_support, upper=1.0)
         positive("ambiguity_ratio", self.ambiguity_ratio, upper=1.0)
+        positive("min_informativeness", self.min_informativeness, upper=1.0, allow_zero=True)
         if not isinstance(self.percepts, PerceptSet):
             raise ValueError(f"percepts={self.percepts!r} must be a PerceptSet")
         if self.library is not None:
@@ -240,8 +262,15 @@ class GoalLearner:
         if len(table) == 0:
             raise NoUsableDemonstrationsError(self.task_, self.rejected_)
         self.table_ = table
+        self._prepare()
         self.goal_, self.selections_ = self._fit_table(table)
         return self
+
+    def _prepare(self) -> None:
+        """Per-fit state: each library concept's informativeness (computed once, since it
+        does not depend on the task's demonstrations)."""
+        library = self.library
+        self._informativeness = {} if library is None else {c.id: library.informativeness(c) for c in library}
 
     def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
         """The goal and selections for the usable demonstrations in `table`."""
@@ -264,7 +293,7 @@ class GoalLearner:
 
     def _model_term(self, percept: str, role: str, X: npt.NDArray[np.float64]) -> tuple[GoalTerm, Selection]:
         candidates = self.library.candidates(percept) if self.library is not None else []
-        scores = self._score_candidates(candidates, X) if candidates else []
+        scores = self._score_candidates(candidates, X, role=role) if candidates else []
         chosen = next((s for s in scores if s.in_version_space), None)
         selection = Selection(percept, role, tuple(scores), None if chosen is None else chosen.concept_id, len(X))
         if chosen is not None:
@@ -274,11 +303,18 @@ class GoalLearner:
         model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
         return GoalTerm(percept, role, model), selection
 
-    def _score_candidates(self, candidates: Sequence[Concept], X: npt.NDArray[np.float64]) -> list[CandidateScore]:
+    def _score_candidates(
+        self, candidates: Sequence[Concept], X: npt.NDArray[np.float64], *, role: str = CRITERION
+    ) -> list[CandidateScore]:
         likelihood = np.array([np.mean(c.model.membership(X)) for c in candidates])
         log_volume = np.array([c.model.log_volume() for c in candidates])
         log_prior = -log_volume - _logsumexp(-log_volume)
-        in_v = likelihood >= self.consistency_tolerance - 1e-12
+        known = getattr(self, "_informativeness", {})
+        informativeness = [known.get(c.id) for c in candidates]
+        informative = np.array(
+            [role == CRITERION or i is None or i >= self.min_informativeness for i in informativeness]
+        )
+        in_v = (likelihood >= self.consistency_tolerance - 1e-12) & informative
         posterior = np.zeros(len(candidates))
         if in_v.any():
             log_post = np.where(in_v, np.log(np.maximum(likelihood, 1e-300)) + log_prior, -np.inf)
@@ -297,6 +333,7 @@ class GoalLearner:
                 float(log_prior[k]),
                 float(posterior[k]),
                 bool(in_v[k]),
+                informativeness[k],
             )
             for k in order
         ]

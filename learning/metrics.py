@@ -99,17 +99,9 @@ def learning_curve(
     """
     if isinstance(orderings, bool) or not isinstance(orderings, int) or orderings < 1:
         raise ValueError(f"orderings={orderings!r} must be an integer >= 1")
-    base = learner or GoalLearner()
-    learner = GoalLearner(
-        percepts=base.percepts,
-        library=library,
-        c=base.c,
-        sigma_floor_scale=base.sigma_floor_scale,
-        consistency_tolerance=base.consistency_tolerance,
-        expectation_support=base.expectation_support,
-        ambiguity_ratio=base.ambiguity_ratio,
-    )
+    learner = (learner or GoalLearner()).clone(library=library)
     learner._validate_params()
+    learner._prepare()
     analyses = _as_analyses(demonstrations, learner)
     table = DemonstrationTable.from_analyses(analyses, learner.percepts)
     total = len(table)

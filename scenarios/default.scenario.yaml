@@ -140,7 +140,7 @@ tasks:
     target: table_left
 
 layout:
-  shelf_share: 0.2
+  shelf_share: 0.1
   object_clearance: 0.02
   table_margin: 0.02
   shelf_margin: 0.005

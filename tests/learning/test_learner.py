@@ -198,3 +198,25 @@ def test_the_synthetic_paper_tasks_transfer():
     curves = learning_curves_by_teacher(make_demonstrations("T5", seed=4), library=library, orderings=5)
     assert sorted(curves) == [f"teacher{k}" for k in range(1, 6)]
     assert all(len(c.n) == 8 for c in curves.values())
+
+
+def test_uninformative_concepts_are_no_expectation_but_remain_criteria():
+    lib = ConceptLibrary(PERCEPTS)
+    rng = np.random.default_rng(0)
+    everywhere = rng.uniform([0.0, -0.5], [0.7, 0.5], (400, 2))
+    lib.observe([WorldState(tuple(Belief(f"b{i}", {"location": p}) for i, p in enumerate(everywhere)))])
+    anywhere = lib.add("location", PerceptModel(sigma_floor=1e-3).fit(everywhere), task="A", role="criterion",
+                       n_demonstrations=400)
+    assert lib.informativeness(anywhere) < 0.05
+    X = np.array([[0.5, 0.1], [0.3, -0.2]])
+    learner = GoalLearner(percepts=PERCEPTS, library=lib)
+    learner._prepare()
+    as_expectation = learner._score_candidates([anywhere], X, role="expectation")[0]
+    assert as_expectation.likelihood == 1.0 and not as_expectation.in_version_space
+    assert as_expectation.informativeness == pytest.approx(lib.informativeness(anywhere))
+    assert learner._score_candidates([anywhere], X, role="criterion")[0].in_version_space
+    paper = learner.clone(min_informativeness=0.0)
+    paper._prepare()
+    assert paper._score_candidates([anywhere], X, role="expectation")[0].in_version_space
+    with pytest.raises(TypeError, match="no parameters"):
+        learner.clone(tolerance=0.5)

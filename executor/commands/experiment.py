@@ -1,0 +1,89 @@
+"""`grounded experiment`: the paper's experiment, re-run in simulation."""
+
+import argparse
+
+PROTOCOLS = {
+    "paper": "five teachers x eight demonstrations of T1-T5, 20 orderings, 20 held-out scenes per task",
+    "small": "two teachers x four demonstrations, 5 orderings, 2 held-out scenes per task (a quick check)",
+}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
+    parser = subparsers.add_parser(
+        "experiment",
+        help="re-run the paper's experiment: Table I, the learning curves, the concepts",
+        description=(
+            "Five simulated teachers demonstrate T1-T5; T1 and T2 ground a concept library; T3-T5 are "
+            "learned with and without it. Writes results.json (table1, learning_curve, concepts, "
+            "heldout), table1.md (the paper's Table I beside ours), fig5_learning_curve.png, "
+            "fig4_concepts.png and concepts.json. Demonstrations are cached (.cache/), so a second "
+            "run does not re-render."
+        ),
+        epilog="protocols:\n" + "\n".join(f"  {k:6s} {v}" for k, v in PROTOCOLS.items())
+        + "\nexample: grounded experiment paper --out runs/paper",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    parser.add_argument("protocol", choices=sorted(PROTOCOLS), help="which protocol to run")
+    options.add_out(parser)
+    options.add_scenario(parser)
+    options.add_seed(parser, "demonstrations, orderings and held-out scenes")
+    options.add_teachers(parser)
+    parser.add_argument("--orderings", type=int, default=None, help="random orderings per learning curve")
+    parser.add_argument("--heldout-scenes", type=int, default=None, help="fresh scenes per task for held-out accuracy")
+    parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import dataclasses
+    import time
+    from pathlib import Path
+
+    from executor.cli import UserError
+    from executor.experiment import ExperimentConfig, run_experiment
+    from executor.recording import DEFAULT_CACHE
+    from executor.scenario import load_scenario
+    from executor.teachers import load_teachers
+
+    scenario = load_scenario(args.scenario)
+    teachers = load_teachers(args.teachers_file)
+    config = ExperimentConfig(seed=args.seed)
+    if args.protocol == "small":
+        names = tuple(t.name for t in teachers.teachers[:2])
+        config = dataclasses.replace(config, orderings=5, heldout_scenes=2, teacher_names=names, per_teacher=4,
+                                     curve_teachers=2)
+    if args.teachers is not None:
+        if not 1 <= args.teachers <= len(teachers.teachers):
+            raise UserError(f"--teachers {args.teachers} must be between 1 and {len(teachers.teachers)}")
+        config = dataclasses.replace(config, teacher_names=tuple(t.name for t in teachers.teachers[: args.teachers]),
+                                     curve_teachers=min(config.curve_teachers, args.teachers))
+    for name, value in (("demos", args.demos), ("orderings", args.orderings), ("heldout_scenes", args.heldout_scenes)):
+        if value is not None:
+            if value < 1:
+                raise UserError(f"--{name.replace('_', '-')} {value} must be at least 1")
+            config = dataclasses.replace(config, **{"per_teacher" if name == "demos" else name: value})
+    start = time.perf_counter()
+    results = run_experiment(scenario, args.out, config=config, teachers=teachers,
+                             cache_dir=None if args.no_cache else DEFAULT_CACHE)
+    out = Path(args.out)
+    print((out / "table1.md").read_text())
+    curve = results["learning_curve"]
+    print(f"Learning curve of {curve['task']} (coverage, first 10 n):")
+    print("  n           " + " ".join(f"{n:5d}" for n in curve["n"][:10]))
+    print("  continuous  " + " ".join(f"{v:5.2f}" for v in curve["continuous"][:10]))
+    print("  grounded    " + " ".join(f"{v:5.2f}" for v in curve["grounded"][:10]))
+    print("\nConcepts:")
+    for c in results["concepts"]:
+        info = c["informativeness"]
+        print(f"  {c['id']:4s} {c['base_percept']:15s} {c['task']} {c['role']:11s} {c['label']!r:28s} "
+              f"informativeness {'-' if info is None else f'{info:.2f}'}")
+    print("\nHeld-out accuracy (criteria P/R, goal P/R):")
+    for task, h in results["heldout"].items():
+        fmt = lambda v: " -  " if v is None else f"{v:.2f}"  # noqa: E731
+        print(f"  {task} ({h['goal_used']:10s}, {h['objects']} objects): {fmt(h['criteria_precision'])} "
+              f"{fmt(h['criteria_recall'])}  {fmt(h['goal_precision'])} {fmt(h['goal_recall'])}")
+    print(f"\nwrote {out}/results.json, table1.md, fig5_learning_curve.png, fig4_concepts.png, concepts.json "
+          f"in {time.perf_counter() - start:.0f} s")
+    return 0

@@ -1,0 +1,43 @@
+"""Options shared by the subcommands, so they are spelt and explained the same everywhere."""
+
+import argparse
+
+
+def add_scenario(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--scenario", default=None, metavar="FILE", help="scenario YAML (default: scenarios/default.scenario.yaml)"
+    )
+
+
+def add_seed(parser: argparse.ArgumentParser, what: str = "every random choice") -> None:
+    parser.add_argument("--seed", type=int, default=0, help=f"seed of {what} (default 0)")
+
+
+def add_out(parser: argparse.ArgumentParser, *, required: bool = True, default: str | None = None) -> None:
+    help_text = "folder to write the results into" + (f" (default {default})" if default else "")
+    parser.add_argument("--out", required=required and default is None, default=default, metavar="DIR", help=help_text)
+
+
+def add_library(parser: argparse.ArgumentParser, *, help_text: str | None = None) -> None:
+    parser.add_argument(
+        "--library",
+        default=None,
+        metavar="FILE",
+        help=help_text or "concept library JSON (created when it does not exist; default: none)",
+    )
+
+
+def add_task(parser: argparse.ArgumentParser, *, required: bool = True) -> None:
+    parser.add_argument("--task", required=required, metavar="T", help="the task, e.g. T5 (see the scenario's tasks)")
+
+
+def add_teachers(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--teachers", type=int, default=None, metavar="K", help="how many of the simulated teachers demonstrate (default: all)"
+    )
+    parser.add_argument(
+        "--demos", type=int, default=None, metavar="N", help="demonstrations per teacher (default: the teachers file's, 8)"
+    )
+    parser.add_argument(
+        "--teachers-file", default=None, metavar="FILE", help="teacher profiles YAML (default: scenarios/teachers.yaml)"
+    )

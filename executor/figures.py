@@ -1,0 +1,150 @@
+"""The experiment's figures, drawn like the paper's Fig. 4 and Fig. 5 (matplotlib)."""
+
+import io
+import math
+import os
+from collections.abc import Mapping
+from typing import Any
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
+import numpy as np  # noqa: E402
+from matplotlib.patches import Polygon, Rectangle  # noqa: E402
+
+from executor.scenario import Scenario  # noqa: E402
+from executor.tasks import ShelfPose, shelf_polygon  # noqa: E402
+from learning.concepts import Concept, ConceptLibrary  # noqa: E402
+from learning.demonstration import analyse_demonstrations  # noqa: E402
+from perception.files import write_bytes_atomic  # noqa: E402
+from perception.state import Dataset  # noqa: E402
+
+TEACHER_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:pink")
+
+
+def _save(fig: plt.Figure, path: str | os.PathLike) -> None:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    write_bytes_atomic(path, buffer.getvalue())
+
+
+def learning_curve_figure(results: Mapping[str, Any], path: str | os.PathLike, *, teachers: int = 3) -> None:
+    """Fig. 5: coverage of all data against n, combined and for individual teachers."""
+    curve = results["learning_curve"]
+    per_teacher = curve["per_teacher"]
+    chosen = sorted(per_teacher, key=lambda t: -len(per_teacher[t]["n"]))[:teachers]
+    panels = [("all teachers (combined)", curve)] + [(f"teacher {t}", per_teacher[t]) for t in chosen]
+    cols = 2
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(9, 3.4 * rows), squeeze=False)
+    for ax, (title, data) in zip(axes.flat, panels):
+        n = data["n"]
+        ax.plot(n, data["continuous"], "r--", marker=".", label="continuous models only")
+        ax.plot(n, data["grounded"], "b-", marker=".", label="with grounded concepts")
+        ax.set_title(f"{curve['task']}: {title}")
+        ax.set_xlabel("number of demonstrations n")
+        ax.set_ylabel("coverage of all the data")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    axes.flat[0].legend(loc="lower right")
+    orderings = results.get("protocol", {}).get("orderings", "")
+    fig.suptitle(f"Learning curves of {curve['task']} (averaged over {orderings} random orderings)")
+    fig.tight_layout()
+    _save(fig, path)
+
+
+def _box(model, scale: float = 1.0) -> np.ndarray:
+    """Corners (4, 2) of a 2-D model's region: mu +- tau along its components."""
+    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=float) * model.tau_ * scale
+    return model.mean_ + corners @ model.components_
+
+
+def _top_view(points: np.ndarray) -> np.ndarray:
+    """W's (x, y) drawn as a person behind the robot sees the table: right is -y, up is x."""
+    return np.column_stack([-points[:, 1], points[:, 0]])
+
+
+def _values(dataset: Dataset, concept: Concept) -> tuple[np.ndarray, list[str]]:
+    analyses = [a for a in analyse_demonstrations(dataset.demonstrations, dataset.percepts) if a.accepted]
+    if concept.role == "criterion":
+        values = [a.start_belief.values[concept.base_percept] for a in analyses]
+    else:
+        analyses = [a for a in analyses if concept.base_percept in a.changed]
+        values = [a.end_belief.values[concept.base_percept] for a in analyses]
+    return np.array(values).reshape(len(values), -1), [a.teacher for a in analyses]
+
+
+def concept_figure(
+    library: ConceptLibrary, datasets: Mapping[str, Dataset], scenario: Scenario, path: str | os.PathLike
+) -> None:
+    """Fig. 4: (a) location concepts over the table and shelf outlines with the
+    demonstrations coloured by teacher; (b) width, height and corners; (c) hue."""
+    concepts = [c for c in library if c.task in datasets]
+    locations = [c for c in concepts if c.base_percept in ("location", "shelf_location")]
+    shapes = [c for c in concepts if c.base_percept in ("width", "height", "corners")]
+    hues = [c for c in concepts if c.base_percept == "hue"]
+    teachers = sorted({d.teacher for ds in datasets.values() for d in ds.demonstrations})
+    colour_of = {t: TEACHER_COLOURS[i % len(TEACHER_COLOURS)] for i, t in enumerate(teachers)}
+    ncols = max(len(locations), 3)
+    fig = plt.figure(figsize=(3.3 * ncols, 10))
+    grid = fig.add_gridspec(3, ncols, height_ratios=[1.2, 1, 1])
+
+    table_lo = np.asarray(scenario.table.center_xy) - 0.5 * np.asarray(scenario.table.size)
+    table_hi = table_lo + np.asarray(scenario.table.size)
+    for k, c in enumerate(locations):
+        ax = fig.add_subplot(grid[0, k])
+        values, who = _values(datasets[c.task], c)
+        if c.base_percept == "location":
+            corners = _top_view(np.array([table_lo, [table_lo[0], table_hi[1]], table_hi, [table_hi[0], table_lo[1]]]))
+            ax.add_patch(Polygon(corners, fill=False, edgecolor="grey", lw=2, label="table"))
+            shelf = _top_view(shelf_polygon(scenario, ShelfPose.default(scenario)))
+            ax.add_patch(Polygon(shelf, fill=False, edgecolor="silver", lw=1, ls=":", label="shelf (default pose)"))
+            region = _top_view(_box(c.model))
+            points = _top_view(values)
+            ax.set_xlabel("robot's right  <-  y (m)  ->  robot's left")
+            ax.set_ylabel("x (m), away from the robot")
+        else:
+            w, d = scenario.shelf.size[1], scenario.shelf.size[0]
+            ax.add_patch(Rectangle((-w / 2, -d / 2), w, d, fill=False, edgecolor="grey", lw=2, label="shelf top"))
+            region = _top_view(_box(c.model))
+            points = _top_view(values)
+            ax.set_xlabel("shelf frame -y (m)")
+            ax.set_ylabel("shelf frame x (m)")
+        ax.add_patch(Polygon(region, color="0.6", alpha=0.5, label="concept"))
+        for t in teachers:
+            mask = np.array([w == t for w in who], dtype=bool)
+            if mask.any():
+                ax.scatter(points[mask, 0], points[mask, 1], s=14, marker="s", color=colour_of[t], label=t)
+        ax.set_title(f"{c.id}: {c.name}\n({c.task} {c.role}, {c.base_percept})", fontsize=9)
+        ax.set_aspect("equal")
+        ax.autoscale_view()
+        if k == 0:
+            ax.legend(fontsize=6, loc="upper left")
+    for k, percept in enumerate(("width", "height", "corners")):
+        ax = fig.add_subplot(grid[1, k])
+        members = [c for c in shapes if c.base_percept == percept]
+        for row, c in enumerate(members):
+            mu, tau = float(c.model.mean_[0]), float(c.model.tau_[0])
+            ax.barh(row, 2 * tau, left=mu - tau, color="0.75", edgecolor="0.4")
+            values, _ = _values(datasets[c.task], c)
+            ax.scatter(values[:, 0], np.full(len(values), row), s=8, color="k", zorder=3)
+        ax.set_yticks(range(len(members)), [f"{c.id} {c.name}" for c in members], fontsize=8)
+        ax.set_xlabel(f"{percept}" + (" (m)" if percept != "corners" else " (vertices)"))
+        ax.set_title(f"(b) {percept}: concept extent and demonstrations", fontsize=9)
+    for k, c in enumerate(hues[:ncols]):
+        ax = fig.add_subplot(grid[2, k])
+        bins = np.arange(c.model.n_features_in_)
+        hues_deg = (bins + 0.5) * 360.0 / len(bins)
+        colours = [matplotlib.colors.hsv_to_rgb((h / 360.0, 0.8, 0.85)) for h in hues_deg]
+        spread = np.sqrt(np.sum((c.model.components_.T * c.model.tau_) ** 2, axis=1))
+        ax.bar(bins, c.model.mean_, color=colours, edgecolor="0.3", yerr=spread, capsize=2)
+        ax.set_xlabel("hue bin")
+        ax.set_ylabel("share of the blob")
+        ax.set_title(f"(c) {c.id}: {c.name} ({c.task} {c.role})", fontsize=9)
+    fig.suptitle("Concepts grounded from " + " and ".join(sorted(datasets)))
+    fig.tight_layout()
+    _save(fig, path)

@@ -1,0 +1,231 @@
+"""Recording demonstrations: simulated teachers, observed through the camera and perception.
+
+One demonstration: a seeded random layout; the robot takes a background frame of the
+fixtures and observes W(tS); the teacher picks an object and carries it to its spot (set
+down just above it, as a hand lets go) and physics lets it settle; the robot observes
+W(tE). What perception cannot use (an object hidden or merged with a neighbour, no change
+seen) is dropped with the reason, as the paper's experimenters dropped examples.
+
+Datasets are cached on disk by everything that determines them (scenario and teachers
+files, task, seed, counts, recorder version), so a second run does not re-render.
+"""
+
+import dataclasses
+import hashlib
+import json
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
+
+from executor.layout import sample_layout
+from executor.perception_eval import calibrate, make_perceiver, match_beliefs
+from executor.scenario import PROJECT_ROOT, Scenario
+from executor.teachers import (
+    NothingToDemonstrate,
+    TeacherProfile,
+    TeacherSet,
+    choose_object,
+    choose_target,
+    load_teachers,
+)
+from executor.world import World, build_world
+from learning.demonstration import analyse_demonstration
+from perception.calibration import Calibration
+from perception.state import Dataset, Demonstration, DroppedDemonstration, WorldState
+
+# Bump when a change to recording changes the data it produces (invalidates caches).
+RECORDER_VERSION = 1
+DEFAULT_CACHE = Path(os.environ.get("GROUNDED_CACHE", PROJECT_ROOT / ".cache"))
+# How high above its spot the teacher lets go of the object (m).
+RELEASE_HEIGHT = 0.005
+
+Progress = Callable[[int, int, str], None]
+
+
+@dataclasses.dataclass
+class Recorder:
+    """A built world and the camera's calibration, reused for many demonstrations."""
+
+    world: World
+    calibration: Calibration
+
+    @classmethod
+    def for_scenario(cls, scenario: Scenario, *, time_step: float | None = None) -> "Recorder":
+        world = build_world(scenario, time_step=time_step)
+        return cls(world, calibrate(world))
+
+    def observe(self, context, perceiver, *, time: float = 0.0) -> WorldState:
+        """What the robot sees now, each belief tagged with the object it really is."""
+        rgb, depth = self.world.render(context)
+        state = perceiver.perceive(rgb, depth, time=time)
+        truths = {o.name: o.X_WO[:2, 3] for o in self.world.object_truths(context)}
+        names = match_beliefs(state.beliefs, truths)
+        return dataclasses.replace(
+            state, beliefs=tuple(b.replace(truth=names.get(b.id)) for b in state.beliefs)
+        )
+
+    def demonstrate(
+        self, task: str, teacher: TeacherProfile, rng: np.random.Generator, *, demo_id: str, satisfied_share: float
+    ) -> Demonstration | DroppedDemonstration:
+        """One demonstration of `task` by `teacher`, as the robot observes it."""
+        world, scenario = self.world, self.world.scenario
+        layout = sample_layout(scenario, rng, task=task, satisfied_share=satisfied_share)
+        context = world.create_context()
+        world.apply_layout(context, layout)
+        simulator = world.make_simulator(context)
+        perceiver = make_perceiver(world, context, calibration=self.calibration)
+        start = self.observe(context, perceiver, time=context.get_time())
+        objects = world.object_truths(context)
+
+        def dropped(reason: str) -> DroppedDemonstration:
+            return DroppedDemonstration(demo_id, reason, teacher=teacher.name, task=task)
+
+        try:
+            moved = choose_object(objects, task, scenario, layout.shelf, teacher, rng)
+            others = [o for o in objects if o.name != moved.name]
+            X_WO = choose_target(moved, others, task, scenario, layout.shelf, teacher, rng)
+        except NothingToDemonstrate as err:
+            return dropped(str(err))
+        X_WO = X_WO.copy()
+        X_WO[2, 3] += RELEASE_HEIGHT
+        plant_context = world.plant.GetMyMutableContextFromRoot(context)
+        body = world.object_body(moved.name)
+        world.plant.SetFreeBodyPose(plant_context, body, RigidTransform(X_WO))
+        world.plant.SetFreeBodySpatialVelocity(plant_context, body, SpatialVelocity(np.zeros(3), np.zeros(3)))
+        settled = world.settle(simulator, max_time=1.5)
+        if not settled.settled:
+            return dropped(f"the scene did not come to rest after {teacher.name} set {moved.name} down")
+        end = self.observe(context, perceiver, time=context.get_time())
+        demo = Demonstration(start, end, teacher=teacher.name, task=task, id=demo_id)
+        analysis = analyse_demonstration(demo)
+        if not analysis.accepted:
+            return dropped(analysis.reason)
+        problems = _perception_problems(start, analysis.start_belief.id, "start") + _perception_problems(
+            end, analysis.end_belief.id, "end"
+        )
+        if problems:
+            return dropped("; ".join(problems))
+        if analysis.start_belief.truth != moved.name:
+            return dropped(
+                f"perception saw {analysis.start_belief.truth or 'an unknown object'} change, but "
+                f"{teacher.name} moved {moved.name}"
+            )
+        return demo
+
+
+def _perception_problems(state: WorldState, belief_id: str, which: str) -> list[str]:
+    """What perception flagged about the whole frame or about the changed belief: the
+    problems that make a demonstration unusable (others' issues do not matter)."""
+    return [
+        f"{which}: {issue}"
+        for issue in state.issues
+        if issue.startswith(f"belief {belief_id} ") or not issue.startswith("belief ")
+    ]
+
+
+def dataset_key(
+    scenario: Scenario, teachers: TeacherSet, task: str, seed: int, names: Sequence[str], per_teacher: int
+) -> str:
+    """A digest of everything that determines a recorded dataset."""
+    files = [Path(scenario.source_path)] if scenario.source_path else []
+    parts = {
+        "recorder": RECORDER_VERSION,
+        "scenario": [f.read_text() for f in files],
+        "scenario_repr": repr(scenario),
+        "teachers": repr(teachers),
+        "task": task,
+        "seed": seed,
+        "names": list(names),
+        "per_teacher": per_teacher,
+    }
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()[:20]
+
+
+def record_dataset(
+    scenario: Scenario,
+    task: str,
+    *,
+    seed: int = 0,
+    teachers: TeacherSet | None = None,
+    teacher_names: Sequence[str] | None = None,
+    per_teacher: int | None = None,
+    recorder: Recorder | None = None,
+    cache_dir: str | os.PathLike | None = DEFAULT_CACHE,
+    progress: Progress | None = None,
+) -> Dataset:
+    """Demonstrations of `task` by simulated teachers, observed through the camera.
+
+    Args:
+        scenario: the world.
+        task: the task (a key of `scenario.tasks`).
+        seed: seeds the layouts and the teachers' choices (the same seed gives the same
+            dataset).
+        teachers: the teacher profiles (default: scenarios/teachers.yaml).
+        teacher_names: which of them demonstrate (default: all).
+        per_teacher: demonstrations each (default: the profiles' demonstrations_per_task).
+        recorder: a built world to reuse (default: built when needed).
+        cache_dir: where recorded datasets are kept (None: no cache).
+        progress: called as progress(done, total, message) after each demonstration.
+
+    Returns:
+        The usable demonstrations, with the dropped ones and their reasons.
+    """
+    if task not in scenario.tasks:
+        raise ValueError(f"unknown task {task!r}; the scenario's tasks are {sorted(scenario.tasks)}")
+    teachers = teachers or load_teachers()
+    names = list(teacher_names) if teacher_names is not None else [t.name for t in teachers.teachers]
+    profiles = {t.name: t for t in teachers.teachers}
+    unknown = [n for n in names if n not in profiles]
+    if unknown:
+        raise ValueError(f"unknown teachers {unknown}; the teachers are {sorted(profiles)}")
+    n = teachers.demonstrations_per_task if per_teacher is None else per_teacher
+    if n < 1:
+        raise ValueError(f"per_teacher={n!r} must be >= 1")
+    key = dataset_key(scenario, teachers, task, seed, names, n)
+    cached = None if cache_dir is None else Path(cache_dir) / "datasets" / f"{task}-{key}.json"
+    if cached is not None and cached.is_file():
+        return Dataset.load(cached)
+    recorder = recorder or Recorder.for_scenario(scenario)
+    demos: list[Demonstration] = []
+    dropped: list[DroppedDemonstration] = []
+    total = len(names) * n
+    for t, name in enumerate(names):
+        # One generator per (task, teacher): a teacher's demonstrations do not depend on
+        # which other teachers take part.
+        rng = np.random.default_rng([seed, _task_number(task), _stable_hash(name)])
+        for k in range(n):
+            demo_id = f"{task}-{name}-{k + 1}"
+            result = recorder.demonstrate(
+                task, profiles[name], rng, demo_id=demo_id, satisfied_share=teachers.satisfied_share
+            )
+            (demos if isinstance(result, Demonstration) else dropped).append(result)
+            if progress is not None:
+                progress(t * n + k + 1, total, demo_id)
+    dataset = Dataset(
+        tuple(demos),
+        dropped=tuple(dropped),
+        meta={
+            "generator": "grounded-goals simulated teachers",
+            "recorder_version": RECORDER_VERSION,
+            "scenario": scenario.name,
+            "task": task,
+            "seed": seed,
+            "teachers": names,
+            "per_teacher": n,
+        },
+    )
+    if cached is not None:
+        dataset.save(cached)
+    return dataset
+
+
+def _task_number(task: str) -> int:
+    return _stable_hash(task)
+
+
+def _stable_hash(text: str) -> int:
+    return int(hashlib.sha256(text.encode()).hexdigest()[:8], 16)

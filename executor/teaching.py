@@ -1,0 +1,140 @@
+"""Teaching a task: record (or load) demonstrations, learn the goal, ground new concepts.
+
+`teach_task` is what `grounded teach`, `execute`, `evaluate`, `demo` and `experiment`
+share: the simulated teachers demonstrate (or a dataset file is loaded), the learner fits
+hC and hE with the concept library (or without, for the tasks that ground the first
+concepts, as the paper did with T1 and T2), and the models that fell back to continuous
+ones become new concepts with automatic labels.
+"""
+
+import dataclasses
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+from executor.labels import label_concepts
+from executor.recording import DEFAULT_CACHE, Progress, Recorder, record_dataset
+from executor.scenario import Scenario
+from executor.teachers import TeacherSet
+from learning.concepts import Concept, ConceptLibrary
+from learning.goal import TaskGoal
+from learning.learner import GoalLearner
+from learning.metrics import coverage
+from perception.state import Dataset
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class TeachResult:
+    """What teaching a task produced.
+
+    Attributes:
+        task: the task.
+        goal: the learned goal (its terms name the concepts they use or became).
+        learner: the fitted learner (selections with ranked candidates, rejections).
+        dataset: the demonstrations it learned from.
+        new_concepts: concepts grounded from this task.
+        coverage: the goal's coverage of its own demonstrations.
+    """
+
+    task: str
+    goal: TaskGoal
+    learner: GoalLearner
+    dataset: Dataset
+    new_concepts: tuple[Concept, ...]
+    coverage: float
+
+
+def teach_task(
+    task: str,
+    *,
+    scenario: Scenario,
+    seed: int = 0,
+    library: ConceptLibrary | None = None,
+    transfer: bool = True,
+    dataset: Dataset | None = None,
+    teachers: TeacherSet | None = None,
+    teacher_names: Sequence[str] | None = None,
+    per_teacher: int | None = None,
+    max_demonstrations: int | None = None,
+    recorder: Recorder | None = None,
+    cache_dir: str | os.PathLike | None = DEFAULT_CACHE,
+    learner: GoalLearner | None = None,
+    progress: Progress | None = None,
+) -> TeachResult:
+    """Teach `task` and ground what was learned.
+
+    Args:
+        task: the task to teach (a key of `scenario.tasks`).
+        scenario: the world.
+        seed: seeds the demonstrations.
+        library: the concept library; new concepts are grounded into it (None: learn with
+            continuous models only and ground nothing).
+        transfer: learn with the library's concepts (False: continuous models only, then
+            ground them, as the paper did for the first tasks).
+        dataset: demonstrations to learn from instead of recording (e.g. a real robot's).
+        teachers, teacher_names, per_teacher: who demonstrates and how often (see
+            `record_dataset`).
+        max_demonstrations: learn from only the first n usable demonstrations.
+        recorder: a built world to reuse.
+        cache_dir: the dataset cache (None: always record).
+        learner: a learner whose parameters to use (its library is replaced).
+        progress: called after each recorded demonstration.
+    """
+    if dataset is None:
+        dataset = record_dataset(
+            scenario,
+            task,
+            seed=seed,
+            teachers=teachers,
+            teacher_names=teacher_names,
+            per_teacher=per_teacher,
+            recorder=recorder,
+            cache_dir=cache_dir,
+            progress=progress,
+        )
+    demos = [d for d in dataset.demonstrations if not d.task or d.task == task]
+    if max_demonstrations is not None:
+        if max_demonstrations < 1:
+            raise ValueError(f"max_demonstrations={max_demonstrations!r} must be >= 1")
+        demos = demos[:max_demonstrations]
+    base = learner or GoalLearner(percepts=dataset.percepts)
+    fitted = base.clone(percepts=dataset.percepts, library=library if transfer else None).fit(demos, task=task)
+    fit_coverage = coverage(fitted.goal_, fitted.analyses_, learner=fitted)
+    new: list[Concept] = []
+    if library is not None:
+        new = fitted.ground(library)
+        label_concepts(new, scenario, dataset)
+        # The goal's terms carry the labels of the concepts they became.
+        fitted.goal_ = dataclasses.replace(
+            fitted.goal_,
+            criteria=tuple(_relabel(t, library) for t in fitted.goal_.criteria),
+            expectations=tuple(_relabel(t, library) for t in fitted.goal_.expectations),
+        )
+    return TeachResult(task, fitted.goal_, fitted, dataset, tuple(new), fit_coverage)
+
+
+def _relabel(term, library: ConceptLibrary):
+    if term.concept_id is None or term.concept_id not in library:
+        return term
+    return dataclasses.replace(term, label=library[term.concept_id].name)
+
+
+def write_teaching(result: TeachResult, out: str | os.PathLike) -> dict[str, Path]:
+    """Write the learned goal (JSON, with the selections) and a human-readable summary."""
+    from perception.files import write_text_atomic
+
+    out = Path(out)
+    goal_path = result.goal.save(
+        out / f"goal_{result.task}.json",
+        selections=[s.to_json() for s in result.learner.selections_],
+        rejected=[{"id": a.demo_id, "reason": a.reason} for a in result.learner.rejected_],
+        coverage=result.coverage,
+    )
+    lines = [result.learner.summary(), f"  coverage of its demonstrations: {result.coverage:.1%}"]
+    if result.dataset.dropped:
+        lines.append(f"  {len(result.dataset.dropped)} demonstrations dropped while recording:")
+        lines += [f"    - {d.id}: {d.reason}" for d in result.dataset.dropped]
+    if result.new_concepts:
+        lines.append("  new concepts: " + ", ".join(f"{c.id} {c.name!r} ({c.base_percept})" for c in result.new_concepts))
+    summary_path = write_text_atomic(out / f"summary_{result.task}.txt", "\n".join(lines) + "\n")
+    return {"goal": goal_path, "summary": summary_path}

@@ -1,0 +1,114 @@
+"""Simulated teachers: profiles, choices, and demonstrations recorded through the camera."""
+
+import math
+
+import numpy as np
+import pytest
+
+from executor.layout import sample_layout
+from executor.recording import Recorder, record_dataset
+from executor.scenario import SCENARIOS_DIR, ScenarioError, load_scenario
+from executor.tasks import satisfies
+from executor.teachers import NothingToDemonstrate, TeacherProfile, choose_object, choose_target, load_teachers
+from executor.teaching import teach_task, write_teaching
+from learning import ConceptLibrary, TaskGoal
+
+SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(SMALL)
+
+
+@pytest.fixture(scope="module")
+def recorder(scenario):
+    return Recorder.for_scenario(scenario)
+
+
+def test_default_teachers_load():
+    teachers = load_teachers()
+    assert [t.name for t in teachers.teachers] == ["ann", "ben", "cat", "dan", "eve"]
+    assert teachers.demonstrations_per_task == 8
+    assert {t.choice for t in teachers.teachers} == {"farthest", "random", "nearest"}
+
+
+def test_a_misspelt_teacher_key_is_named(tmp_path):
+    path = tmp_path / "teachers.yaml"
+    path.write_text("teachers:\n  - {name: ann, spred: 0.02}\n")
+    with pytest.raises(ScenarioError, match=r"teachers\[0\]\.spred: unknown key; did you mean 'spread'\?") as info:
+        load_teachers(path)
+    assert str(path) in str(info.value)
+    path.write_text("teachers:\n  - {name: ann, choice: closest}\n")
+    with pytest.raises(ScenarioError, match=r"teachers\[0\]\.choice: expected one of"):
+        load_teachers(path)
+
+
+def test_farthest_teacher_picks_the_object_farthest_from_the_target(scenario):
+    rng = np.random.default_rng(3)
+    layout = sample_layout(scenario, rng, task="T4", satisfied_share=0.0)
+    objects = layout.truths(scenario)
+    ann = TeacherProfile(name="ann", choice="farthest")
+    picked = choose_object(objects, "T4", scenario, layout.shelf, ann, rng)
+    teabags = [o for o in objects if o.kind == "teabag" and not satisfies(o, scenario.tasks["T4"], scenario, layout.shelf)]
+    assert picked.name == max(teabags, key=lambda o: o.X_WO[1, 3]).name  # right side is y < 0: farthest = largest y
+
+
+def test_target_lands_in_the_region_near_the_preferred_spot(scenario):
+    rng = np.random.default_rng(5)
+    layout = sample_layout(scenario, rng, task="T2", satisfied_share=0.0)
+    objects = layout.truths(scenario)
+    moved = next(o for o in objects if o.name == "teabag_green")
+    others = [o for o in objects if o is not moved]
+    spots = []
+    for bias in ([0.8, -0.8], [-0.8, -0.8]):
+        profile = TeacherProfile(name="t", bias=bias, spread=0.01, turn="keep", yaw_noise_deg=0.0)
+        X = choose_target(moved, others, "T2", scenario, layout.shelf, profile, rng)
+        assert X[1, 3] < 0 and math.isclose(X[2, 3], scenario.table.top_z + 0.01)
+        spots.append(X[:2, 3])
+    assert spots[0][0] > spots[1][0] + 0.1  # a far-biased teacher puts it further from the robot
+
+
+def test_nothing_to_demonstrate_is_an_error_not_a_crash(scenario):
+    rng = np.random.default_rng(0)
+    layout = sample_layout(scenario, rng, task="T3")
+    objects = [o for o in layout.truths(scenario) if o.name != "teabag_green"]
+    with pytest.raises(NothingToDemonstrate, match="no object of T3"):
+        choose_object(objects, "T3", scenario, layout.shelf, TeacherProfile(name="x"), rng)
+
+
+def test_recorded_demonstrations_are_usable_seeded_and_cached(scenario, recorder, tmp_path):
+    ds = record_dataset(scenario, "T1", seed=4, teacher_names=["ann", "cat"], per_teacher=2, recorder=recorder,
+                        cache_dir=tmp_path)
+    assert len(ds) + len(ds.dropped) == 4 and len(ds) >= 3
+    for demo in ds.demonstrations:
+        assert demo.task == "T1" and demo.teacher in ("ann", "cat")
+        assert len(demo.start) == len(scenario.objects) == len(demo.end)
+        assert all(b.truth is not None for b in demo.start.beliefs)
+        assert "shelf" in demo.start.landmarks
+    # The moved object is the marker, seen on the shelf at the end.
+    from learning import analyse_demonstration
+
+    a = analyse_demonstration(ds.demonstrations[0])
+    assert a.accepted and a.start_belief.truth == "marker_blue" and "location" in a.changed
+    assert a.expectations["location"] == pytest.approx(a.end_belief.values["location"])
+    cached = list((tmp_path / "datasets").glob("T1-*.json"))
+    assert len(cached) == 1
+    again = record_dataset(scenario, "T1", seed=4, teacher_names=["ann", "cat"], per_teacher=2, recorder=None,
+                           cache_dir=tmp_path)
+    assert again.to_json() == ds.to_json()
+
+
+def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
+    library = ConceptLibrary()
+    result = teach_task("T1", scenario=scenario, seed=1, library=library, transfer=False, teacher_names=["ann"],
+                        per_teacher=3, recorder=recorder, cache_dir=None)
+    assert result.goal.n_demonstrations >= 2
+    assert len(result.new_concepts) == len(result.goal.criteria) + len(result.goal.expectations)
+    labels = {(c.base_percept, c.role): c.auto_label for c in result.new_concepts}
+    assert labels[("width", "criterion")] == "marker"
+    assert labels[("shelf_location", "expectation")] == "on the shelf"
+    paths = write_teaching(result, tmp_path)
+    goal = TaskGoal.load(paths["goal"])
+    assert goal.term("expectation", "shelf_location").label == "on the shelf"
+    assert "on the shelf" in paths["summary"].read_text()
