@@ -19,7 +19,7 @@ EXIT_BAD_INPUT = 2
 
 # Each command lives in executor/commands/<module>.py with `register(subparsers)`; the
 # module is imported only to build the parser, heavy imports happen inside `run`.
-COMMANDS = ("demo", "render", "perception_report")
+COMMANDS = ("demo", "teach", "experiment", "render", "perception_report")
 
 
 class UserError(Exception):
