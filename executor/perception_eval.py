@@ -287,6 +287,8 @@ class EvaluationData:
     issues: list[str] = dataclasses.field(default_factory=list)
     # Percept differences of objects that did not move between two frames of one scene.
     unmoved_deltas: dict[str, list[float]] = dataclasses.field(default_factory=dict)
+    # The same, by object name: (name, percept, ||v(after) - v(before)||).
+    unmoved_records: list[tuple[str, str, float]] = dataclasses.field(default_factory=list)
 
 
 def evaluate_perception(
@@ -453,7 +455,9 @@ def _record_unmoved(
         before, later = state.belief(belief_id), after.belief(after_matches[name])
         for percept, value in before.values.items():
             if percept in later.values:
-                data.unmoved_deltas.setdefault(percept, []).append(float(np.linalg.norm(later.values[percept] - value)))
+                delta = float(np.linalg.norm(later.values[percept] - value))
+                data.unmoved_deltas.setdefault(percept, []).append(delta)
+                data.unmoved_records.append((name, percept, delta))
     world.apply_layout(context, layout)
 
 
@@ -486,13 +490,21 @@ def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) ->
       while another was taken away.
 
     The recommendation is the smallest round value above 1.5 times the largest noise seen
-    (pairs, or twice the location error's 99th percentile), at least eps's own unit step
-    for the corner count.
+    (pairs, unmoved frames, or twice the location error's 99th percentile). The corner
+    count is a whole number compared with ||dv|| > eps: its recommendation is the largest
+    change seen (at least 1), so that noise never counts as a change.
     """
     found = [r for r in data.objects if r.found and r.visible and not r.merged]
+    kind_of = {r.name: r.kind for r in data.objects}
     out: dict[str, dict[str, Any]] = {}
     for name in percepts:
         entry: dict[str, Any] = {"eps": percepts[name].eps, "unmoved": _quantiles(data.unmoved_deltas.get(name, []))}
+        unmoved_by_kind: dict[str, float] = {}
+        for obj, percept, delta in data.unmoved_records:
+            if percept == name:
+                kind = kind_of.get(obj, "?")
+                unmoved_by_kind[kind] = max(unmoved_by_kind.get(kind, 0.0), delta)
+        entry["unmoved_max_by_kind"] = dict(sorted(unmoved_by_kind.items()))
         if name in ("location", "shelf_location"):
             truth = "true_xy" if name == "location" else "true_shelf_xy"
             errors = [float(np.hypot(*(np.asarray(r.values[name]) - getattr(r, truth)))) for r in found if name in r.values]
@@ -504,19 +516,23 @@ def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) ->
                 if name in r.values:
                     groups.setdefault(r.name, []).append(np.asarray(r.values[name], dtype=np.float64))
             deltas, squares, count = [], 0.0, 0
-            for values in groups.values():
+            by_kind: dict[str, float] = {}
+            for obj, values in groups.items():
                 V = np.array(values)
                 squares += float(np.sum((V - V.mean(axis=0)) ** 2))
                 count += max(len(V) - 1, 0)
                 for i, j in itertools.combinations(range(len(V)), 2):
                     deltas.append(float(np.linalg.norm(V[i] - V[j])))
+                    by_kind[kind_of[obj]] = max(by_kind.get(kind_of[obj], 0.0), deltas[-1])
             entry["std"] = math.sqrt(squares / count) if count else None
             entry["pair_delta"] = _quantiles(deltas)
+            entry["pair_delta_max_by_kind"] = dict(sorted(by_kind.items()))
             largest = entry["pair_delta"]["max"] or 0.0
         largest = max(largest, entry["unmoved"]["max"] or 0.0)
-        entry["recommended_eps"] = _round_up(1.5 * largest, percepts[name].eps) if largest > 0 else None
-        if name == "corners" and entry["recommended_eps"] is not None:
-            entry["recommended_eps"] = max(1.0, entry["recommended_eps"])
+        if name == "corners":
+            entry["recommended_eps"] = max(1.0, float(math.ceil(largest - 1e-9)))
+        else:
+            entry["recommended_eps"] = _round_up(1.5 * largest, percepts[name].eps) if largest > 0 else None
         out[name] = entry
     return out
 

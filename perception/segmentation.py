@@ -170,8 +170,9 @@ def depth_foreground(
     nearer = cv2.subtract(
         background_depth.astype(np.float32, copy=False), depth.astype(np.float32, copy=False)
     )
-    # NaN compares false: pixels without depth are not foreground by depth.
-    return nearer > params.depth_threshold_m
+    # NaN compares false, and zero or negative depths are no measurement: pixels without
+    # a depth are not foreground by depth.
+    return (nearer > params.depth_threshold_m) & (depth > 0)
 
 
 def segment(

@@ -96,10 +96,12 @@ def test_depth_foreground_sees_what_colour_misses():
     depth = np.full((H, W), 1.0, np.float32)
     depth[100:120, 100:140] = 0.98  # a table-coloured box 2 cm tall
     depth[0, 0] = np.nan  # no depth: never foreground
+    depth[0, 1] = 0.0
+    depth[0, 2] = -1.0
     assert not colour_foreground(rgb, background()).any()
     fg = foreground_mask(rgb, background(), depth=depth, background_depth=np.full((H, W), 1.0, np.float32))
     assert fg.sum() == 20 * 40
-    assert not depth_foreground(depth, np.full((H, W), 1.0, np.float32))[0, 0]
+    assert not depth_foreground(depth, np.full((H, W), 1.0, np.float32))[0, :3].any()
 
 
 def test_the_marker_is_found_only_in_its_hue_range_and_roi():
