@@ -207,3 +207,20 @@ def test_a_percept_subset_and_a_scene_without_shelf(calibration):
 def test_parameters_are_checked():
     with pytest.raises(ValueError, match="max_object_area_m2"):
         PerceptionParams(min_object_area_m2=0.02, max_object_area_m2=0.01)
+
+
+def test_a_concept_library_is_evaluated_on_perceived_beliefs(calibration):
+    from learning import ConceptLibrary, GoalLearner
+    from learning.synthetic import make_demonstrations
+
+    library = ConceptLibrary()
+    GoalLearner().fit(make_demonstrations("T2", seed=0)).ground(library)
+    where = next(c for c in library if c.base_percept == "location" and c.role == "expectation")
+    prototype = np.asarray(where.model.mean_, dtype=float)
+    background = drawn_background(calibration, SHELF)
+    image = background.copy()
+    draw_polygons(image, calibration, [(rectangle(prototype, TEABAG, 0.3), rgb_of_hue(HUES["green"]))])
+    (belief,) = Perceiver(calibration, background).perceive(image, concepts=library).beliefs
+    assert set(belief.grounded) == {c.id for c in library if c.base_percept in belief.values}
+    assert belief.grounded[where.id][0] == 1 and belief.grounded[where.id][1] > 0.9
+    assert all(value in (0, 1) and 0.0 <= activation <= 1.0 for value, activation in belief.grounded.values())
