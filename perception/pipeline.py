@@ -68,6 +68,9 @@ class PerceptionParams:
             means the shelf moved since that frame (m).
         hidden_share: a blob whose surroundings are nearer the camera than its top along
             at least this share of its outline is partly hidden (say, by the shelf's edge).
+        max_object_top_m: regions whose top (from depth) is higher than this above the
+            table are no object resting there (the robot's arm, a held object) and are
+            left out, with an issue (m).
     """
 
     segmentation: SegmentationParams = SegmentationParams()
@@ -78,6 +81,7 @@ class PerceptionParams:
     marker_area_tolerance: float = 0.35
     shelf_moved_m: float = 0.01
     hidden_share: float = 0.05
+    max_object_top_m: float = 0.35
 
     def __post_init__(self) -> None:
         if not 0 <= self.min_object_area_m2 < self.max_object_area_m2:
@@ -247,6 +251,13 @@ class Perceiver:
         if features is None or features.area < self.params.min_object_area_m2:
             return None
         where = f"belief {belief_id} at ({features.location[0]:.3f}, {features.location[1]:.3f})"
+        if features.top_height is not None and features.top_height > self.params.max_object_top_m:
+            issues.append(
+                f"a region at ({features.location[0]:.3f}, {features.location[1]:.3f}) rises "
+                f"{features.top_height:.2f} m above the table, higher than any object on it "
+                f"({self.params.max_object_top_m:.2f} m): left out (the robot's arm, or an object in the air?)"
+            )
+            return None
         hidden = 0.0 if depth is None else self._hidden_share(blob, depth, features.top_height)
         if hidden >= self.params.hidden_share:
             issues.append(

@@ -224,3 +224,14 @@ def test_a_concept_library_is_evaluated_on_perceived_beliefs(calibration):
     assert set(belief.grounded) == {c.id for c in library if c.base_percept in belief.values}
     assert belief.grounded[where.id][0] == 1 and belief.grounded[where.id][1] > 0.9
     assert all(value in (0, 1) and 0.0 <= activation <= 1.0 for value, activation in belief.grounded.values())
+
+
+def test_something_high_above_the_table_is_no_object(camera, calibration):
+    # A box hanging 30 cm above the table (the robot's hand, say) next to a tea bag.
+    hand = Box(0.30, 0.20, (0.06, 0.10, 0.06), hue=HUES["blue"], base=0.30)
+    tea = Box(0.25, -0.20, (*TEABAG, 0.02), hue=HUES["green"])
+    background, background_depth = render(camera, (), SHELF)
+    state = Perceiver(calibration, background, background_depth).perceive(*render(camera, [hand, tea], SHELF))
+    (belief,) = state.beliefs
+    assert np.hypot(*(belief["location"] - (tea.x, tea.y))) < 0.001
+    assert any("0.36 m above the table" in issue and "left out" in issue for issue in state.issues)
