@@ -9,7 +9,9 @@ shape features are computed there, free of perspective:
 
 - `width`, `height`: minor and major axis of the best-fitting ellipse (the ellipse with
   the footprint's second moments);
-- `corners`, `area`: vertex count and area of the simplified polygon (cv2.approxPolyDP);
+- `corners`, `area`: vertex count and area of the simplified polygon (cv2.approxPolyN
+  around the convex hull, within an area tolerance; cv2.approxPolyDP for the non-convex
+  outline of touching objects);
 - `hue`: normalised k-bin hue histogram over the blob's image pixels (saturated ones);
 - `location`: the footprint's centroid (x, y) in the robot frame;
 - `shelf_location`: that centroid in the shelf's frame.
