@@ -73,7 +73,11 @@ def test_shape_colour_height_and_shelf(scenes, scenario):
         assert math.hypot(x - layout.shelf.x, y - layout.shelf.y) < 0.003
         assert abs(math.remainder(yaw - layout.shelf.yaw, 2 * math.pi)) < math.radians(0.5)
         truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
+        # An object partly hidden behind the shelf's edge has a cut footprint (and says so).
+        hidden = {issue.split()[1] for issue in state.issues if "partly hidden" in issue}
         for belief_id, name in perception_eval.match_beliefs(state.beliefs, truths).items():
+            if belief_id in hidden:
+                continue
             belief, spec = state.belief(belief_id), scenario.object(name)
             kind = scenario.kinds[spec.kind]
             X = np.asarray(layout.poses[name])
