@@ -209,21 +209,30 @@ def segment(
         if np.count_nonzero(component) < params.min_area_px:
             continue
         hsv_roi = hsv[y0 : y0 + h, x0 : x0 + w]
-        for part, merged, reason, was_split, notches in _split(component, hsv_roi, params):
-            blobs.append(_crop(part, x0, y0, merged=merged, reason=reason, split=was_split, notches=notches))
+        local = contour - np.array([x0, y0], dtype=contour.dtype)
+        for part, merged, reason, was_split, notches in _split(component, hsv_roi, params, local):
+            flags = {"merged": merged, "reason": reason, "split": was_split, "notches": notches}
+            # The component's own box is already tight; a part cut from it is cropped.
+            blobs.append(Blob(x0, y0, part, **flags) if part is component else _crop(part, x0, y0, **flags))
     blobs.sort(key=lambda b: (b.y0, b.x0))
     return blobs
 
 
 def _split(
-    component: npt.NDArray[np.bool_], hsv_roi: UInt8Image, params: SegmentationParams
+    component: npt.NDArray[np.bool_],
+    hsv_roi: UInt8Image,
+    params: SegmentationParams,
+    contour: npt.NDArray[np.int32] | None = None,
 ) -> list[tuple[npt.NDArray[np.bool_], bool, str, bool, int]]:
-    """Parts of one component: (mask, merged, reason, was split, notches) for each."""
+    """Parts of one component: (mask, merged, reason, was split, notches) for each.
+
+    `contour` is the component's outline (in its box), when already known."""
     colour_parts = _split_by_hue(component, hsv_roi, params)
     was_split = len(colour_parts) > 1
     out = []
     for part in colour_parts:
-        for piece, merged, reason, notches in _split_by_shape(part, params, params.max_splits):
+        outline = contour if part is component else None
+        for piece, merged, reason, notches in _split_by_shape(part, params, params.max_splits, outline):
             out.append((piece, merged, reason, was_split or piece is not part, notches))
     return out
 
@@ -308,11 +317,15 @@ def _split_by_hue(
 
 
 def _split_by_shape(
-    mask: npt.NDArray[np.bool_], params: SegmentationParams, budget: int
+    mask: npt.NDArray[np.bool_],
+    params: SegmentationParams,
+    budget: int,
+    contour: npt.NDArray[np.int32] | None = None,
 ) -> list[tuple[npt.NDArray[np.bool_], bool, str, int]]:
     """Cut a one-colour region at necks between convex objects: (mask, merged, reason,
-    notches) for each part."""
-    contour = _largest_contour(mask)
+    notches) for each part. `contour` is the region's outline, when already known."""
+    if contour is None:
+        contour = _largest_contour(mask)
     if contour is None or len(contour) < 5:
         return [(mask, False, "", 0)]
     hull = cv2.convexHull(contour, returnPoints=False)
