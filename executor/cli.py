@@ -19,7 +19,7 @@ EXIT_BAD_INPUT = 2
 
 # Each command lives in executor/commands/<module>.py with `register(subparsers)`; the
 # module is imported only to build the parser, heavy imports happen inside `run`.
-COMMANDS = ("demo", "teach", "experiment", "render", "perception_report")
+COMMANDS = ("demo", "teach", "experiment", "render", "perception_report", "concepts", "execute", "evaluate")
 
 
 class UserError(Exception):
@@ -59,6 +59,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"grounded {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # The reader went away (e.g. `| head`): stop quietly, as command-line tools do.
+        sys.stderr.close()
+        return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -48,10 +48,6 @@ VISIBLE_SHARE = 0.9
 TIMING_RUNS = 3
 # The hue window around the marker's colour in which the marker is searched (OpenCV units).
 MARKER_HUE_HALF_WIDTH = 10
-# Where Drake's renderer puts the centre of pixel (0, 0) in the image coordinates of the
-# intrinsics that `World.camera_model()` reports: (0.5, 0.5), half a pixel off OpenCV's
-# convention (measured: rendered pixels sit 0.50 px up and left of the projection).
-RENDERER_PIXEL_CENTRE = 0.5
 
 
 def shelf_spec(scenario: Scenario) -> ShelfSpec:
@@ -91,7 +87,6 @@ def calibrate(world: World) -> Calibration:
         world.camera_model(),
         world.scenario.table.top_z,
         shelf=shelf_spec(world.scenario),
-        pixel_centre=RENDERER_PIXEL_CENTRE,
     )
 
 

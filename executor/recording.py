@@ -127,15 +127,38 @@ def _perception_problems(state: WorldState, belief_id: str, which: str) -> list[
     ]
 
 
+# The code and models whose changes change recorded data: a cached dataset is used only
+# when none of them changed since it was recorded.
+_SOURCES = (
+    "perception/*.py",
+    "executor/recording.py",
+    "executor/teachers.py",
+    "executor/layout.py",
+    "executor/tasks.py",
+    "executor/world.py",
+    "executor/perception_eval.py",
+    "models/**/*.sdf",
+)
+
+
+def _sources_digest() -> str:
+    digest = hashlib.sha256()
+    for pattern in _SOURCES:
+        for path in sorted(PROJECT_ROOT.glob(pattern)):
+            digest.update(path.relative_to(PROJECT_ROOT).as_posix().encode())
+            digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
 def dataset_key(
     scenario: Scenario, teachers: TeacherSet, task: str, seed: int, names: Sequence[str], per_teacher: int
 ) -> str:
-    """A digest of everything that determines a recorded dataset."""
-    files = [Path(scenario.source_path)] if scenario.source_path else []
+    """A digest of everything that determines a recorded dataset: the scenario, the
+    teachers, the request and the code and models that record it."""
     parts = {
         "recorder": RECORDER_VERSION,
-        "scenario": [f.read_text() for f in files],
-        "scenario_repr": repr(scenario),
+        "sources": _sources_digest(),
+        "scenario": repr(scenario),
         "teachers": repr(teachers),
         "task": task,
         "seed": seed,

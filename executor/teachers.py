@@ -36,6 +36,9 @@ DEFAULT_TEACHERS = SCENARIOS_DIR / "teachers.yaml"
 CHOICES = ("farthest", "nearest", "random")
 # The gap a person leaves between the object they set down and its neighbours (m).
 HAND_CLEARANCE = 0.008
+# ... and the shelf, whose 12 cm top would hide part of an object closer than ~2 cm from
+# the camera (m).
+SHELF_CLEARANCE = 0.03
 TURNS = ("keep", "square", "any")
 
 
@@ -171,8 +174,7 @@ def choose_target(
     preferred = centre + R @ (np.asarray(profile.bias) * half * 0.7)
     yaw_now = math.atan2(obj.X_WO[1, 0], obj.X_WO[0, 0])
     outlines = [footprint(scenario.kinds[o.kind], o.X_WO[:2, 3], math.atan2(o.X_WO[1, 0], o.X_WO[0, 0])) for o in others]
-    # Keep clear of the shelf on the table, and off its marker on the shelf top.
-    outlines.append(marker_polygon(scenario, shelf) if on_shelf else shelf_polygon(scenario, shelf))
+    fixture = marker_polygon(scenario, shelf) if on_shelf else shelf_polygon(scenario, shelf)
     lay = scenario.layout
     lo, hi = target.bounds()
     for k in range(attempts):
@@ -196,6 +198,9 @@ def choose_target(
         if not polygon_inside(outline, support, margin):
             continue
         if any(convex_distance(outline, o) < HAND_CLEARANCE for o in outlines):
+            continue
+        # Off the marker on the shelf top; clear of the shelf on the table.
+        if convex_distance(outline, fixture) < (HAND_CLEARANCE if on_shelf else SHELF_CLEARANCE):
             continue
         X = np.eye(4)
         X[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]

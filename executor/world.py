@@ -431,10 +431,13 @@ class World:
     # --- The camera.
 
     def camera_model(self) -> CameraModel:
-        """The overhead camera's intrinsics and pose, exactly as the renderer uses them."""
+        """The overhead camera's intrinsics and pose, as the renderer uses them, in OpenCV's
+        pixel convention (pixel (u, v)'s centre at (u, v)): Drake's intrinsics put the
+        centre of pixel (0, 0) at (0.5, 0.5), so the principal point moves half a pixel."""
         color = self.sensor.default_color_render_camera()
         info = color.core().intrinsics()
-        K = np.array([[info.focal_x(), 0.0, info.center_x()], [0.0, info.focal_y(), info.center_y()], [0.0, 0.0, 1.0]])
+        cx, cy = info.center_x() - 0.5, info.center_y() - 0.5
+        K = np.array([[info.focal_x(), 0.0, cx], [0.0, info.focal_y(), cy], [0.0, 0.0, 1.0]])
         X_WC = self.sensor.default_X_PB() @ color.core().sensor_pose_in_camera_body()
         return CameraModel(info.width(), info.height(), K, X_WC.GetAsMatrix4())
 

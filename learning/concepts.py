@@ -157,6 +157,8 @@ class ConceptLibrary:
         self._concepts: dict[str, Concept] = {}
         self.reference: dict[str, npt.NDArray[np.float64]] = {}
         self._next_id = 1
+        # Informativeness by concept id; cleared whenever the reference population changes.
+        self._informativeness: dict[str, float | None] = {}
 
     def __len__(self) -> int:
         return len(self._concepts)
@@ -239,14 +241,18 @@ class ConceptLibrary:
                 # Deterministic thinning that keeps old and new values alike.
                 stacked = stacked[np.linspace(0, len(stacked) - 1, REFERENCE_CAP).round().astype(int)]
             self.reference[name] = stacked
+        self._informativeness.clear()
 
     def informativeness(self, concept: Concept) -> float | None:
         """Share of the observed values of the base percept that the concept rejects
         (1 = very specific, 0 = accepts everything); None before anything was observed."""
+        if concept.id in self._informativeness and self._concepts.get(concept.id) is concept:
+            return self._informativeness[concept.id]
         ref = self.reference.get(concept.base_percept)
-        if ref is None or len(ref) == 0:
-            return None
-        return float(1.0 - np.mean(concept.model.membership(ref)))
+        score = None if ref is None or len(ref) == 0 else float(1.0 - np.mean(concept.model.membership(ref)))
+        if self._concepts.get(concept.id) is concept:
+            self._informativeness[concept.id] = score
+        return score
 
     def uninformative(self, threshold: float = DEFAULT_UNINFORMATIVE) -> list[Concept]:
         """Concepts whose informativeness is below `threshold` ("anywhere", "any colour")."""

@@ -16,16 +16,17 @@ import numpy as np
 from perception.percepts import BASE_PERCEPTS, HUE_BINS, PerceptSet
 from perception.state import Belief, Demonstration, WorldState
 
-# Footprint of each kind seen from above: (width, height) of the ellipse (m), corners of
-# the simplified contour, area (m^2).
+# Footprint of each kind as the overhead camera's perception reports it: (width, height)
+# of the moment ellipse (2/sqrt(3) x the sides of a rectangle, the diameter of a disc, m),
+# corners of the simplified contour, area (m^2).
 KINDS = {
-    "teabag": (0.065, 0.075, 4, 0.0049),
-    "marker": (0.018, 0.135, 6, 0.0024),
-    "pill_bottle": (0.042, 0.045, 8, 0.0015),
-    "book": (0.15, 0.21, 4, 0.0315),
+    "teabag": (0.075, 0.087, 4, 0.0050),
+    "marker": (0.021, 0.156, 4, 0.0024),
+    "pill_bottle": (0.042, 0.042, 8, 0.0014),
+    "book": (0.098, 0.150, 4, 0.0113),
 }
 # The hue bin each colour peaks in (16 bins over OpenCV's 0-180 hue range).
-COLOURS = {"red": 0, "orange": 1, "yellow": 3, "green": 6, "blue": 11}
+COLOURS = {"red": 0, "orange": 1, "yellow": 2, "green": 5, "blue": 9, "purple": 12}
 
 TABLE_X = (0.30, 0.72)
 TABLE_Y = (-0.42, 0.42)

@@ -127,14 +127,16 @@ class PerceptSet(Mapping[str, PerceptSpec]):
 HUE_BINS = 16
 
 # The seven base percepts of the tabletop experiment (DESIGN §2). The thresholds are the
-# perception noise measured on rendered scenes (perception-report), with headroom: a value
-# that moves by less than eps is noise, not a change.
+# perception noise measured on rendered scenes (`grounded perception-report`, with camera
+# noise), with headroom: a value that moves by less than eps is noise, not a change. An
+# unmoved pill bottle's corner count moved by 2 under camera noise; a marker's area by up
+# to 6 cm^2 from pose to pose.
 BASE_PERCEPTS = PerceptSet(
     [
         PerceptSpec("width", 1, 0.008, description="minor axis of the blob's best-fitting ellipse (m)"),
         PerceptSpec("height", 1, 0.008, description="major axis of the blob's best-fitting ellipse (m)"),
-        PerceptSpec("corners", 1, 1.0, description="vertex count of the simplified polygon contour"),
-        PerceptSpec("area", 1, 0.0008, description="area of the simplified polygon (m^2)"),
+        PerceptSpec("corners", 1, 2.0, description="vertex count of the simplified polygon contour"),
+        PerceptSpec("area", 1, 0.001, description="area of the simplified polygon (m^2)"),
         PerceptSpec("hue", HUE_BINS, 0.2, description=f"normalised {HUE_BINS}-bin hue histogram of the blob"),
         PerceptSpec("location", 2, 0.02, description="(x, y) on the table plane, robot frame (m)"),
         PerceptSpec("shelf_location", 2, 0.02, description="(x, y) in the shelf's frame (m)"),

@@ -1,11 +1,11 @@
 # The default world, as in the paper (Chao, Cakmak & Thomaz 2011): a humanoid behind a
-# small table with a transportable shelf, eleven objects of four kinds, an overhead RGB-D
+# small table with a transportable shelf, nine objects of four kinds, an overhead RGB-D
 # camera, and the five tasks T1-T5 with their true predicates. Units: m, rad (degrees
 # where a key says so); poses in the robot frame W (x forward, y left, z up).
 name: default
 description: >-
   Upper-torso humanoid at a 0.38 x 0.90 m table (top at 0.75 m) with a 12 cm shelf,
-  tea bags, markers, pill bottles and books, seen by an overhead camera 1 m above the table.
+  four tea bags, three markers, a pill bottle and a book, seen by an overhead camera 1 m above the table.
 
 plant_config:
   time_step: 0.002
@@ -101,12 +101,10 @@ objects:
   - {name: teabag_green_1, kind: teabag, colour: green, file: package://grounded_goals/objects/teabag_green.sdf}
   - {name: teabag_green_2, kind: teabag, colour: green, file: package://grounded_goals/objects/teabag_green.sdf}
   - {name: teabag_red, kind: teabag, colour: red, file: package://grounded_goals/objects/teabag_red.sdf}
-  - {name: teabag_yellow, kind: teabag, colour: yellow, file: package://grounded_goals/objects/teabag_yellow.sdf}
   - {name: teabag_blue, kind: teabag, colour: blue, file: package://grounded_goals/objects/teabag_blue.sdf}
   - {name: marker_red, kind: marker, colour: red, file: package://grounded_goals/objects/marker_red.sdf}
   - {name: marker_blue, kind: marker, colour: blue, file: package://grounded_goals/objects/marker_blue.sdf}
   - {name: marker_green, kind: marker, colour: green, file: package://grounded_goals/objects/marker_green.sdf}
-  - {name: marker_purple, kind: marker, colour: purple, file: package://grounded_goals/objects/marker_purple.sdf}
   - {name: pill_bottle_orange, kind: pill_bottle, colour: orange, file: package://grounded_goals/objects/pill_bottle_orange.sdf}
   - {name: book_blue, kind: book, colour: blue, file: package://grounded_goals/objects/book_blue.sdf}
 
@@ -144,7 +142,7 @@ layout:
   object_clearance: 0.02
   table_margin: 0.02
   shelf_margin: 0.005
-  shelf_clearance: 0.02
+  shelf_clearance: 0.03
   region_margin: 0.02
   attempts_per_object: 300
   restarts: 50

@@ -93,8 +93,8 @@ def test_shape_colour_height_and_shelf(scenes, scenario):
 
 
 def test_the_renderer_puts_pixel_centres_where_the_calibration_says(world, scenario):
-    # Rendered pixels sit RENDERER_PIXEL_CENTRE (0.5) px up and left of the camera model's
-    # projection; should World.camera_model() ever absorb that, this fails first.
+    # World.camera_model() follows OpenCV's pixel convention: a rendered top face's pixels
+    # centre where the model projects it (Drake's intrinsics alone are half a pixel off).
     context = world.create_context()
     layout = sample_layout(scenario, np.random.default_rng(5))
     world.apply_layout(context, layout)
@@ -108,7 +108,7 @@ def test_the_renderer_puts_pixel_centres_where_the_calibration_says(world, scena
         top = X.translation() + [0.0, 0.0, 0.5 * scenario.kinds[scenario.object(name).kind].size[2]]
         rows, cols = np.nonzero((labels == world.object_label(name)) & (np.abs(depth - camera.depth_of(top)) < 1e-4))
         shifts.append(camera.project(top) - [cols.mean(), rows.mean()])
-    np.testing.assert_allclose(np.mean(shifts, axis=0), perception_eval.RENDERER_PIXEL_CENTRE, atol=0.05)
+    np.testing.assert_allclose(np.mean(shifts, axis=0), 0.0, atol=0.1)  # a half-pixel slip fails
 
 
 def test_perception_report_writes_the_figures(tmp_path, capsys):
@@ -117,7 +117,7 @@ def test_perception_report_writes_the_figures(tmp_path, capsys):
     summary = json.loads((out / "perception.json").read_text())
     for key in REQUIRED:
         assert summary[key] is not None, key
-    assert summary["scenes"] == 2 and summary["objects"] == 22
+    assert summary["scenes"] == 2 and summary["objects"] == 2 * len(load_scenario().objects)
     assert summary["recall"] == 1.0 and summary["precision"] == 1.0
     assert summary["location_error_p95_m"] < 0.005
     assert summary["noise"]["width"]["eps"] == 0.008
