@@ -69,6 +69,10 @@ class Footprint:
     def overlaps(self, other: "Footprint", *, clearance: float = 0.0) -> bool:
         """Whether the rectangles come closer than `clearance` (separating-axis test on
         the rectangles grown by clearance / 2 each)."""
+        # Bounding circles first: most pairs are far apart.
+        reach = 0.5 * (math.hypot(self.length, self.width) + math.hypot(other.length, other.width)) + clearance
+        if math.hypot(self.x - other.x, self.y - other.y) > reach:
+            return False
         a, b = self.grown(clearance / 2), other.grown(clearance / 2)
         ca, cb = a.corners(), b.corners()
         for yaw in (a.yaw, a.yaw + math.pi / 2, b.yaw, b.yaw + math.pi / 2):
@@ -190,12 +194,14 @@ def choose_placement(
     clearance: float = 0.015,
     edge_margin: float = 0.01,
     max_reach_checks: int = 40,
+    turns: Sequence[float] = (0.0,),
 ) -> Placement:
     """The first candidate whose footprint is supported, free and reachable.
 
     Args:
         candidates: target points, best first (from `placement_candidates`).
-        footprint: the object's footprint (its centre is ignored; its yaw is kept).
+        footprint: the object's footprint (its centre is ignored; its yaw is kept, turned
+            by each of `turns` in order at every candidate).
         supports: surfaces, most specific first (the shelf top before the table): a target
             rests on the first support whose top contains it.
         obstacles: footprints the object must keep `clearance` from (other objects, the
@@ -205,26 +211,32 @@ def choose_placement(
         clearance: minimum gap to obstacles (m).
         edge_margin: how far inside its support's edges the footprint must stay (m).
         max_reach_checks: give up after this many unreachable candidates.
+        turns: yaw offsets (rad) tried at each candidate, in order (e.g. (0, pi/2) to
+            turn a long object that does not fit as it lies).
 
     Raises:
-        PlanningError: no candidate passed, with the count of each reason.
+        PlanningError: no candidate passed, with the count of each reason (a candidate
+            counts once, by the reason its last turn was rejected for).
     """
     rejected = {"collides": 0, "overhangs": 0, "unreachable": 0}
     for cand in candidates:
-        placed = footprint.moved(float(cand.p_W[0]), float(cand.p_W[1]))
         support = next((s for s in supports if s.top.contains_points(cand.p_W[None])[0]), None)
-        if support is None or not placed.inside(support.top, margin=edge_margin):
-            rejected["overhangs"] += 1
-            continue
-        if any(placed.overlaps(o, clearance=clearance) for o in obstacles):
-            rejected["collides"] += 1
-            continue
-        if reachable is not None and not reachable(placed, support):
-            rejected["unreachable"] += 1
-            if rejected["unreachable"] >= max_reach_checks:
-                break
-            continue
-        return Placement(placed, support, cand, rejected)
+        reason = "overhangs"
+        for turn in turns:
+            placed = footprint.moved(float(cand.p_W[0]), float(cand.p_W[1]), footprint.yaw + turn)
+            if support is None or not placed.inside(support.top, margin=edge_margin):
+                reason = "overhangs"
+                continue
+            if any(placed.overlaps(o, clearance=clearance) for o in obstacles):
+                reason = "collides"
+                continue
+            if reachable is not None and not reachable(placed, support):
+                reason = "unreachable"
+                continue
+            return Placement(placed, support, cand, rejected)
+        rejected[reason] += 1
+        if rejected["unreachable"] >= max_reach_checks:
+            break
     detail = ", ".join(f"{n} {reason}" for reason, n in rejected.items() if n)
     raise PlanningError(
         "place",

@@ -5,6 +5,13 @@ a validity function, in the product Drake's `SceneGraphCollisionChecker`. OMPL c
 edge at a resolution given as a fraction of the space's extent; we set it from an
 absolute joint step so edges are checked as finely as the dense re-check will be.
 Every failure raises `PlanningError` naming the stage and the reason.
+
+Determinism: OMPL draws every planner's random seed from one process-wide generator,
+whose seed can be set only before its first use (`ompl.util.RNG.setSeed`; later calls are
+refused). `seed_ompl` sets it once, at the first plan; the paths of a run are then the same
+for the same seed and the same sequence of queries. Simplification is a deterministic greedy shortcut
+(`shortcut`), not OMPL's randomised simplifier run for a wall-clock time, so that the
+machine's speed does not change the result.
 """
 
 import dataclasses
@@ -37,16 +44,33 @@ class PlannerParams:
 
     Attributes:
         time_limit: seconds RRTConnect may search.
-        simplify_time: seconds for path simplification (shortcutting).
-        edge_step: joint-space step (rad, max-norm over the space's extent) at which edges
-            are collision-checked.
+        simplify: whether the found path is simplified (greedy shortcuts, `shortcut`).
+        edge_step: joint-space step (rad, Euclidean for OMPL's edge checks, per joint for
+            the straight-edge test) at which edges are collision-checked.
         range: RRTConnect's maximum extension per step (rad).
+        retries: further searches when every path found fails the re-check of its edges.
     """
 
     time_limit: float = 2.0
-    simplify_time: float = 0.3
+    simplify: bool = True
     edge_step: float = 0.02
     range: float = 0.5
+    retries: int = 2
+
+
+_ompl_seed: int | None = None
+
+
+def seed_ompl(seed: int) -> int:
+    """Seed OMPL's process-wide generator, once; returns the seed in force (the first one
+    given: OMPL refuses to change it after its first use)."""
+    global _ompl_seed
+    if _ompl_seed is None:
+        from ompl import util as ou
+
+        _ompl_seed = int(seed) % (2**31 - 1) + 1
+        ou.RNG.setSeed(_ompl_seed)
+    return _ompl_seed
 
 
 def edge_is_free(a: FloatArray, b: FloatArray, is_free: Validity, *, step: float) -> bool:
@@ -76,12 +100,14 @@ def plan_path(
         q_start, q_goal: joint vectors of shape (d,).
         is_free: validity of one configuration (True when collision-free).
         lower, upper: joint limits, shape (d,).
-        seed: seeds OMPL's random generator, so the same query gives the same path.
+        seed: seeds OMPL's random generator at the first plan of the process (see
+            `seed_ompl`).
         params: planner parameters.
         stage: name used in errors.
 
     Returns:
-        Waypoints of shape (n >= 2, d), from start to goal.
+        Waypoints of shape (n >= 2, d), from start to goal; every edge is free at points
+        `params.edge_step / 2` apart in every joint.
 
     Raises:
         PlanningError: an endpoint is in collision or outside the limits, or no path was
@@ -95,21 +121,30 @@ def plan_path(
             raise PlanningError(stage, f"the {name} configuration is outside the joint limits at joints {bad}")
         if not is_free(q):
             raise PlanningError(stage, f"the {name} configuration is in collision")
-    if edge_is_free(a, b, is_free, step=params.edge_step):
+    if edge_is_free(a, b, is_free, step=params.edge_step / 2):
         return np.vstack([a, b])
-    return _rrt_connect(a, b, is_free, lo, hi, seed=seed, params=params, stage=stage)
+    for _ in range(params.retries + 1):
+        simplified, raw = _rrt_connect(a, b, is_free, lo, hi, seed=seed, params=params, stage=stage)
+        # OMPL checks edges at points edge_step apart (Euclidean); a shortcut may clip a
+        # corner between them. Keep a path whose every edge passes at half that step, per joint.
+        for path in (simplified, raw):
+            if all(edge_is_free(p, q, is_free, step=params.edge_step / 2) for p, q in zip(path[:-1], path[1:])):
+                return path
+    raise PlanningError(stage, f"every path RRTConnect found clips an obstacle between its edge checks "
+                        f"({params.retries + 1} searches)")
 
 
 def _rrt_connect(
     a: FloatArray, b: FloatArray, is_free: Validity, lo: FloatArray, hi: FloatArray, *, seed: int,
     params: PlannerParams, stage: str,
-) -> FloatArray:
+) -> tuple[FloatArray, FloatArray]:
+    """The simplified path and the path as found (both with exact endpoints)."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
 
     ou.setLogLevel(ou.LogLevel.LOG_WARN)
-    ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)
+    seed_ompl(seed)
     d = len(a)
     space = ob.RealVectorStateSpace(d)
     bounds = ob.RealVectorBounds(d)
@@ -136,11 +171,33 @@ def _rrt_connect(
     setup.solve(params.time_limit)
     if not setup.haveExactSolutionPath():
         raise PlanningError(stage, f"RRTConnect found no collision-free path within {params.time_limit:g} s")
-    setup.simplifySolution(params.simplify_time)
     path = setup.getSolutionPath()
-    waypoints = np.array([[path.getState(k)[i] for i in range(d)] for k in range(path.getStateCount())])
-    waypoints[0], waypoints[-1] = a, b
-    return waypoints
+
+    def as_array(p) -> FloatArray:
+        out = np.array([[p.getState(k)[i] for i in range(d)] for k in range(p.getStateCount())])
+        out[0], out[-1] = a, b
+        return out
+
+    raw = as_array(path)
+    if params.simplify:
+        return shortcut(raw, is_free, step=params.edge_step / 2), raw
+    return raw, raw
+
+
+def shortcut(path: npt.ArrayLike, is_free: Validity, *, step: float) -> FloatArray:
+    """Greedy shortcutting: from each kept waypoint, jump to the farthest later waypoint
+    that a free straight edge reaches. Deterministic, and cheap on the few dozen waypoints
+    of an RRTConnect path (a blocked edge fails at its first colliding check)."""
+    P = np.asarray(path, dtype=np.float64)
+    kept = [0]
+    i = 0
+    while i < len(P) - 1:
+        j = len(P) - 1
+        while j > i + 1 and not edge_is_free(P[i], P[j], is_free, step=step):
+            j -= 1
+        kept.append(j)
+        i = j
+    return P[kept]
 
 
 def first_collision(q: npt.ArrayLike, is_free: Validity, *, step: float = 0.01) -> int | None:
@@ -154,3 +211,35 @@ def first_collision(q: npt.ArrayLike, is_free: Validity, *, step: float = 0.01) 
         if not edge_is_free(Q[k - 1], Q[k], is_free, step=step):
             return k - 1
     return None
+
+
+def densify(q: npt.ArrayLike, *, step: float) -> tuple[FloatArray, npt.NDArray[np.int64]]:
+    """The samples of a trajectory with points added between any two that are more than
+    `step` apart in some joint, and repeated samples dropped.
+
+    Returns:
+        The dense configurations (m, d) and, for each, the index of the sample whose
+        outgoing edge it lies on.
+    """
+    Q = np.asarray(q, dtype=np.float64)
+    points, owners = [Q[0]], [0]
+    for k in range(1, len(Q)):
+        gap = float(np.max(np.abs(Q[k] - Q[k - 1])))
+        if gap == 0.0:
+            continue
+        n = max(1, int(np.ceil(gap / step)))
+        for j in range(1, n + 1):
+            points.append(Q[k - 1] + (Q[k] - Q[k - 1]) * (j / n))
+            owners.append(k - 1)
+    return np.array(points), np.array(owners, dtype=np.int64)
+
+
+def first_collision_batch(
+    q: npt.ArrayLike, are_free: Callable[[FloatArray], npt.NDArray[np.bool_]], *, step: float = 0.01
+) -> int | None:
+    """`first_collision` with one batched validity call (e.g. the checker's parallel
+    CheckConfigsCollisionFree) over the densified samples."""
+    points, owners = densify(q, step=step)
+    free = np.asarray(are_free(points), dtype=bool)
+    bad = np.flatnonzero(~free)
+    return None if len(bad) == 0 else int(owners[bad[0]])

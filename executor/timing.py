@@ -41,8 +41,17 @@ class JointLimits:
         return len(self.velocity)
 
     def scaled(self, factor: float) -> "JointLimits":
-        """Limits scaled by `factor` (velocity), factor^2 (acceleration), factor^3 (jerk)."""
+        """Limits scaled by `factor` (velocity), factor^2 (acceleration), factor^3 (jerk):
+        the same motions, `factor` times as fast."""
         return JointLimits(self.velocity * factor, self.acceleration * factor**2, self.jerk * factor**3)
+
+    def shares(self, velocity: float, acceleration: float, jerk: float) -> "JointLimits":
+        """Limits with each kind scaled by its own share (e.g. slow but not sluggish:
+        a small velocity share with larger acceleration and jerk shares)."""
+        for name, share in (("velocity", velocity), ("acceleration", acceleration), ("jerk", jerk)):
+            if not 0.0 < share <= 1.0:
+                raise ValueError(f"the {name} share {share!r} must be in (0, 1]")
+        return JointLimits(self.velocity * velocity, self.acceleration * acceleration, self.jerk * jerk)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -1,5 +1,9 @@
 """Path planning (OMPL RRTConnect) and ruckig timing on toy joint spaces."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -24,11 +28,25 @@ def test_straight_edge_when_free():
 def test_rrt_connect_finds_the_gap_and_every_edge_is_free():
     path = plan_path([0.1, 0.1], [0.9, 0.1], wall_with_gap, LO, HI, seed=1, params=PlannerParams(edge_step=0.005))
     assert path[0].tolist() == [0.1, 0.1] and path[-1].tolist() == [0.9, 0.1]
-    assert all(edge_is_free(a, b, wall_with_gap, step=0.002) for a, b in zip(path[:-1], path[1:]))
+    # Every edge is free at half the planner's edge step, per joint (its contract).
+    assert all(edge_is_free(a, b, wall_with_gap, step=0.0025) for a, b in zip(path[:-1], path[1:]))
     assert len(path) >= 3
-    # The same seed gives the same path.
-    again = plan_path([0.1, 0.1], [0.9, 0.1], wall_with_gap, LO, HI, seed=1, params=PlannerParams(edge_step=0.005))
-    assert np.array_equal(path, again)
+
+
+def test_the_same_seed_gives_the_same_path_in_a_new_process():
+    # OMPL's generator is process-wide and can be seeded once, before its first use.
+    script = (
+        "import numpy as np\n"
+        "from executor.planning import PlannerParams, plan_path\n"
+        "from tests.executor.test_motion_core import wall_with_gap\n"
+        "path = plan_path([0.1, 0.1], [0.9, 0.1], wall_with_gap, np.zeros(2), np.ones(2), seed=7,\n"
+        "                 params=PlannerParams(edge_step=0.005))\n"
+        "print(path.round(12).tolist())\n"
+    )
+    root = Path(__file__).resolve().parents[2]
+    runs = [subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=root, check=True)
+            for _ in range(2)]
+    assert runs[0].stdout == runs[1].stdout and runs[0].stdout.startswith("[[0.1, 0.1]")
 
 
 def test_planning_failures_name_the_stage_and_reason():

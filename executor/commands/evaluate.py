@@ -1,0 +1,69 @@
+"""`grounded evaluate`: a learned goal executed on N seeded scenes, with the figures."""
+
+import argparse
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+    from executor.commands.execute import add_goal_options
+
+    parser = subparsers.add_parser(
+        "evaluate",
+        help="execute a goal on N random scenes and measure success, disturbance and timing",
+        description=(
+            "Execute the goal (from --goal, or taught now by the simulated teachers) on N random scenes "
+            "of the task, scene k laid out and executed with seed S + k, and write the figures: the share "
+            "of selected objects placed inside the task's true region (clearly or barely), the share of "
+            "other objects disturbed, learned verdicts of clearly that the truth calls almost or failed, "
+            "the verdict counts, the median planning time of a pick-and-place and the median real-time "
+            "factor of the simulation."
+        ),
+        epilog=(
+            "writes DIR/evaluation.json (figures, then every scene's report)\n"
+            "exit code: 0 every selected object of every scene done, 1 some not, 2 bad usage or input\n"
+            "example: grounded evaluate --task T2 --scenes 20 --seed 0 --out runs/eval_T2"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    options.add_task(parser)
+    parser.add_argument("--scenes", type=int, default=20, metavar="N", help="how many scenes (default 20)")
+    add_goal_options(parser)
+    options.add_seed(parser, "the first scene (scene k uses seed + k)")
+    options.add_out(parser)
+    options.add_scenario(parser)
+    parser.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.execute import load_goal
+    from executor.evaluation import evaluate_task
+    from executor.scenario import load_scenario
+    from perception.files import write_json_atomic
+
+    if args.scenes < 1:
+        raise UserError(f"--scenes {args.scenes} must be at least 1")
+    scenario = load_scenario(args.scenario)
+    goal, source = load_goal(args, scenario)
+
+    def progress(k: int, report) -> None:  # noqa: ANN001 (an ExecutionReport)
+        done = sum(o.succeeded for o in report.objects)
+        print(f"scene {k + 1}/{args.scenes} (seed {report.seed}): {done}/{len(report.objects)} done, "
+              f"{len(report.disturbed)} disturbed, {report.timing.wall_s:.0f} s", flush=True)
+
+    evaluation = evaluate_task(scenario, goal, args.task, scenes=args.scenes, seed=args.seed,
+                               time_step=args.time_step, progress=progress)
+    document = evaluation.to_json()
+    document = {**{k: v for k, v in document.items() if k != "reports"}, "source": source,
+                "scenario": scenario.source_path or scenario.name, "reports": document["reports"]}
+    path = write_json_atomic(Path(args.out) / "evaluation.json", document)
+    for key in ("objects", "success_rate_true", "disturbed_rate", "false_clearly", "planning_s_median",
+                "realtime_factor_median"):
+        print(f"{key:24s} {document[key]}")
+    print(f"{'verdicts (true)':24s} {document['verdict_counts']['true']}")
+    print(f"{'verdicts (learned)':24s} {document['verdict_counts']['learned']}")
+    print(f"{'stages':24s} {document['stage_counts']}")
+    print(path)
+    return EXIT_OK if evaluation.succeeded else EXIT_PARTIAL

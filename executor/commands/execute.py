@@ -1,0 +1,115 @@
+"""`grounded execute`: a learned goal carried out by the humanoid in a new random scene."""
+
+import argparse
+from typing import Any
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
+    parser = subparsers.add_parser(
+        "execute",
+        help="carry out a learned goal in a random scene, grade it and write a replay",
+        description=(
+            "Lay out a random scene for the task, perceive it, select the objects that satisfy the "
+            "goal's criteria and not yet its expectations, place each (grasp, plan, time, simulate with "
+            "contact physics), perceive again and grade every object against the learned goal and the "
+            "task's true predicate. The goal is read from --goal, or taught on the spot by the "
+            "simulated teachers (with the concepts of --library, if given)."
+        ),
+        epilog=(
+            "writes DIR/replay.html (open it in a browser) and DIR/report.json\n"
+            "exit code: 0 every selected object done, 1 some not done, 2 bad usage or input\n"
+            "examples:\n"
+            "  grounded execute --task T1 --goal runs/teach/goal_T1.json --seed 3 --out runs/exec\n"
+            "  grounded execute --task T5 --library runs/lib.json --seed 3 --out runs/exec"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    options.add_task(parser)
+    add_goal_options(parser)
+    options.add_seed(parser, "the scene's layout and every choice of the execution")
+    options.add_out(parser)
+    options.add_scenario(parser)
+    parser.add_argument("--no-replay", action="store_true", help="do not record the replay (faster)")
+    parser.set_defaults(run=run)
+
+
+def add_goal_options(parser: argparse.ArgumentParser) -> None:
+    """--goal, --library and --time-step, shared with `grounded evaluate`."""
+    from executor.commands import options
+    from executor.evaluation import DEFAULT_TIME_STEP
+
+    parser.add_argument(
+        "--goal", default=None, metavar="FILE",
+        help="the goal JSON to carry out (from grounded teach); default: taught now by the simulated teachers",
+    )
+    options.add_library(parser, help_text="concept library JSON that teaching uses when no --goal is given")
+    parser.add_argument(
+        "--time-step", type=float, default=DEFAULT_TIME_STEP, metavar="S",
+        help=f"the physics time step in seconds (default {DEFAULT_TIME_STEP}; the scenario's is 0.002)",
+    )
+
+
+def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, Any]]:
+    """The goal to carry out and where it came from: --goal FILE, or taught now."""
+    from executor.cli import UserError
+    from learning.goal import TaskGoal
+
+    if args.task not in scenario.tasks:
+        raise UserError(f"unknown task {args.task!r}; the scenario's tasks are {', '.join(sorted(scenario.tasks))}")
+    if not 0.0 < args.time_step <= 0.02:
+        raise UserError(f"--time-step {args.time_step} must be in (0, 0.02] seconds")
+    if args.goal is not None:
+        goal = TaskGoal.load(args.goal)
+        if goal.task != args.task:
+            raise UserError(
+                f"{args.goal} is a goal of {goal.task!r}, not of --task {args.task}: its true predicate would "
+                "grade the wrong task; pass the matching --task or goal file"
+            )
+        return goal, {"goal": str(args.goal)}
+    from executor.progress import progress_bar
+    from executor.teaching import teach_task
+    from learning.concepts import ConceptLibrary
+    from learning.learner import NoUsableDemonstrationsError
+
+    library = ConceptLibrary.load(args.library) if args.library else None
+    try:
+        with progress_bar(f"teaching {args.task}") as update:
+            result = teach_task(args.task, scenario=scenario, seed=args.seed, library=library, progress=update)
+    except NoUsableDemonstrationsError as err:
+        raise UserError(str(err)) from None
+    source = {"goal": "taught", "library": args.library, "demonstrations": result.goal.n_demonstrations,
+              "teachers": list(result.goal.teachers)}
+    return result.goal, source
+
+
+def run(args: argparse.Namespace) -> int:
+    from executor.cli import EXIT_OK, EXIT_PARTIAL
+    from executor.evaluation import run_scene
+    from executor.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    goal, source = load_goal(args, scenario)
+    scene = run_scene(
+        scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,
+        replay=not args.no_replay, extra={"source": source},
+    )
+    report = scene.report
+    for o in report.objects:
+        where = "" if o.stage == "done" else f"  [{o.stage}] {o.reason}"
+        margin = "-" if o.margin is None else f"{o.margin:.2f}"
+        distance = "-" if o.signed_distance_m is None else f"{o.signed_distance_m * 100:+.1f} cm"
+        print(f"{o.id:5s} {o.truth or '?':20s} learned {o.verdict_learned:8s} (r {margin})  "
+              f"true {o.verdict_true:8s} (d {distance})  attempts {o.attempts}{where}")
+    if not report.objects:
+        print("nothing to do: no perceived object satisfies the criteria and not yet the expectations")
+    for d in report.disturbed:
+        print(f"disturbed: {d.name} moved {d.moved_m * 100:.1f} cm")
+    t = report.timing
+    print(f"planning {t.planning_s:.2f} s, simulated {t.simulated_s:.1f} s at {t.realtime_factor:.2f}x real time, "
+          f"wall {t.wall_s:.1f} s")
+    for path in (scene.replay_path, scene.report_path):
+        if path is not None:
+            print(path)
+    return EXIT_OK if report.succeeded else EXIT_PARTIAL

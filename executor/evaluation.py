@@ -1,0 +1,212 @@
+"""Executions on seeded scenes: one with its replay and report, or many for figures.
+
+`run_scene` is the one call behind `grounded execute` and `grounded demo`: build the world
+(with Meshcat when a replay is wanted), lay out a random scene for the task from the seed,
+carry out the goal, and write `replay.html` and `report.json`. `evaluate_task` runs the
+same on N scenes (seeds seed, seed + 1, ...) and summarises them (`grounded evaluate`,
+`evaluation.json`):
+
+- success_rate_true: share of the selected objects whose true verdict is clearly or barely;
+- disturbed_rate: share of the bystanders (objects the robot did not set out to move) that
+  moved more than 1 cm;
+- false_clearly: objects graded clearly against the learned goal while the true verdict is
+  almost or failed (the learned goal accepting what the task does not);
+- planning_s_median: median planning time of one pick-and-place (IK, placement, paths,
+  timing and checks; a relay and a retry are pick-and-places of their own);
+- realtime_factor_median: median over scenes of simulated time per wall second spent
+  simulating, at the plant's time step.
+"""
+
+import dataclasses
+import os
+import statistics
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from executor.execution import ExecutionParams, execute_task
+from executor.layout import sample_layout
+from executor.motion import PlanningScene
+from executor.results import ExecutionReport
+from executor.scenario import Scenario
+from executor.verdicts import ALMOST, CLEARLY, FAILED, SUCCESSES, VERDICTS
+from executor.world import World, build_world
+from learning.goal import TaskGoal
+from perception.files import write_json_atomic, write_text_atomic
+
+# The time step of executions unless told otherwise (s): 5 ms keeps the eleven-object
+# scene faster than real time with hydroelastic contact (2 ms runs at about 0.4x), and the
+# friction grasps hold at it (tests/executor/test_world_control.py lifts at 5 ms).
+DEFAULT_TIME_STEP = 0.005
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneRun:
+    """One executed scene: the report and where its files went (None when not written)."""
+
+    report: ExecutionReport
+    replay_path: Path | None
+    report_path: Path | None
+
+
+def run_scene(
+    scenario: Scenario,
+    goal: TaskGoal,
+    task: str,
+    *,
+    seed: int,
+    out: str | os.PathLike | None = None,
+    params: ExecutionParams = ExecutionParams(),
+    time_step: float | None = DEFAULT_TIME_STEP,
+    replay: bool = True,
+    extra: dict[str, Any] | None = None,
+) -> SceneRun:
+    """Execute a goal in a new random scene and write its replay and report.
+
+    Args:
+        scenario: the world.
+        goal: the goal to carry out.
+        task: the task's name (its layout and true predicate).
+        seed: seeds the layout and every choice of the execution.
+        out: folder for replay.html and report.json (None: write nothing).
+        params: execution parameters.
+        time_step: the plant's time step (s); None keeps the scenario's.
+        replay: record the execution in Meshcat and write replay.html.
+        extra: keys added to report.json (e.g. where the goal came from).
+    """
+    from pydrake.geometry import Meshcat
+
+    from executor.replay import ReplayRecorder
+
+    meshcat = Meshcat() if replay else None
+    world = build_world(scenario, meshcat=meshcat, time_step=time_step)
+    context = world.create_context()
+    world.apply_layout(context, sample_layout(scenario, np.random.default_rng(seed), task=task))
+    recorder = ReplayRecorder(meshcat) if meshcat is not None else None
+    report = execute_task(world, context, goal, task, seed=seed, params=params, replay=recorder)
+    replay_path = report_path = None
+    if out is not None:
+        folder = Path(out)
+        if recorder is not None:
+            replay_path = write_text_atomic(folder / "replay.html", recorder.finish())
+        document = {**report.to_json(), "scenario": scenario.source_path or scenario.name, **(extra or {})}
+        report_path = write_json_atomic(folder / "report.json", document)
+    return SceneRun(report, replay_path, report_path)
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluationReport:
+    """The figures of N executed scenes of one task.
+
+    Attributes:
+        task: the task.
+        seed: the first scene's seed (scene k has seed + k).
+        time_step: the plant's time step (s).
+        reports: each scene's execution report.
+    """
+
+    task: str
+    seed: int
+    time_step: float
+    reports: tuple[ExecutionReport, ...]
+
+    @property
+    def objects(self) -> list[Any]:
+        return [o for r in self.reports for o in r.objects]
+
+    @property
+    def success_rate_true(self) -> float:
+        objects = self.objects
+        return sum(o.verdict_true in SUCCESSES for o in objects) / len(objects) if objects else 1.0
+
+    @property
+    def disturbed_rate(self) -> float:
+        bystanders = sum(r.bystanders for r in self.reports)
+        return sum(len(r.disturbed) for r in self.reports) / bystanders if bystanders else 0.0
+
+    @property
+    def false_clearly(self) -> int:
+        return sum(o.verdict_learned == CLEARLY and o.verdict_true in (ALMOST, FAILED) for o in self.objects)
+
+    @property
+    def planning_s(self) -> list[float]:
+        return [t for o in self.objects for t in o.planning_s]
+
+    @property
+    def succeeded(self) -> bool:
+        return all(r.succeeded for r in self.reports)
+
+    def to_json(self) -> dict[str, Any]:
+        objects = self.objects
+        counts = {
+            "learned": {v: sum(o.verdict_learned == v for o in objects) for v in VERDICTS},
+            "true": {v: sum(o.verdict_true == v for o in objects) for v in VERDICTS},
+        }
+        stages: dict[str, int] = {}
+        for o in objects:
+            stages[o.stage] = stages.get(o.stage, 0) + 1
+        factors = [r.timing.realtime_factor for r in self.reports if r.timing.simulation_wall_s > 0]
+        planning = self.planning_s
+        return {
+            "task": self.task,
+            "scenes": len(self.reports),
+            "seeds": [r.seed for r in self.reports],
+            "time_step": self.time_step,
+            "objects": len(objects),
+            "success_rate_true": round(self.success_rate_true, 4),
+            "disturbed_rate": round(self.disturbed_rate, 4),
+            "disturbed": sum(len(r.disturbed) for r in self.reports),
+            "bystanders": sum(r.bystanders for r in self.reports),
+            "false_clearly": self.false_clearly,
+            "verdict_counts": counts,
+            "stage_counts": stages,
+            "pick_and_places": len(planning),
+            "planning_s_median": round(statistics.median(planning), 4) if planning else None,
+            "planning_s_max": round(max(planning), 4) if planning else None,
+            "realtime_factor_median": round(statistics.median(factors), 3) if factors else None,
+            "simulated_s": round(sum(r.timing.simulated_s for r in self.reports), 2),
+            "wall_s": round(sum(r.timing.wall_s for r in self.reports), 2),
+            "reports": [r.to_json() for r in self.reports],
+        }
+
+
+def evaluate_task(
+    scenario: Scenario,
+    goal: TaskGoal,
+    task: str,
+    *,
+    scenes: int,
+    seed: int = 0,
+    params: ExecutionParams = ExecutionParams(),
+    time_step: float | None = DEFAULT_TIME_STEP,
+    progress: Callable[[int, ExecutionReport], None] | None = None,
+    world: World | None = None,
+) -> EvaluationReport:
+    """Execute a goal on `scenes` seeded random scenes (no replay) and gather the figures.
+
+    Args:
+        scenario: the world.
+        goal: the goal to carry out.
+        task: the task (its layouts and true predicate).
+        scenes: how many scenes (>= 1).
+        seed: scene k is laid out and executed with seed + k.
+        params: execution parameters.
+        time_step: the plant's time step (s); None keeps the scenario's.
+        progress: called after each scene with its index and report.
+        world: a world to reuse (built when None).
+    """
+    if scenes < 1:
+        raise ValueError(f"scenes={scenes!r} must be >= 1")
+    world = world if world is not None else build_world(scenario, time_step=time_step)
+    plan_scene = PlanningScene(scenario, params=params.motion, seed=seed)
+    reports = []
+    for k in range(scenes):
+        context = world.create_context()
+        world.apply_layout(context, sample_layout(scenario, np.random.default_rng(seed + k), task=task))
+        report = execute_task(world, context, goal, task, seed=seed + k, params=params, scene=plan_scene)
+        reports.append(report)
+        if progress is not None:
+            progress(k, report)
+    return EvaluationReport(task, seed, float(world.plant.time_step()), tuple(reports))

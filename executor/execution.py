@@ -1,0 +1,976 @@
+"""Carrying out a learned goal: perceive, select, place, grasp, move, simulate, verify.
+
+`execute_task(world, context, goal, task, seed=...)` runs the design card's
+planning-integrated executor on the scene in `context`:
+
+1. Select: perceive the scene; the beliefs that satisfy hC and do not yet satisfy hE are
+   the work, nearest to a shoulder first.
+2. Place: candidates at the prototype of hE's location models, then outward by decreasing
+   activation (executor.placement), rejecting footprints that collide, overhang their
+   support or cannot be reached (IK with the grasp's hand-object pose).
+3. Grasp from the belief (executor.grasping); key poses by IK, either arm, chosen by
+   reachability and then motion length.
+4. Move: open, approach, descend, close, lift, transit, lower, open, retreat, return, each
+   planned, timed and densely re-checked (executor.motion).
+5. Simulate with contact physics (friction grasp). The fingers' opening tells a dropped
+   or missed object (they close past its width); the arm then backs off, the scene is
+   perceived again and a new grasp is tried, up to `max_attempts`.
+6. Verify after the objects settle: re-perceive, grade each object against the learned
+   goal (margin r) and the task's true predicate (signed distance d), and list the other
+   objects that moved more than `disturbed_distance`.
+
+The robot's decisions use perception only. The simulator's ground truth is read for
+grading alone: the true verdicts, which objects were disturbed, and the names in the
+report. Every object not done says the stage that failed and why.
+"""
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Context
+from scipy.optimize import linear_sum_assignment
+
+from executor.grasping import (
+    Grasp,
+    GraspError,
+    GraspParams,
+    ObjectEstimate,
+    estimate_object,
+    grasp_candidates,
+    place_pose,
+)
+from executor.motion import MotionParams, Move, Obstacle, PlanningScene, SceneState, TimedMotion, joint_distance, plan_motion, straight_line_via
+from executor.placement import (
+    Footprint,
+    Placement,
+    PlacementCandidate,
+    Support,
+    choose_placement,
+    from_frame,
+    placement_candidates,
+)
+from executor.planning import PlanningError
+from executor.tasks import ShelfPose, marker_polygon, target_signed_distance
+from executor.timing import to_piecewise_polynomial
+from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, ObjectResult, Skipped
+from executor.verdicts import SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
+from executor.world import World
+from learning.goal import GoalTerm, TaskGoal
+from perception.state import Belief, WorldState
+
+FloatArray = npt.NDArray[np.float64]
+
+@dataclasses.dataclass(frozen=True)
+class PlacementParams:
+    """How placement targets are chosen.
+
+    Attributes:
+        samples_per_model: uniform samples drawn in each location model's PCA box.
+        max_margin: only targets with hE margin r at most this are used, so that the object
+            lands well inside the learned region (perception and placement err by mm).
+        clearance: least gap (m) between the placed footprint and other objects' or fixtures'.
+        edge_margin: how far inside its support's edges the footprint stays (m).
+        max_reach_checks: unreachable candidates tried before giving up.
+        max_turns: how many yaws are tried at each candidate: the object as it lies, then
+            squared with its support's edges (either way).
+    """
+
+    samples_per_model: int = 300
+    max_margin: float = 0.9
+    clearance: float = 0.008
+    edge_margin: float = 0.01
+    max_reach_checks: int = 12
+    max_turns: int = 3
+
+
+@dataclasses.dataclass(frozen=True)
+class ExecutionParams:
+    """Parameters of one execution.
+
+    Attributes:
+        max_attempts: grasp attempts per object (a slipped or dropped object is retried
+            with a new grasp from a new perception).
+        max_relays: how often an object may be set down on the way for the other arm,
+            when no single arm reaches both it and the goal's region.
+        thresholds: where the verdicts change.
+        motion: planning and timing.
+        grasp: grasp geometry.
+        placement: placement sampling and checks.
+        settle_time: simulated seconds at most for the objects to come to rest, at the
+            start and before verifying.
+        disturbed_distance: another object that moved more than this (m) was disturbed.
+        start_delay: seconds between planning and the start of a motion in simulation.
+        held_shrink: how far (m) the held object's planning box is shrunk per face, so that
+            it does not touch the support it leaves or lands on (above the checker's padding).
+    """
+
+    max_attempts: int = 3
+    max_relays: int = 1
+    thresholds: VerdictThresholds = VerdictThresholds()
+    motion: MotionParams = MotionParams()
+    grasp: GraspParams = GraspParams()
+    placement: PlacementParams = PlacementParams()
+    settle_time: float = 1.5
+    disturbed_distance: float = 0.01
+    start_delay: float = 0.05
+    held_shrink: float = 0.007
+
+    def __post_init__(self) -> None:
+        if self.max_attempts < 1:
+            raise ValueError(f"max_attempts={self.max_attempts!r} must be >= 1")
+        if self.held_shrink <= self.motion.padding:
+            raise ValueError(
+                f"held_shrink={self.held_shrink!r} must exceed the checker's padding {self.motion.padding!r}, "
+                "or the held object collides with the support it is lifted from"
+            )
+
+
+class ExecutionFailure(Exception):
+    """One object's failure at a stage; caught per object and turned into its result."""
+
+    def __init__(self, stage: str, reason: str) -> None:
+        if stage not in STAGES:
+            raise ValueError(f"unknown stage {stage!r}; stages: {', '.join(STAGES)}")
+        self.stage = stage
+        self.reason = reason
+        super().__init__(f"{stage}: {reason}")
+
+
+def stage_of(error: PlanningError) -> str:
+    """The report's stage for a planning error's stage ("ik:pregrasp" -> "ik", ...)."""
+    head = error.stage.split(":", 1)[0]
+    return {"ik": "ik", "place": "place", "path": "path", "timing": "path", "check": "path"}.get(head, "path")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class PickPlacePlan:
+    """A planned pick-and-place of one object.
+
+    Attributes:
+        arm: the arm.
+        estimate: the object as perception saw it.
+        grasp: the grasp.
+        placement: the chosen placement.
+        turn: the yaw (rad) the object is turned by.
+        motion: the timed motion of the arm's 9 rows.
+        q_start: the robot's positions at the start (18).
+        relay: True when the placement is a relay spot on the way, not the goal.
+    """
+
+    arm: str
+    estimate: ObjectEstimate
+    grasp: Grasp
+    placement: Placement
+    turn: float
+    motion: TimedMotion
+    q_start: FloatArray
+    relay: bool = False
+
+    @property
+    def target(self) -> tuple[float, float, float]:
+        fp = self.placement.footprint
+        return (fp.x, fp.y, self.placement.support.z)
+
+
+@dataclasses.dataclass
+class _Track:
+    """One perceived object followed through the execution (internal, mutable)."""
+
+    id: str
+    appearance: FloatArray
+    expected_xy: FloatArray
+    belief: Belief | None
+    truth: str | None
+    moved: bool = False
+
+
+@dataclasses.dataclass
+class _ArmOption:
+    """An arm with a grasp whose key poses solve (internal)."""
+
+    arm: str
+    grasp: Grasp
+    q_pregrasp: FloatArray
+    q_grasp: FloatArray
+    q_lift: FloatArray
+    place: dict[tuple[float, float, float], tuple[FloatArray, FloatArray, FloatArray]] = dataclasses.field(
+        default_factory=dict
+    )
+
+
+def _appearance(belief: Belief) -> FloatArray:
+    """Percepts that do not change when an object is moved: its size and colour."""
+    parts = [belief.values[p] for p in ("width", "height", "hue") if p in belief.values]
+    return np.concatenate(parts) if parts else np.zeros(0)
+
+
+def _appearance_cost(a: FloatArray, b: FloatArray) -> float:
+    if len(a) != len(b) or len(a) < 2:
+        return 0.0
+    # Sizes in cm, the hue histogram's L1 distance in units of 0.4 (a different colour is ~2).
+    return float(np.abs(a[:2] - b[:2]).sum() / 0.01 + np.abs(a[2:] - b[2:]).sum() / 0.4)
+
+
+class _Execution:
+    """The state of one execution (internal): world, simulator, perception, tracks."""
+
+    def __init__(
+        self,
+        world: World,
+        context: Context,
+        goal: TaskGoal,
+        task: str,
+        *,
+        seed: int,
+        params: ExecutionParams,
+        scene: PlanningScene,
+        replay: Any,
+    ) -> None:
+        from executor.perception_eval import make_perceiver
+
+        self.world = world
+        self.scenario = world.scenario
+        self.context = context
+        self.goal = goal
+        self.task = task
+        self.task_spec = world.scenario.task(task)
+        self.seed = seed
+        self.params = params
+        self.scene = scene
+        self.replay = replay
+        self.rng = np.random.default_rng(seed)
+        self.plan_counter = 0
+        self.issues: list[str] = []
+        self.planning_s = 0.0
+        self.simulated_s = 0.0
+        self.simulation_wall_s = 0.0
+        self.perceiver = make_perceiver(world, context)
+        if replay is not None:
+            replay.start()
+        self.simulator = world.make_simulator(context)
+        self.q_home = world.home_positions()
+        self.shoulders = {arm: self.scene.shoulder(arm)[:2] for arm in world.arms}
+
+    # --- Simulation and perception.
+
+    def advance(self, t: float) -> None:
+        t0 = time.perf_counter()
+        start = self.context.get_time()
+        self.simulator.AdvanceTo(t)
+        self.simulation_wall_s += time.perf_counter() - t0
+        self.simulated_s += self.context.get_time() - start
+
+    def settle(self) -> None:
+        t0 = time.perf_counter()
+        start = self.context.get_time()
+        self.world.settle(self.simulator, max_time=self.params.settle_time)
+        self.simulation_wall_s += time.perf_counter() - t0
+        self.simulated_s += self.context.get_time() - start
+
+    def perceive(self) -> WorldState:
+        rgb, depth = self.world.render(self.context)
+        state = self.perceiver.perceive(rgb, depth, time=self.context.get_time())
+        for issue in state.issues:
+            if issue not in self.issues:
+                self.issues.append(issue)
+        return state
+
+    def shelf_of(self, state: WorldState) -> ShelfPose:
+        pose = state.landmarks.get("shelf")
+        if pose is None:
+            raise ExecutionFailure("perceive", "the shelf marker was not seen, so the shelf's pose is unknown")
+        return ShelfPose(*pose)
+
+    # --- Tracking objects between perceptions.
+
+    def match(self, tracks: Sequence[_Track], state: WorldState, *, gate: float = 0.06) -> None:
+        """Assign the state's beliefs to the tracks (by expected place and appearance)."""
+        beliefs = list(state.beliefs)
+        for track in tracks:
+            track.belief = None
+        if not beliefs or not tracks:
+            return
+        cost = np.full((len(tracks), len(beliefs)), 1e6)
+        for i, track in enumerate(tracks):
+            for j, belief in enumerate(beliefs):
+                d = float(np.hypot(*(belief.values["location"] - track.expected_xy)))
+                a = _appearance_cost(track.appearance, _appearance(belief))
+                if d <= gate and a <= 4.0:
+                    cost[i, j] = d / 0.02 + a
+        rows, cols = linear_sum_assignment(cost)
+        for i, j in zip(rows, cols):
+            if cost[i, j] < 1e6:
+                tracks[i].belief = beliefs[j]
+                tracks[i].expected_xy = np.asarray(beliefs[j].values["location"], dtype=np.float64).copy()
+
+    def truth_names(self, state: WorldState) -> dict[str, str]:
+        """Belief id -> the simulator's name of the object (nearest, within 3 cm): grading only."""
+        poses = {n: X.translation()[:2] for n, X in self.world.object_poses(self.context).items()}
+        names = list(poses)
+        beliefs = list(state.beliefs)
+        if not names or not beliefs:
+            return {}
+        cost = np.array([[np.hypot(*(b.values["location"] - poses[n])) for n in names] for b in beliefs])
+        rows, cols = linear_sum_assignment(np.where(cost <= 0.03, cost, 1e6))
+        return {beliefs[r].id: names[c] for r, c in zip(rows, cols) if cost[r, c] <= 0.03}
+
+    # --- Planning one pick-and-place.
+
+    def plan(self, target: _Track, state: WorldState, *, allow_relay: bool = True) -> PickPlacePlan:
+        """Choose grasp, arm and placement and plan the timed motion; when no arm reaches
+        both the object and the goal's region, a relay: a place in between that the other
+        arm reaches."""
+        shelf = self.shelf_of(state)
+        shelf_tuple = (shelf.x, shelf.y, shelf.yaw)
+        grasp_params = self.params.grasp
+        try:
+            estimate = estimate_object(target.belief, self.scenario, shelf_tuple, params=grasp_params)
+            grasps = grasp_candidates(estimate, grasp_params)
+        except GraspError as err:
+            raise ExecutionFailure("grasp", str(err)) from None
+        others = [
+            estimate_object(b, self.scenario, shelf_tuple, params=grasp_params)
+            for b in state.beliefs
+            if b.id != target.belief.id
+        ]
+        obstacles = tuple(o.obstacle() for o in others)
+        with_target = SceneState(obstacles + (estimate.obstacle(),))
+        without_target = SceneState(obstacles)
+        q_start = self.world.command_source.desired_state(self.context)[: len(self.q_home)]
+        self.scene.set_shelf(shelf)
+        options = self.arm_options(estimate, grasps, shelf, q_start, with_target, without_target)
+        relay = False
+        try:
+            placement, option, turn = self.choose_place(estimate, options, others, shelf, q_start)
+        except ExecutionFailure as err:
+            # Only one arm reaches the object: maybe the other reaches the goal's region.
+            if not allow_relay or len(options) == len(self.world.arms):
+                raise
+            try:
+                placement, option, turn = self.choose_relay(estimate, options, others, shelf, q_start)
+            except ExecutionFailure as relay_err:
+                raise ExecutionFailure("place", f"{err.reason}; {relay_err.reason}") from None
+            relay = True
+        errors, stage = [], "path"
+        # The arm with the shorter motion first; the other arm when its path fails.
+        key = _key(placement.footprint)
+        for opt in [option] + [o for o in options if o is not option and key in o.place]:
+            q_place, q_preplace, q_retreat = opt.place[key]
+            self.plan_counter += 1
+            try:
+                moves = self.moves(opt, estimate, placement, obstacles, q_start, q_preplace, q_place, q_retreat, shelf)
+                motion = plan_motion(self.scene, opt.arm, q_start, moves, shelf=shelf,
+                                     seed=self.seed * 1000 + self.plan_counter)
+            except PlanningError as err:
+                errors.append(f"{opt.arm} arm: {err}")
+                stage = stage_of(err)
+                continue
+            return PickPlacePlan(opt.arm, estimate, opt.grasp, placement, turn, motion, q_start, relay)
+        raise ExecutionFailure(stage, "; ".join(errors))
+
+    def arm_options(
+        self,
+        estimate: ObjectEstimate,
+        grasps: list[Grasp],
+        shelf: ShelfPose,
+        q_start: FloatArray,
+        with_target: SceneState,
+        without_target: SceneState,
+    ) -> list[_ArmOption]:
+        """For each arm (nearest shoulder first), the first grasp whose pre-grasp, grasp and
+        lift poses solve."""
+        arms = sorted(self.world.arms, key=lambda a: float(np.hypot(*(np.asarray(estimate.p_W) - self.shoulders[a]))))
+        options, reasons = [], []
+        for arm in arms:
+            for grasp in grasps:
+                held = SceneState(without_target.obstacles, grasp.held(shrink=self.params.held_shrink))
+                pre = self.scene.solve_ik(arm, grasp.pregrasp(self.params.grasp), shelf=shelf, q_seed=q_start,
+                                          opening=grasp.opening, state=with_target)
+                if not pre.success:
+                    reasons.append(f"{arm} pre-grasp: {pre.reason}")
+                    continue
+                at = self.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=pre.q, opening=grasp.opening,
+                                         state=without_target)
+                if not at.success:
+                    reasons.append(f"{arm} grasp: {at.reason}")
+                    continue
+                lift = self.scene.solve_ik(arm, grasp.lifted(self.params.grasp), shelf=shelf, q_seed=at.q,
+                                           opening=grasp.across, state=held)
+                if not lift.success:
+                    reasons.append(f"{arm} lift: {lift.reason}")
+                    continue
+                options.append(_ArmOption(arm, grasp, pre.q, at.q, lift.q))
+                break
+        if not options:
+            raise ExecutionFailure("ik", "no arm reaches a grasp of the object: " + "; ".join(reasons[:4]))
+        return options
+
+    def supports(self, shelf: ShelfPose) -> dict[str, Support]:
+        """The surfaces objects rest on: the perceived shelf top and the table."""
+        table = self.scenario.table
+        return {
+            "shelf": Support("shelf", Footprint(shelf.x, shelf.y, *self.scenario.shelf.size, shelf.yaw),
+                             table.top_z + self.scenario.shelf.height),
+            "table": Support("table", Footprint(table.center_xy[0], table.center_xy[1], *table.size), table.top_z),
+        }
+
+    def fixture_obstacles(self, support: Support, shelf: ShelfPose) -> list[Footprint]:
+        """What a footprint on `support` must keep clear of besides the objects: the
+        shelf's base on the table, the marker on the shelf (which perception needs to see)."""
+        if support.name == "table":
+            return [Footprint(shelf.x, shelf.y, *self.scenario.shelf.size, shelf.yaw)]
+        return [_marker_footprint(self.scenario, shelf)]
+
+    def choose_place(
+        self,
+        estimate: ObjectEstimate,
+        options: list[_ArmOption],
+        others: list[ObjectEstimate],
+        shelf: ShelfPose,
+        q_start: FloatArray,
+    ) -> tuple[Placement, _ArmOption, float]:
+        """The placement (prototype first, then by activation) and the arm that reaches it
+        with the shortest motion."""
+        pp = self.params.placement
+        try:
+            candidates = placement_candidates(self.goal.expectations, (shelf.x, shelf.y, shelf.yaw), rng=self.rng,
+                                              samples_per_model=pp.samples_per_model)
+        except PlanningError as err:
+            raise ExecutionFailure("place", err.reason) from None
+        candidates = [c for c in candidates if c.margin <= pp.max_margin]
+        support = self.target_support(shelf)
+        return self.place_among(estimate, options, others, shelf, q_start, candidates, support)
+
+    def choose_relay(
+        self,
+        estimate: ObjectEstimate,
+        options: list[_ArmOption],
+        others: list[ObjectEstimate],
+        shelf: ShelfPose,
+        q_start: FloatArray,
+    ) -> tuple[Placement, _ArmOption, float]:
+        """A spot near the robot's mid-plane where an arm that grasps the object can put it
+        down and the other arm can pick it up (one arm alone cannot carry it to the goal)."""
+        grasping = {o.arm for o in options}
+        receivers = [a for a in self.world.arms if a not in grasping]
+        errors = []
+        for support in self.supports(shelf).values():
+            # A grid over the support, nearest the mid-plane first, then nearest the shoulders.
+            top = support.top
+            u = np.arange(-0.5 * top.length, 0.5 * top.length + 1e-9, 0.015)
+            v = np.arange(-0.5 * top.width, 0.5 * top.width + 1e-9, 0.015)
+            grid = from_frame(top.pose, np.array([[a, b] for a in u for b in v]))
+            grid = grid[np.abs(grid[:, 1]) < 0.2]
+            order = np.lexsort((grid[:, 0], np.round(np.abs(grid[:, 1]), 2)))
+            candidates = [PlacementCandidate(grid[k].copy(), 0.0, 0.0) for k in order]
+
+            def receivable(placed: Footprint, sup: Support) -> bool:
+                moved = dataclasses.replace(estimate, p_W=(placed.x, placed.y), yaw=placed.yaw, support=sup.name,
+                                            support_z=sup.z)
+                state = SceneState(tuple(o.obstacle() for o in others))
+                for arm in receivers:
+                    for grasp in grasp_candidates(moved, self.params.grasp)[:2]:
+                        pre = self.scene.solve_ik(arm, grasp.pregrasp(self.params.grasp), shelf=shelf,
+                                                  q_seed=self.q_home, opening=grasp.opening, state=state)
+                        if pre.success and self.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=pre.q,
+                                                               opening=grasp.opening, state=state).success:
+                            return True
+                return False
+
+            try:
+                return self.place_among(estimate, options, others, shelf, q_start, candidates, support,
+                                        also=receivable)
+            except ExecutionFailure as err:
+                errors.append(err.reason)
+        raise ExecutionFailure(
+            "place", "no arm reaches both the object and the goal's region, and no relay spot that both arms "
+            "reach is free: " + "; ".join(errors))
+
+    def place_among(
+        self,
+        estimate: ObjectEstimate,
+        options: list[_ArmOption],
+        others: list[ObjectEstimate],
+        shelf: ShelfPose,
+        q_start: FloatArray,
+        candidates: list[PlacementCandidate],
+        support: Support,
+        *,
+        also: Callable[[Footprint, Support], bool] | None = None,
+    ) -> tuple[Placement, _ArmOption, float]:
+        """The first candidate on `support` that is free and that an arm option reaches (and
+        that passes `also`), with the arm of the shortest motion."""
+        pp = self.params.placement
+        obstacles = [o.footprint() for o in others] + self.fixture_obstacles(support, shelf)
+        reached: dict[tuple[float, float, float], _ArmOption] = {}
+        # Keep the object as it lies, or square it with its support (a long object may
+        # fit only one way).
+        turns = sorted({round(_half_turn(yaw - estimate.yaw), 3)
+                        for yaw in (estimate.yaw, support.top.yaw, support.top.yaw + math.pi / 2)}, key=abs)
+
+        def reachable(placed: Footprint, sup: Support) -> bool:
+            turn = placed.yaw - estimate.yaw
+            best = None
+            for option in options:
+                solution = self.place_solution(option, placed, sup, turn, others, shelf)
+                if solution is None:
+                    continue
+                option.place[_key(placed)] = solution
+                q_place, q_preplace, q_retreat = solution
+                rows = self.scene.arm_rows(option.arm)[:7]
+                length = (joint_distance(q_start[rows], option.q_pregrasp[rows])
+                          + joint_distance(option.q_lift[rows], q_preplace[rows])
+                          + joint_distance(q_retreat[rows], self.q_home[rows]))
+                if best is None or length < best[0]:
+                    best = (length, option)
+            if best is None or (also is not None and not also(placed, sup)):
+                return False
+            reached[_key(placed)] = best[1]
+            return True
+
+        try:
+            placement = choose_placement(
+                candidates, estimate.footprint(), [support], obstacles, reachable=reachable,
+                clearance=pp.clearance, edge_margin=pp.edge_margin, max_reach_checks=pp.max_reach_checks,
+                turns=turns[: pp.max_turns],
+            )
+        except PlanningError as err:
+            raise ExecutionFailure("place", f"{err.reason} on the {support.name}") from None
+        option = reached[_key(placement.footprint)]
+        return placement, option, placement.footprint.yaw - estimate.yaw
+
+    def place_solution(
+        self,
+        option: _ArmOption,
+        placed: Footprint,
+        support: Support,
+        turn: float,
+        others: list[ObjectEstimate],
+        shelf: ShelfPose,
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """IK for the place, pre-place and retreat poses of one arm option, or None."""
+        gp = self.params.grasp
+        grasp = option.grasp
+        X_place = place_pose(grasp, [placed.x, placed.y], support.z, turn, gp)
+        X_pre = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, gp.approach_height])
+        obstacles = tuple(o.obstacle() for o in others)
+        held = SceneState(obstacles, grasp.held(shrink=self.params.held_shrink))
+        # Holding, the fingers rest on the object's sides (`across`), not where commanded.
+        pre = self.scene.solve_ik(option.arm, X_pre, shelf=shelf, q_seed=option.q_lift, opening=grasp.across, state=held)
+        if not pre.success:
+            return None
+        at = self.scene.solve_ik(option.arm, X_place, shelf=shelf, q_seed=pre.q, opening=grasp.across, state=held)
+        if not at.success:
+            return None
+        # Open fingers around the placed object must not touch the others.
+        release = self.release_opening(grasp)
+        released = at.q.copy()
+        released[self.scene.arm_rows(option.arm)[7:]] = 0.5 * release
+        self.scene.set_state(SceneState(obstacles), option.arm)
+        if not self.scene.is_free(released):
+            return None
+        retreat = self.scene.solve_ik(option.arm, X_pre, shelf=shelf, q_seed=at.q, opening=release,
+                                      state=SceneState(obstacles))
+        if not retreat.success:
+            return None
+        return at.q, pre.q, retreat.q
+
+    def release_opening(self, grasp: Grasp) -> float:
+        return min(grasp.opening, grasp.across + 2 * self.params.grasp.release_clearance)
+
+    def target_support(self, shelf: ShelfPose) -> Support:
+        """The support hE expects: the shelf top when the prototype of hE's location models
+        lies on the perceived shelf, else the table."""
+        supports = self.supports(shelf)
+        prototype = _location_prototype(self.goal.expectations, shelf)
+        if prototype is None:
+            raise ExecutionFailure("place", "the goal expects no location (hE has no location or shelf_location model)")
+        return supports["shelf"] if supports["shelf"].top.contains_points(prototype[None])[0] else supports["table"]
+
+    def moves(
+        self,
+        option: _ArmOption,
+        estimate: ObjectEstimate,
+        placement: Placement,
+        obstacles: tuple[Obstacle, ...],
+        q_start: FloatArray,
+        q_preplace: FloatArray,
+        q_place: FloatArray,
+        q_retreat: FloatArray,
+        shelf: ShelfPose,
+    ) -> list[Move]:
+        """The pick-and-place as moves of the arm's 9 rows."""
+        mp, gp = self.params.motion, self.params.grasp
+        arm, grasp = option.arm, option.grasp
+        rows = self.scene.arm_rows(arm)
+
+        def row(q: FloatArray, opening: float) -> FloatArray:
+            out = q[rows].copy()
+            out[7:] = 0.5 * opening
+            return out
+
+        held = grasp.held(shrink=self.params.held_shrink)
+        free = SceneState(obstacles)
+        carrying = SceneState(obstacles, held)
+        placed = Obstacle("placed", (placement.footprint.x, placement.footprint.y,
+                                     placement.support.z + 0.5 * estimate.height),
+                          (placement.footprint.length, placement.footprint.width, estimate.height),
+                          placement.footprint.yaw)
+        release = self.release_opening(grasp)
+        home_opening = float(self.q_home[rows[7:]].sum())
+        X_pre, X_grasp = grasp.pregrasp(gp), grasp.X_WG
+        turn = placement.footprint.yaw - estimate.yaw
+        X_place = place_pose(grasp, [placement.footprint.x, placement.footprint.y], placement.support.z, turn, gp)
+        X_preplace = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, gp.approach_height])
+
+        def line(qa: FloatArray, qb: FloatArray, Xa: RigidTransform, Xb: RigidTransform, opening: float,
+                 state: SceneState, *, command: float | None = None) -> tuple[FloatArray, ...]:
+            via = straight_line_via(self.scene, arm, qa, qb, Xa, Xb, shelf=shelf, opening=opening, state=state)
+            return tuple(row(q, opening if command is None else command) for q in via)
+
+        with_target = SceneState(obstacles + (estimate.obstacle(),))
+        ready = self.scene.ready.get(arm)
+
+        def via_ready(opening: float) -> tuple[FloatArray, ...]:
+            if ready is None:
+                return ()
+            out = ready.copy()
+            out[7:] = 0.5 * opening
+            return (out,)
+
+        # Transit over the top: rise to the higher of the two ends, cross, then descend.
+        X_lift = grasp.lifted(gp)
+        z_carry = max(X_lift.translation()[2], X_preplace.translation()[2])
+        carry_via = []
+        for q_seed, X in ((option.q_lift, X_lift), (q_preplace, X_preplace)):
+            if X.translation()[2] < z_carry - 0.01:
+                X_high = RigidTransform(X.rotation(), [*X.translation()[:2], z_carry])
+                high = self.scene.solve_ik(arm, X_high, shelf=shelf, q_seed=q_seed, opening=grasp.across,
+                                           state=carrying)
+                if high.success:
+                    carry_via.append(row(high.q, grasp.closed))
+        return [
+            Move("open", row(q_start, grasp.opening), with_target, mp.finger_speed),
+            Move("approach", row(option.q_pregrasp, grasp.opening), with_target, mp.transit_speed, plan=True,
+                 via=via_ready(grasp.opening)),
+            Move("descend", row(option.q_grasp, grasp.opening), free, mp.contact_speed,
+                 via=line(option.q_pregrasp, option.q_grasp, X_pre, X_grasp, grasp.opening, free)),
+            Move("close", row(option.q_grasp, grasp.closed), free, mp.finger_speed, dwell=0.3, check=False),
+            Move("lift", row(option.q_lift, grasp.closed), carrying, mp.contact_speed,
+                 via=line(option.q_grasp, option.q_lift, X_grasp, grasp.lifted(gp), grasp.across, carrying,
+                          command=grasp.closed), check_opening=grasp.across),
+            Move("transit", row(q_preplace, grasp.closed), carrying, mp.transit_speed, plan=True,
+                 via=tuple(carry_via), check_opening=grasp.across),
+            Move("lower", row(q_place, grasp.closed), carrying, mp.contact_speed,
+                 via=line(q_preplace, q_place, X_preplace, X_place, grasp.across, carrying, command=grasp.closed),
+                 check_opening=grasp.across),
+            Move("release", row(q_place, release), free, mp.finger_speed, dwell=0.3, check=False),
+            Move("retreat", row(q_retreat, release), free, mp.contact_speed,
+                 via=line(q_place, q_retreat, X_place, X_preplace, release, free)),
+            Move("return", row(self.q_home, release), SceneState(obstacles + (placed,)), mp.transit_speed, plan=True,
+                 via=via_ready(release)),
+            Move("rest", row(self.q_home, home_opening), SceneState(obstacles + (placed,)), mp.finger_speed),
+        ]
+
+    # --- Running a plan.
+
+    def finger_opening(self, arm: str) -> float:
+        q = self.world.robot_positions(self.context)
+        return float(q[self.world.command_rows(arm)[7:]].sum())
+
+    def run(self, plan: PickPlacePlan) -> str | None:
+        """Simulate a plan; None when it went through, else why the grasp failed (the arm
+        is then back at home and the fingers open)."""
+        motion = plan.motion
+        t0 = self.context.get_time() + self.params.start_delay
+        trajectory = to_piecewise_polynomial(dataclasses.replace(motion.path, t=motion.path.t + t0))
+        self.world.set_trajectory(self.context, trajectory, arm=plan.arm)
+        grasp = plan.grasp
+        # Held: the fingers stopped at the object's sides; empty: they closed past them.
+        threshold = grasp.closed + 0.5 * (grasp.across - grasp.closed)
+        for check, what in (("lift", "after lifting"), ("lower", "on arrival at the place")):
+            self.advance(t0 + motion.ends[check])
+            opening = self.finger_opening(plan.arm)
+            if opening < threshold:
+                reason = (f"the fingers closed to {opening * 100:.1f} cm {what} (the object is "
+                          f"{grasp.across * 100:.1f} cm across): the grasp slipped or dropped it")
+                self.recover(plan)
+                return reason
+        self.advance(t0 + motion.duration)
+        return None
+
+    def recover(self, plan: PickPlacePlan) -> None:
+        """After a failed grasp: open the fingers, back off straight up, go home."""
+        arm = plan.arm
+        rows = self.scene.arm_rows(arm)
+        q_now = self.world.robot_positions(self.context)
+        q_command = q_now.copy()
+        q_command[rows[7:]] = 0.5 * plan.grasp.opening
+        state = self.perceive()
+        shelf = self.shelf_of(state)
+        obstacles = tuple(estimate_object(b, self.scenario, (shelf.x, shelf.y, shelf.yaw)).obstacle()
+                          for b in state.beliefs)
+        X_now = self.scene.gripper_pose(arm, q_now)
+        X_up = RigidTransform(X_now.rotation(), X_now.translation() + [0.0, 0.0, self.params.grasp.approach_height])
+        up = self.scene.solve_ik(arm, X_up, shelf=shelf, q_seed=q_command, opening=plan.grasp.opening,
+                                 state=SceneState())
+        moves = [Move("release", q_command[rows], SceneState(), self.params.motion.finger_speed, dwell=0.2,
+                      check=False)]
+        if up.success:
+            moves.append(Move("back off", up.q[rows], SceneState(), self.params.motion.contact_speed, check=False))
+        home = self.q_home[rows].copy()
+        home[7:] = 0.5 * plan.grasp.opening
+        moves.append(Move("home", home, SceneState(obstacles), self.params.motion.transit_speed, plan=True))
+        moves.append(Move("rest", self.q_home[rows], SceneState(obstacles), self.params.motion.finger_speed))
+        t_plan = time.perf_counter()
+        self.plan_counter += 1
+        try:
+            motion = plan_motion(self.scene, arm, q_command, moves, shelf=shelf, seed=self.seed * 1000 + self.plan_counter)
+        except PlanningError as err:
+            raise _Abort(f"the {arm} arm could not return home after a failed grasp: {err}") from None
+        finally:
+            self.planning_s += time.perf_counter() - t_plan
+        t0 = self.context.get_time() + self.params.start_delay
+        trajectory = to_piecewise_polynomial(dataclasses.replace(motion.path, t=motion.path.t + t0))
+        self.world.set_trajectory(self.context, trajectory, arm=arm)
+        self.advance(t0 + motion.duration)
+        self.settle()
+
+
+class _Abort(Exception):
+    """The execution cannot go on (the arm is stuck away from home)."""
+
+
+def _key(fp: Footprint) -> tuple[float, float, float]:
+    return (round(fp.x, 6), round(fp.y, 6), round(fp.yaw, 6))
+
+
+def _half_turn(angle: float) -> float:
+    """An angle wrapped to (-pi/2, pi/2]: a footprint turned by pi is the same footprint."""
+    wrapped = math.remainder(angle, math.pi)
+    return math.pi / 2 if wrapped == -math.pi / 2 else wrapped
+
+
+def _marker_footprint(scenario: Any, shelf: ShelfPose) -> Footprint:
+    corners = marker_polygon(scenario, shelf)
+    centre = corners.mean(axis=0)
+    along_x, along_y = scenario.shelf.marker_size
+    return Footprint(float(centre[0]), float(centre[1]), along_x, along_y, shelf.yaw)
+
+
+def _location_prototype(expectations: Sequence[GoalTerm], shelf: ShelfPose) -> FloatArray | None:
+    """Where hE's location models put their prototype in W (the shelf-frame model first)."""
+    for percept in ("shelf_location", "location"):
+        for term in expectations:
+            if term.percept == percept:
+                mean = term.model.mean_
+                if percept == "shelf_location":
+                    return from_frame((shelf.x, shelf.y, shelf.yaw), mean[None])[0]
+                return np.asarray(mean, dtype=np.float64)
+    return None
+
+
+def execute_task(
+    world: World,
+    context: Context,
+    goal: TaskGoal,
+    task: str,
+    *,
+    seed: int,
+    params: ExecutionParams = ExecutionParams(),
+    scene: PlanningScene | None = None,
+    replay: Any = None,
+) -> ExecutionReport:
+    """Carry out a learned goal in the scene held by `context`.
+
+    Args:
+        world: the simulated world.
+        context: a root context with the scene laid out (e.g. `World.apply_layout`); it is
+            simulated forward in place.
+        goal: the learned goal (hC, hE).
+        task: the task's name in the scenario, for the true predicate (grading).
+        seed: seeds every random choice (placement sampling, IK restarts, OMPL).
+        params: execution parameters.
+        scene: a planning scene of the world to reuse (built when None, ~0.5 s).
+        replay: an `executor.replay.ReplayRecorder` on the world's Meshcat, or None.
+
+    Returns:
+        The report: per selected object its stage, reason, attempts and both verdicts,
+        the disturbed objects and the timing.
+    """
+    wall0 = time.perf_counter()
+    if scene is None:
+        scene = PlanningScene(world.scenario, params=params.motion, seed=seed)
+    else:
+        scene.seed = seed
+    run = _Execution(world, context, goal, task, seed=seed, params=params, scene=scene, replay=replay)
+    run.settle()
+    state = run.perceive()
+    truth = run.truth_names(state)
+    start_poses = {n: X.translation().copy() for n, X in world.object_poses(context).items()}
+    tracks = [
+        _Track(b.id, _appearance(b), np.asarray(b.values["location"], dtype=np.float64).copy(), b, truth.get(b.id))
+        for b in state.beliefs
+    ]
+    if replay is not None:
+        replay.draw_goal(goal, state.landmarks.get("shelf"), world.scenario, run.task_spec, world.shelf_pose(context))
+    work, skipped = _select(goal, tracks, run.shoulders)
+    outcomes: dict[str, _Outcome] = {}
+    aborted = None
+    for k, track in enumerate(work):
+        outcome = outcomes[track.id] = _Outcome()
+        if aborted is not None:
+            outcome.fail("path", aborted)
+            continue
+        try:
+            _handle(run, track, tracks, state if k == 0 else None, outcome)
+        except ExecutionFailure as err:
+            outcome.fail(err.stage, err.reason)
+        except _Abort as err:
+            outcome.fail("path", str(err))
+            aborted = f"not attempted: {err}"
+    results, disturbed, bystanders = _verify(run, work, tracks, outcomes, start_poses)
+    if replay is not None:
+        replay.show_verdicts(results, {t.id: t.belief for t in work}, world.scenario.table.top_z)
+    timing = ExecutionTiming(run.planning_s, run.simulated_s, run.simulation_wall_s, time.perf_counter() - wall0)
+    return ExecutionReport(
+        task=task, seed=seed, time_step=float(world.plant.time_step()), objects=tuple(results),
+        skipped=tuple(skipped), disturbed=tuple(disturbed), bystanders=bystanders, issues=tuple(run.issues),
+        timing=timing,
+    )
+
+
+@dataclasses.dataclass
+class _Outcome:
+    """What happened to one selected object before verification (internal)."""
+
+    stage: str = "done"
+    reason: str = ""
+    attempts: int = 0
+    relays: int = 0
+    arm: str | None = None
+    target: tuple[float, float, float] | None = None
+    support: str | None = None
+    planning_s: list[float] = dataclasses.field(default_factory=list)
+
+    def fail(self, stage: str, reason: str) -> None:
+        self.stage, self.reason = stage, reason
+
+
+def _select(
+    goal: TaskGoal, tracks: list[_Track], shoulders: dict[str, FloatArray]
+) -> tuple[list[_Track], list[Skipped]]:
+    """The work: beliefs satisfying hC and not yet hE, nearest to a shoulder first."""
+    work, skipped = [], []
+    for track in tracks:
+        belief = track.belief
+        criteria = goal.evaluate_criteria(belief)
+        if belief.merged:
+            skipped.append(Skipped(belief.id, track.truth, "perception merged it with a touching object"))
+        elif not criteria.satisfied:
+            skipped.append(Skipped(belief.id, track.truth, f"not in the task: hC fails on {', '.join(criteria.failed)}"))
+        elif goal.evaluate_expectations(belief).satisfied:
+            skipped.append(Skipped(belief.id, track.truth, "already satisfies hE"))
+        else:
+            work.append(track)
+    work.sort(key=lambda t: min(float(np.hypot(*(t.expected_xy - s))) for s in shoulders.values()))
+    return work, skipped
+
+
+def _handle(run: _Execution, track: _Track, tracks: list[_Track], state: WorldState | None, outcome: _Outcome) -> None:
+    """Pick and place one object: relays when one arm cannot carry it all the way, new
+    grasps after a slip or drop, until it is placed or `max_attempts` grasps failed.
+
+    Raises:
+        ExecutionFailure: the stage and reason it could not be done.
+    """
+    params = run.params
+    failures = 0
+    while True:
+        if state is None:
+            state = run.perceive()
+            run.match(tracks, state)
+        if track.belief is None:
+            raise ExecutionFailure("perceive", "perception lost sight of the object")
+        if outcome.attempts > 0 and run.goal.evaluate_expectations(track.belief).satisfied:
+            return
+        t_plan = time.perf_counter()
+        try:
+            plan = run.plan(track, state, allow_relay=outcome.relays < params.max_relays)
+        finally:
+            elapsed = time.perf_counter() - t_plan
+            run.planning_s += elapsed
+            outcome.planning_s.append(elapsed)
+        outcome.attempts += 1
+        outcome.arm, outcome.target, outcome.support = plan.arm, plan.target, plan.placement.support.name
+        if run.replay is not None:
+            run.replay.mark_target(track.id, plan.target, relay=plan.relay)
+        track.moved = True
+        failure = run.run(plan)
+        state = None
+        if failure is None:
+            track.expected_xy = np.array(plan.target[:2])
+            if not plan.relay:
+                return
+            # Set down on the way: the other arm takes it from here.
+            outcome.relays += 1
+            continue
+        failures += 1
+        if failures >= params.max_attempts:
+            raise ExecutionFailure("grasp", f"every one of {failures} grasps failed; the last: {failure}")
+
+
+def _verify(
+    run: _Execution,
+    work: list[_Track],
+    tracks: list[_Track],
+    outcomes: dict[str, _Outcome],
+    start_poses: dict[str, FloatArray],
+) -> tuple[list[ObjectResult], list[Disturbance], int]:
+    """Let everything settle, perceive again, grade each selected object against the
+    learned goal and the true predicate, and find the other objects that moved."""
+    world, params = run.world, run.params
+    run.settle()
+    state = run.perceive()
+    run.match(tracks, state, gate=0.08)
+    true_shelf = world.shelf_pose(run.context)
+    truths = {t.name: t for t in world.object_truths(run.context)}
+    results = []
+    for track in work:
+        outcome = outcomes[track.id]
+        margin = None if track.belief is None else float(run.goal.evaluate_expectations(track.belief).margin)
+        v_learned = learned_verdict(margin, params.thresholds)
+        d = None
+        if track.truth is not None and track.truth in truths:
+            d = target_signed_distance(truths[track.truth], run.task_spec, world.scenario, true_shelf)
+            d = float(d) if math.isfinite(d) else None
+        v_true = true_verdict(d, params.thresholds)
+        stage, reason = outcome.stage, outcome.reason
+        if stage == "done" and (v_learned not in SUCCESSES or v_true not in SUCCESSES):
+            stage = "verify"
+            r_text = "lost from view" if margin is None else f"r = {margin:.2f} ({v_learned})"
+            d_text = "not resting on the target surface" if d is None else f"d = {d * 100:+.1f} cm ({v_true})"
+            reason = f"after placing: learned goal {r_text}; true predicate {d_text}"
+        results.append(ObjectResult(
+            id=track.id, truth=track.truth, stage=stage, reason=reason, attempts=outcome.attempts,
+            relays=outcome.relays, verdict_learned=v_learned, verdict_true=v_true, margin=margin,
+            signed_distance_m=d, arm=outcome.arm, target=outcome.target, support=outcome.support,
+            planning_s=tuple(outcome.planning_s),
+        ))
+    # The others: every object the robot did not set out to move.
+    handled = {t.truth for t in work if t.moved and t.truth is not None}
+    end_poses = world.object_poses(run.context, include_hidden=True)
+    disturbed = []
+    for name, p0 in start_poses.items():
+        if name in handled:
+            continue
+        moved = float(np.linalg.norm(end_poses[name].translation() - p0))
+        if moved > params.disturbed_distance:
+            disturbed.append(Disturbance(name, moved))
+    return results, disturbed, len(start_poses) - len(handled)

@@ -1,0 +1,172 @@
+"""What an execution reports: per selected object its stage, reason, attempts and two
+verdicts, the disturbed objects, and where the time went. Every type has `to_json`, the
+format of `report.json` (`grounded execute`)."""
+
+import dataclasses
+import math
+from typing import Any
+
+# The stages an object can end in, and what each means.
+STAGES = {
+    "done": "moved and verified: both verdicts are clearly or barely",
+    "perceive": "perception lost sight of the object",
+    "grasp": "no grasp fits the object, or every grasp slipped or dropped it",
+    "place": "no placement inside the goal's region is free, supported and reachable",
+    "ik": "no arm reaches the grasp",
+    "path": "no collision-free, timed path for the arm",
+    "verify": "moved, but the end state does not satisfy the goal (learned or true)",
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class ObjectResult:
+    """What became of one selected object.
+
+    Attributes:
+        id: the belief's id in the first perception.
+        truth: the simulator's name of the object (ground truth, for people and grading).
+        stage: "done", or the stage that failed (see `STAGES`).
+        reason: why it failed, for people (empty when done).
+        attempts: pick-and-places started (a relay and a retry after a slip each count).
+        relays: how often it was set down on the way for the other arm.
+        verdict_learned: against the learned goal: clearly, barely, almost or failed.
+        verdict_true: against the task's true predicate.
+        margin: r = max over hE's models and components of |v'_i| / tau_i at the end
+            (None when the object was lost).
+        signed_distance_m: d of its footprint centre to the true region's boundary at the
+            end (positive inside; None when it does not rest on the region's surface).
+        arm: the arm that moved it (None when none did).
+        target: (x, y, z) of the chosen placement (footprint centre on its support), or None.
+        support: "table" or "shelf": where it was to be placed.
+        planning_s: seconds spent planning each attempt (IK, placement, paths, timing, checks).
+    """
+
+    id: str
+    truth: str | None
+    stage: str
+    reason: str
+    attempts: int
+    relays: int
+    verdict_learned: str
+    verdict_true: str
+    margin: float | None
+    signed_distance_m: float | None
+    arm: str | None = None
+    target: tuple[float, float, float] | None = None
+    support: str | None = None
+    planning_s: tuple[float, ...] = ()
+
+    @property
+    def succeeded(self) -> bool:
+        return self.stage == "done"
+
+    def to_json(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["target"] = None if self.target is None else [round(v, 5) for v in self.target]
+        out["planning_s"] = [round(v, 4) for v in self.planning_s]
+        for key in ("margin", "signed_distance_m"):
+            value = out[key]
+            out[key] = None if value is None or not math.isfinite(value) else round(value, 5)
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class Disturbance:
+    """Another object that moved: its name and how far (m, footprint centre)."""
+
+    name: str
+    moved_m: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"name": self.name, "moved_m": round(self.moved_m, 4)}
+
+
+@dataclasses.dataclass(frozen=True)
+class ExecutionTiming:
+    """Where the time went.
+
+    Attributes:
+        planning_s: total seconds of planning (every attempt of every object).
+        simulated_s: seconds of simulated time.
+        simulation_wall_s: wall seconds spent simulating them.
+        wall_s: wall seconds of the whole execution (perception, planning, simulation).
+    """
+
+    planning_s: float
+    simulated_s: float
+    simulation_wall_s: float
+    wall_s: float
+
+    @property
+    def realtime_factor(self) -> float:
+        """Simulated seconds per wall second of simulation (above 1: faster than real time)."""
+        return self.simulated_s / self.simulation_wall_s if self.simulation_wall_s > 0 else math.inf
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "planning_s": round(self.planning_s, 4),
+            "simulated_s": round(self.simulated_s, 3),
+            "simulation_wall_s": round(self.simulation_wall_s, 3),
+            "wall_s": round(self.wall_s, 3),
+            "realtime_factor": round(self.realtime_factor, 3),
+        }
+
+
+@dataclasses.dataclass(frozen=True)
+class Skipped:
+    """A perceived belief that was not part of the work, and why."""
+
+    id: str
+    truth: str | None
+    reason: str
+
+    def to_json(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass(frozen=True)
+class ExecutionReport:
+    """The outcome of one execution.
+
+    Attributes:
+        task: the task's name.
+        seed: the seed every random choice came from.
+        time_step: the plant's time step (s).
+        objects: the selected objects, in the order they were handled.
+        skipped: the other beliefs and why they were not selected.
+        disturbed: other objects that moved more than the threshold.
+        bystanders: how many objects the robot did not set out to move (the disturbed
+            ones are among them).
+        issues: what perception reported.
+        timing: where the time went.
+    """
+
+    task: str
+    seed: int
+    time_step: float
+    objects: tuple[ObjectResult, ...]
+    skipped: tuple[Skipped, ...]
+    disturbed: tuple[Disturbance, ...]
+    bystanders: int
+    issues: tuple[str, ...]
+    timing: ExecutionTiming
+
+    @property
+    def succeeded(self) -> bool:
+        """Every selected object is done (an empty selection counts as success)."""
+        return all(o.succeeded for o in self.objects)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "task": self.task,
+            "seed": self.seed,
+            "time_step": self.time_step,
+            "succeeded": self.succeeded,
+            "objects": [o.to_json() for o in self.objects],
+            "skipped": [s.to_json() for s in self.skipped],
+            "disturbed": [d.to_json() for d in self.disturbed],
+            "bystanders": self.bystanders,
+            "issues": list(self.issues),
+            "timing": self.timing.to_json(),
+            "stages": STAGES,
+        }
