@@ -62,6 +62,8 @@ class ExperimentConfig:
         teacher_names: which teachers demonstrate (default: all in the teachers file).
         per_teacher: demonstrations per teacher and task (default: the file's, 8).
         curve_teachers: how many individual teachers' curves to draw (the paper: 3).
+        tolerances: version-space tolerances also reported for T3-T5 (the protocol's own
+            is the learner's default, the paper's 1.0).
     """
 
     seed: int = 0
@@ -70,6 +72,7 @@ class ExperimentConfig:
     teacher_names: tuple[str, ...] | None = None
     per_teacher: int | None = None
     curve_teachers: int = 3
+    tolerances: tuple[float, ...] = (0.95,)
 
 
 def run_experiment(
@@ -127,6 +130,23 @@ def run_experiment(
             }
             goals[task]["grounded"] = grounded.goal_
         table1[task] = row
+
+    # Beyond the paper: how the choice of concepts depends on the version space's tolerance.
+    sensitivity: dict[str, Any] = {}
+    for tolerance in config.tolerances:
+        rows = {}
+        for task in TRANSFER_TASKS:
+            fitted = GoalLearner(library=library, consistency_tolerance=tolerance).fit(
+                list(datasets[task].demonstrations), task=task
+            )
+            rows[task] = {
+                "grounded": coverage(fitted.goal_, fitted.analyses_, learner=fitted),
+                "grounded_concepts": {
+                    f"{s.role}:{s.percept}": (library[s.chosen].name if s.chosen else None) for s in fitted.selections_
+                },
+            }
+            goals[task][f"grounded_tolerance_{tolerance:g}"] = fitted.goal_
+        sensitivity[f"{tolerance:g}"] = rows
 
     with progress_bar("learning curves", enabled=progress):
         curve_demos = list(datasets[CURVE_TASK].demonstrations)
@@ -195,6 +215,7 @@ def run_experiment(
         },
         "concepts": concepts,
         "heldout": heldout,
+        "tolerance_sensitivity": sensitivity,
         "dropped": {t: [dataclasses.asdict(d) for d in datasets[t].dropped] for t in tasks},
     }
     out.mkdir(parents=True, exist_ok=True)

@@ -87,8 +87,8 @@ class ShelfSpec:
     # Height of the top surface above the table top (m).
     height: float = 0.12
     # Centre (x, y) of the marker strip in S, and its extent along S's x and y (m).
-    marker_center: list[float] = dc.field(default_factory=lambda: [0.065, 0.0])
-    marker_size: list[float] = dc.field(default_factory=lambda: [0.03, 0.08])
+    marker_center: list[float] = dc.field(default_factory=lambda: [0.085, 0.0])
+    marker_size: list[float] = dc.field(default_factory=lambda: [0.02, 0.08])
     # Colour name of the marker (see `colours`).
     marker_colour: str = "magenta"
     # The region where layouts put the shelf: ranges of S's origin x and y in W (m) and of

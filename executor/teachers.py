@@ -171,7 +171,7 @@ def choose_target(
     centre, half, frame_yaw = _region_frame(task, scenario, shelf)
     c, s = math.cos(frame_yaw), math.sin(frame_yaw)
     R = np.array([[c, -s], [s, c]])
-    preferred = centre + R @ (np.asarray(profile.bias) * half * 0.7)
+    preferred = centre + R @ (np.asarray(profile.bias) * half * 0.85)
     yaw_now = math.atan2(obj.X_WO[1, 0], obj.X_WO[0, 0])
     outlines = [footprint(scenario.kinds[o.kind], o.X_WO[:2, 3], math.atan2(o.X_WO[1, 0], o.X_WO[0, 0])) for o in others]
     fixture = marker_polygon(scenario, shelf) if on_shelf else shelf_polygon(scenario, shelf)

@@ -42,8 +42,8 @@ shelf:
   file: package://grounded_goals/furniture/shelf.sdf
   size: [0.20, 0.30]
   height: 0.12
-  marker_center: [0.065, 0.0]
-  marker_size: [0.03, 0.08]
+  marker_center: [0.085, 0.0]
+  marker_size: [0.02, 0.08]
   marker_colour: magenta
   x_range: [0.32, 0.36]
   y_range: [-0.05, 0.05]
