@@ -225,7 +225,7 @@ def run_experiment(
     from executor.figures import concept_figure, learning_curve_figure
 
     learning_curve_figure(results, out / "fig5_learning_curve.png", teachers=config.curve_teachers)
-    concept_figure(library, datasets, scenario, out / "fig4_concepts.png")
+    concept_figure(library, {t: datasets[t] for t in SOURCE_TASKS}, scenario, out / "fig4_concepts.png")
     return results
 
 

@@ -82,69 +82,74 @@ def concept_figure(
     library: ConceptLibrary, datasets: Mapping[str, Dataset], scenario: Scenario, path: str | os.PathLike
 ) -> None:
     """Fig. 4: (a) location concepts over the table and shelf outlines with the
-    demonstrations coloured by teacher; (b) width, height and corners; (c) hue."""
+    demonstrations coloured by teacher; (b) width, height and corners; (c) hue. Concepts
+    of the tasks in `datasets` are drawn."""
     concepts = [c for c in library if c.task in datasets]
     locations = [c for c in concepts if c.base_percept in ("location", "shelf_location")]
     shapes = [c for c in concepts if c.base_percept in ("width", "height", "corners")]
     hues = [c for c in concepts if c.base_percept == "hue"]
     teachers = sorted({d.teacher for ds in datasets.values() for d in ds.demonstrations})
     colour_of = {t: TEACHER_COLOURS[i % len(TEACHER_COLOURS)] for i, t in enumerate(teachers)}
-    ncols = max(len(locations), 3)
-    fig = plt.figure(figsize=(3.3 * ncols, 10))
-    grid = fig.add_gridspec(3, ncols, height_ratios=[1.2, 1, 1])
+    ncols = 4
+    location_rows = max(1, math.ceil(len(locations) / ncols))
+    fig = plt.figure(figsize=(4.2 * ncols, 3.6 * (location_rows + 2)))
+    grid = fig.add_gridspec(location_rows + 2, ncols)
 
     table_lo = np.asarray(scenario.table.center_xy) - 0.5 * np.asarray(scenario.table.size)
     table_hi = table_lo + np.asarray(scenario.table.size)
     for k, c in enumerate(locations):
-        ax = fig.add_subplot(grid[0, k])
+        ax = fig.add_subplot(grid[k // ncols, k % ncols])
         values, who = _values(datasets[c.task], c)
         if c.base_percept == "location":
             corners = _top_view(np.array([table_lo, [table_lo[0], table_hi[1]], table_hi, [table_hi[0], table_lo[1]]]))
-            ax.add_patch(Polygon(corners, fill=False, edgecolor="grey", lw=2, label="table"))
+            ax.add_patch(Polygon(corners, fill=False, edgecolor="dimgrey", lw=2, label="table top"))
             shelf = _top_view(shelf_polygon(scenario, ShelfPose.default(scenario)))
-            ax.add_patch(Polygon(shelf, fill=False, edgecolor="silver", lw=1, ls=":", label="shelf (default pose)"))
-            region = _top_view(_box(c.model))
-            points = _top_view(values)
-            ax.set_xlabel("robot's right  <-  y (m)  ->  robot's left")
+            ax.add_patch(Polygon(shelf, fill=False, edgecolor="dimgrey", lw=1, ls=":", label="shelf (a typical pose)"))
+            ax.set_xlabel("-y (m), the robot's right ->")
             ax.set_ylabel("x (m), away from the robot")
         else:
             w, d = scenario.shelf.size[1], scenario.shelf.size[0]
-            ax.add_patch(Rectangle((-w / 2, -d / 2), w, d, fill=False, edgecolor="grey", lw=2, label="shelf top"))
-            region = _top_view(_box(c.model))
-            points = _top_view(values)
-            ax.set_xlabel("shelf frame -y (m)")
-            ax.set_ylabel("shelf frame x (m)")
-        ax.add_patch(Polygon(region, color="0.6", alpha=0.5, label="concept"))
+            ax.add_patch(Rectangle((-w / 2, -d / 2), w, d, fill=False, edgecolor="dimgrey", lw=2, label="shelf top"))
+            ax.set_xlabel("-y in the shelf's frame (m)")
+            ax.set_ylabel("x in the shelf's frame (m)")
+        ax.add_patch(Polygon(_top_view(_box(c.model)), color="0.55", alpha=0.45, label="concept region"))
+        points = _top_view(values)
         for t in teachers:
             mask = np.array([w == t for w in who], dtype=bool)
             if mask.any():
-                ax.scatter(points[mask, 0], points[mask, 1], s=14, marker="s", color=colour_of[t], label=t)
-        ax.set_title(f"{c.id}: {c.name}\n({c.task} {c.role}, {c.base_percept})", fontsize=9)
+                ax.scatter(points[mask, 0], points[mask, 1], s=16, marker="s", color=colour_of[t], label=t)
+        ax.set_title(f"(a) {c.id} {c.name!r}\n{c.task} {c.role}, {c.base_percept}", fontsize=10)
         ax.set_aspect("equal")
         ax.autoscale_view()
+        ax.margins(0.08)
         if k == 0:
-            ax.legend(fontsize=6, loc="upper left")
+            handles, labels = ax.get_legend_handles_labels()
+    row = location_rows
     for k, percept in enumerate(("width", "height", "corners")):
-        ax = fig.add_subplot(grid[1, k])
+        ax = fig.add_subplot(grid[row, k])
         members = [c for c in shapes if c.base_percept == percept]
-        for row, c in enumerate(members):
+        for i, c in enumerate(members):
             mu, tau = float(c.model.mean_[0]), float(c.model.tau_[0])
-            ax.barh(row, 2 * tau, left=mu - tau, color="0.75", edgecolor="0.4")
+            ax.barh(i, 2 * tau, left=mu - tau, color="0.8", edgecolor="0.4", height=0.6)
             values, _ = _values(datasets[c.task], c)
-            ax.scatter(values[:, 0], np.full(len(values), row), s=8, color="k", zorder=3)
+            ax.scatter(values[:, 0], np.full(len(values), i), s=10, color="k", zorder=3)
         ax.set_yticks(range(len(members)), [f"{c.id} {c.name}" for c in members], fontsize=8)
-        ax.set_xlabel(f"{percept}" + (" (m)" if percept != "corners" else " (vertices)"))
-        ax.set_title(f"(b) {percept}: concept extent and demonstrations", fontsize=9)
+        ax.set_xlabel(percept + (" (vertices)" if percept == "corners" else " (m)"))
+        ax.set_title(f"(b) {percept}: concept extent (grey), demonstrations (dots)", fontsize=10)
     for k, c in enumerate(hues[:ncols]):
-        ax = fig.add_subplot(grid[2, k])
+        ax = fig.add_subplot(grid[row + 1, k])
         bins = np.arange(c.model.n_features_in_)
-        hues_deg = (bins + 0.5) * 360.0 / len(bins)
-        colours = [matplotlib.colors.hsv_to_rgb((h / 360.0, 0.8, 0.85)) for h in hues_deg]
-        spread = np.sqrt(np.sum((c.model.components_.T * c.model.tau_) ** 2, axis=1))
-        ax.bar(bins, c.model.mean_, color=colours, edgecolor="0.3", yerr=spread, capsize=2)
-        ax.set_xlabel("hue bin")
-        ax.set_ylabel("share of the blob")
-        ax.set_title(f"(c) {c.id}: {c.name} ({c.task} {c.role})", fontsize=9)
-    fig.suptitle("Concepts grounded from " + " and ".join(sorted(datasets)))
-    fig.tight_layout()
+        colours = [matplotlib.colors.hsv_to_rgb(((b + 0.5) / len(bins), 0.8, 0.85)) for b in bins]
+        values, _ = _values(datasets[c.task], c)
+        for v in values:
+            ax.plot(bins, v, color="0.6", lw=0.5, alpha=0.6)
+        ax.bar(bins, c.model.mean_, color=colours, edgecolor="0.3", alpha=0.9)
+        ax.set_xlabel("hue bin (16 over the colour circle)")
+        ax.set_ylabel("share of the blob's pixels")
+        ax.set_ylim(0, 1.05)
+        ax.set_title(f"(c) {c.id} {c.name!r}: prototype (bars), demonstrations (lines)", fontsize=10)
+    fig.suptitle("Concepts grounded from " + " and ".join(sorted(datasets)), fontsize=13)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    if locations:
+        fig.legend(handles, labels, loc="upper right", ncol=len(labels), fontsize=8, frameon=False)
     _save(fig, path)
