@@ -59,14 +59,22 @@ def test_target_lands_in_the_region_near_the_preferred_spot(scenario):
     layout = sample_layout(scenario, rng, task="T2", satisfied_share=0.0)
     objects = layout.truths(scenario)
     moved = next(o for o in objects if o.name == "teabag_green")
-    others = [o for o in objects if o is not moved]
     spots = []
     for bias in ([0.8, -0.8], [-0.8, -0.8]):
         profile = TeacherProfile(name="t", bias=bias, spread=0.01, turn="keep", yaw_noise_deg=0.0)
-        X = choose_target(moved, others, "T2", scenario, layout.shelf, profile, rng)
+        X = choose_target(moved, [], "T2", scenario, layout.shelf, profile, rng)  # nothing in the way
         assert X[1, 3] < 0 and math.isclose(X[2, 3], scenario.table.top_z + 0.01)
         spots.append(X[:2, 3])
-    assert spots[0][0] > spots[1][0] + 0.1  # a far-biased teacher puts it further from the robot
+    assert spots[0][0] > spots[1][0] + 0.15  # a far-biased teacher puts it further from the robot
+    # Among other objects the spot stays clear of them.
+    others = [o for o in objects if o is not moved]
+    X = choose_target(moved, others, "T2", scenario, layout.shelf, TeacherProfile(name="t"), rng)
+    from executor.layout import convex_distance, footprint
+
+    outline = footprint(scenario.kinds["teabag"], X[:2, 3], math.atan2(X[1, 0], X[0, 0]))
+    for o in others:
+        theirs = footprint(scenario.kinds[o.kind], o.X_WO[:2, 3], math.atan2(o.X_WO[1, 0], o.X_WO[0, 0]))
+        assert convex_distance(outline, theirs) >= 0.008
 
 
 def test_nothing_to_demonstrate_is_an_error_not_a_crash(scenario):
