@@ -134,11 +134,20 @@ def choose_object(
 
 
 def _region_frame(task: str, scenario: Scenario, shelf: ShelfPose) -> tuple[npt.NDArray, npt.NDArray, float]:
-    """Centre, half-extent and yaw of the target region's own frame."""
+    """Centre, half-extent and yaw of the target region's own frame: the shelf top, or the
+    band of a table half beside the shelf (where a person sets things down "on the left
+    side", rather than in the gaps in front of and behind the shelf)."""
     spec = scenario.tasks[task]
     if spec.target == "shelf_top":
         return np.array([shelf.x, shelf.y]), 0.5 * np.asarray(scenario.shelf.size), shelf.yaw
-    lo, hi = true_region(spec, scenario, shelf).bounds()
+    lo, hi = (b.copy() for b in true_region(spec, scenario, shelf).bounds())
+    shelf_y = shelf_polygon(scenario, shelf)[:, 1]
+    # Halfway between the table's mid-line and the band beside the shelf: people use the
+    # gaps in front of and behind the shelf too, but less.
+    if spec.target == "table_left":
+        lo[1] = min(lo[1] + 0.5 * max(0.0, shelf_y.max() + SHELF_CLEARANCE - lo[1]), hi[1])
+    elif spec.target == "table_right":
+        hi[1] = max(hi[1] - 0.5 * max(0.0, hi[1] - (shelf_y.min() - SHELF_CLEARANCE)), lo[1])
     return 0.5 * (lo + hi), 0.5 * (hi - lo), 0.0
 
 

@@ -1,40 +1,136 @@
-"""`grounded demo`: the main job on the embedded default scenario."""
+"""`grounded demo`: the main job, on the embedded default scenario.
+
+Teach T1 and T2 with the simulated teachers (grounding their models into concepts, as the
+paper did), teach T5 from only 2 demonstrations with those concepts, execute T5 with the
+humanoid in a new random scene, and write everything a person needs to look at.
+"""
 
 import argparse
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
     parser = subparsers.add_parser(
         "demo",
-        help="teach, ground concepts and learn a task from few demonstrations",
+        help="teach T1 and T2, learn T5 from 2 demonstrations with their concepts, execute it",
         description=(
-            "Teach T1 and T2 from demonstrations, ground their models into concepts, then learn "
-            "T5 from 2 demonstrations with those concepts and print what was learned."
+            "The whole loop on the default scenario: five simulated teachers demonstrate T1 (markers "
+            "on the shelf) and T2 (green tea bags to the right), watched through the overhead camera; "
+            "their goals are grounded into concepts; T5 (objects from the shelf to the left) is learned "
+            "from 2 demonstrations with those concepts; the humanoid executes T5 in a new scene, and "
+            "the result is graded and recorded as a replay."
         ),
-        epilog="example: grounded demo --seed 3",
+        epilog=(
+            "writes OUT/replay.html, report.json, goal_T1.json, goal_T2.json, goal_T5.json, the summaries, "
+            "concepts.json and fig4_concepts.png (OUT defaults to runs/<timestamp>)\n"
+            "example: grounded demo --seed 3 --out runs/demo"
+        ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of every random choice (default 0)")
+    options.add_scenario(parser)
+    options.add_seed(parser)
+    options.add_out(parser, required=False, default="runs/<timestamp>")
+    parser.add_argument(
+        "--t5-demos", type=int, default=2, metavar="N", help="demonstrations of T5 to learn from (default 2)"
+    )
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from learning import ConceptLibrary, GoalLearner, coverage
-    from learning.synthetic import make_demonstrations
+    import time
+    from pathlib import Path
 
+    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.evaluation import run_scene
+    from executor.figures import concept_figure
+    from executor.progress import progress_bar
+    from executor.recording import Recorder
+    from executor.scenario import load_scenario
+    from executor.teachers import load_teachers
+    from executor.teaching import teach_task, write_teaching
+    from executor.verdicts import SUCCESSES
+    from learning.concepts import ConceptLibrary
+
+    if args.t5_demos < 1:
+        raise UserError(f"--t5-demos {args.t5_demos} must be at least 1")
+    start = time.perf_counter()
+    out = Path(time.strftime("runs/%Y%m%d-%H%M%S") if args.out == "runs/<timestamp>" else args.out)
+    scenario = load_scenario(args.scenario)
+    for task in ("T1", "T2", "T5"):
+        if task not in scenario.tasks:
+            raise UserError(f"the demo teaches T1, T2 and T5, but the scenario has no {task}")
+    teachers = load_teachers()
     library = ConceptLibrary()
-    print("Synthetic tabletop (numbers only): teaching T1 and T2, grounding their models.")
+    recorder = Recorder.for_scenario(scenario)
+    results = {}
     for task in ("T1", "T2"):
-        demos = make_demonstrations(task, seed=args.seed)
-        learner = GoalLearner().fit(demos)
-        new = learner.ground(library)
-        print(f"\n{learner.summary()}\n  coverage {coverage(learner.goal_, demos):.0%}; grounded {len(new)} concepts")
-    demos = make_demonstrations("T5", seed=args.seed + 1)
-    learner = GoalLearner(library=library).fit(demos[:2])
-    print(f"\nT5 from 2 demonstrations with the library:\n{learner.summary()}")
-    print(f"  coverage of all {len(demos)} T5 demonstrations: {coverage(learner.goal_, demos):.0%}")
-    print(f"\nConcept library ({len(library)} concepts):")
-    for c in library:
-        info = library.informativeness(c)
-        print(f"  {c.id:4s} {c.base_percept:15s} from {c.task} {c.role:11s} informativeness {info:.2f}")
-    return 0
+        with progress_bar(f"teaching {task}: {scenario.tasks[task].description}") as update:
+            results[task] = teach_task(
+                task, scenario=scenario, seed=args.seed, library=library, transfer=False, teachers=teachers,
+                recorder=recorder, progress=update,
+            )
+        write_teaching(results[task], out)
+        r = results[task]
+        print(f"{task}: learned from {r.goal.n_demonstrations} demonstrations, coverage {r.coverage:.0%}; "
+              f"grounded {len(r.new_concepts)} concepts: " + ", ".join(sorted({c.name for c in r.new_concepts})))
+    first = teachers.teachers[0].name
+    with progress_bar(f"teaching T5 from {args.t5_demos} demonstrations by {first}") as update:
+        results["T5"] = teach_task(
+            "T5", scenario=scenario, seed=args.seed, library=library, teachers=teachers, teacher_names=[first],
+            per_teacher=args.t5_demos, recorder=recorder, progress=update,
+        )
+    write_teaching(results["T5"], out)
+    print(f"\n{results['T5'].learner.summary()}\n")
+    library_path = library.save(out / "concepts.json")
+    concept_figure(library, {t: results[t].dataset for t in ("T1", "T2")}, scenario, out / "fig4_concepts.png")
+
+    goal = results["T5"].goal
+    seed, passed = _scene_with_work(recorder, goal, first_seed=args.seed + 1000)
+    if passed:
+        print(f"In the scenes of seeds {args.seed + 1000}-{seed - 1} the robot saw no object that the goal "
+              f"learned from {args.t5_demos} demonstrations selects; executing the scene of seed {seed}.")
+    with progress_bar("executing T5 in a new scene with the humanoid"):
+        scene = run_scene(
+            scenario, goal, "T5", seed=seed, out=out,
+            extra={"goal": str(out / "goal_T5.json"), "library": str(library_path), "scenes_without_work": passed},
+        )
+    report = scene.report
+    print(f"\nExecution of T5 (seed {seed}):")
+    print(f"  {'object':22s} {'learned':8s} {'true':8s} {'margin':>7s} {'d (cm)':>7s}  stage")
+    for o in report.objects:
+        margin = "-" if o.margin is None else f"{o.margin:.2f}"
+        distance = "-" if o.signed_distance_m is None else f"{100 * o.signed_distance_m:.1f}"
+        stage = o.stage + (f": {o.reason}" if o.reason else "")
+        print(f"  {(o.truth or o.id):22s} {o.verdict_learned:8s} {o.verdict_true:8s} {margin:>7s} {distance:>7s}  {stage}")
+    if not report.objects:
+        print("  no object on the table met the learned criteria, so there was nothing to do")
+    for d in report.disturbed:
+        print(f"  disturbed: {d.name} moved {100 * d.moved_m:.1f} cm")
+    print(f"\nOpen: {scene.replay_path}  (the replay, in any browser)")
+    print(f"      {scene.report_path}")
+    print(f"      {out / 'fig4_concepts.png'}  (the concepts)")
+    print(f"      {out}/summary_T5.txt  (what T5 was learned from)")
+    print(f"done in {time.perf_counter() - start:.0f} s")
+    ok = all(o.verdict_true in SUCCESSES for o in report.objects)
+    return EXIT_OK if ok else EXIT_PARTIAL
+
+
+def _scene_with_work(recorder, goal, *, first_seed: int, tries: int = 10) -> tuple[int, int]:
+    """The first scene seed from `first_seed` in which perception shows an object that the
+    goal selects (hC holds, hE does not yet); and how many scenes were passed over. A goal
+    learned from two demonstrations knows only their kinds and colours, so a random scene
+    may hold nothing for it to do."""
+    import numpy as np
+
+    from executor.layout import sample_layout
+    from executor.perception_eval import make_perceiver
+
+    world = recorder.world
+    for k in range(tries):
+        context = world.create_context()
+        world.apply_layout(context, sample_layout(world.scenario, np.random.default_rng(first_seed + k), task="T5"))
+        state = recorder.observe(context, make_perceiver(world, context, calibration=recorder.calibration))
+        if any(goal.evaluate_criteria(b).satisfied and not goal.evaluate_expectations(b).satisfied for b in state.beliefs):
+            return first_seed + k, k
+    return first_seed, 0
