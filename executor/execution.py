@@ -55,7 +55,7 @@ from executor.placement import (
     from_frame,
     placement_candidates,
 )
-from executor.planning import PlanningError
+from executor.planning import PlanningError, edge_is_free
 from executor.tasks import ShelfPose, marker_polygon, target_signed_distance
 from executor.timing import to_piecewise_polynomial
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, ObjectResult, Skipped
@@ -77,15 +77,18 @@ class PlacementParams:
         clearance: least gap (m) between the placed footprint and other objects' or fixtures'.
         edge_margin: how far inside its support's edges the footprint stays (m).
         max_reach_checks: unreachable candidates tried before giving up.
+        similar_reach: when one arm reaches a candidate, another is tried too only if its
+            shoulder is at most this much farther from it (m); the shorter motion decides.
         max_turns: how many yaws are tried at each candidate: the object as it lies, then
             squared with its support's edges (either way).
     """
 
-    samples_per_model: int = 300
+    samples_per_model: int = 500
     max_margin: float = 0.9
-    clearance: float = 0.008
+    clearance: float = 0.006
     edge_margin: float = 0.01
-    max_reach_checks: int = 12
+    max_reach_checks: int = 25
+    similar_reach: float = 0.1
     max_turns: int = 3
 
 
@@ -102,6 +105,8 @@ class ExecutionParams:
         motion: planning and timing.
         grasp: grasp geometry.
         placement: placement sampling and checks.
+        grasp_rounds: how many grasps per arm are tried when the motion of one cannot be
+            planned (each round moves on to the next grasp of the arms that failed).
         settle_time: simulated seconds at most for the objects to come to rest, at the
             start and before verifying.
         disturbed_distance: another object that moved more than this (m) was disturbed.
@@ -116,6 +121,7 @@ class ExecutionParams:
     motion: MotionParams = MotionParams()
     grasp: GraspParams = GraspParams()
     placement: PlacementParams = PlacementParams()
+    grasp_rounds: int = 3
     settle_time: float = 1.5
     disturbed_distance: float = 0.01
     start_delay: float = 0.05
@@ -191,17 +197,29 @@ class _Track:
 
 
 @dataclasses.dataclass
+class _PlaceSolution:
+    """One arm's key configurations and straight lines at one placement (internal)."""
+
+    q_place: FloatArray
+    q_preplace: FloatArray
+    q_retreat: FloatArray
+    lower: tuple[FloatArray, ...]
+    retreat: tuple[FloatArray, ...]
+
+
+@dataclasses.dataclass
 class _ArmOption:
-    """An arm with a grasp whose key poses solve (internal)."""
+    """An arm with a grasp whose key poses solve and whose straight lines are free (internal)."""
 
     arm: str
+    index: int
     grasp: Grasp
     q_pregrasp: FloatArray
     q_grasp: FloatArray
     q_lift: FloatArray
-    place: dict[tuple[float, float, float], tuple[FloatArray, FloatArray, FloatArray]] = dataclasses.field(
-        default_factory=dict
-    )
+    descend: tuple[FloatArray, ...]
+    lift: tuple[FloatArray, ...]
+    place: dict[tuple[float, float, float], _PlaceSolution] = dataclasses.field(default_factory=dict)
 
 
 def _appearance(belief: Belief) -> FloatArray:
@@ -324,8 +342,9 @@ class _Execution:
 
     def plan(self, target: _Track, state: WorldState, *, allow_relay: bool = True) -> PickPlacePlan:
         """Choose grasp, arm and placement and plan the timed motion; when no arm reaches
-        both the object and the goal's region, a relay: a place in between that the other
-        arm reaches."""
+        both the object and the goal's region, a relay: a place in between from which the
+        other arm can take it to the goal. A grasp whose motion cannot be planned gives way
+        to the next one."""
         shelf = self.shelf_of(state)
         shelf_tuple = (shelf.x, shelf.y, shelf.yaw)
         grasp_params = self.params.grasp
@@ -340,38 +359,44 @@ class _Execution:
             if b.id != target.belief.id
         ]
         obstacles = tuple(o.obstacle() for o in others)
-        with_target = SceneState(obstacles + (estimate.obstacle(),))
-        without_target = SceneState(obstacles)
         q_start = self.world.command_source.desired_state(self.context)[: len(self.q_home)]
         self.scene.set_shelf(shelf)
-        options = self.arm_options(estimate, grasps, shelf, q_start, with_target, without_target)
-        relay = False
-        try:
-            placement, option, turn = self.choose_place(estimate, options, others, shelf, q_start)
-        except ExecutionFailure as err:
-            # Only one arm reaches the object: maybe the other reaches the goal's region.
-            if not allow_relay or len(options) == len(self.world.arms):
+        excluded: set[tuple[str, int]] = set()
+        errors: list[str] = []
+        stage = "path"
+        for _ in range(self.params.grasp_rounds):
+            try:
+                options = self.arm_options(estimate, grasps, shelf, q_start, obstacles, excluded)
+            except ExecutionFailure:
+                if errors:
+                    break
                 raise
+            relay = False
             try:
-                placement, option, turn = self.choose_relay(estimate, options, others, shelf, q_start)
-            except ExecutionFailure as relay_err:
-                raise ExecutionFailure("place", f"{err.reason}; {relay_err.reason}") from None
-            relay = True
-        errors, stage = [], "path"
-        # The arm with the shorter motion first; the other arm when its path fails.
-        key = _key(placement.footprint)
-        for opt in [option] + [o for o in options if o is not option and key in o.place]:
-            q_place, q_preplace, q_retreat = opt.place[key]
-            self.plan_counter += 1
-            try:
-                moves = self.moves(opt, estimate, placement, obstacles, q_start, q_preplace, q_place, q_retreat, shelf)
-                motion = plan_motion(self.scene, opt.arm, q_start, moves, shelf=shelf,
-                                     seed=self.seed * 1000 + self.plan_counter)
-            except PlanningError as err:
-                errors.append(f"{opt.arm} arm: {err}")
-                stage = stage_of(err)
-                continue
-            return PickPlacePlan(opt.arm, estimate, opt.grasp, placement, turn, motion, q_start, relay)
+                placement, option, turn = self.choose_place(estimate, options, others, shelf, q_start)
+            except ExecutionFailure as err:
+                # Only one arm reaches the object: maybe the other reaches the goal's region.
+                if not allow_relay or {o.arm for o in options} == set(self.world.arms):
+                    raise
+                try:
+                    placement, option, turn = self.choose_relay(estimate, options, others, shelf, q_start)
+                except ExecutionFailure as relay_err:
+                    raise ExecutionFailure("place", f"{err.reason}; {relay_err.reason}") from None
+                relay = True
+            # The arm with the shorter motion first; the other arm when its path fails.
+            key = _key(placement.footprint)
+            for opt in [option] + [o for o in options if o is not option and key in o.place]:
+                self.plan_counter += 1
+                try:
+                    moves = self.moves(opt, opt.place[key], estimate, placement, obstacles, q_start, shelf)
+                    motion = plan_motion(self.scene, opt.arm, q_start, moves, shelf=shelf,
+                                         seed=self.seed * 1000 + self.plan_counter)
+                except PlanningError as err:
+                    errors.append(f"{opt.arm} arm: {err}")
+                    stage = stage_of(err)
+                    excluded.add((opt.arm, opt.index))
+                    continue
+                return PickPlacePlan(opt.arm, estimate, opt.grasp, placement, turn, motion, q_start, relay)
         raise ExecutionFailure(stage, "; ".join(errors))
 
     def arm_options(
@@ -380,36 +405,93 @@ class _Execution:
         grasps: list[Grasp],
         shelf: ShelfPose,
         q_start: FloatArray,
-        with_target: SceneState,
-        without_target: SceneState,
+        obstacles: tuple[Obstacle, ...],
+        excluded: set[tuple[str, int]] = frozenset(),
     ) -> list[_ArmOption]:
-        """For each arm (nearest shoulder first), the first grasp whose pre-grasp, grasp and
-        lift poses solve."""
+        """For each arm (nearest shoulder first), the first grasp (not `excluded`) whose
+        pre-grasp, grasp and lift poses solve."""
         arms = sorted(self.world.arms, key=lambda a: float(np.hypot(*(np.asarray(estimate.p_W) - self.shoulders[a]))))
         options, reasons = [], []
         for arm in arms:
-            for grasp in grasps:
-                held = SceneState(without_target.obstacles, grasp.held(shrink=self.params.held_shrink))
-                pre = self.scene.solve_ik(arm, grasp.pregrasp(self.params.grasp), shelf=shelf, q_seed=q_start,
-                                          opening=grasp.opening, state=with_target)
-                if not pre.success:
-                    reasons.append(f"{arm} pre-grasp: {pre.reason}")
+            for index, grasp in enumerate(grasps):
+                if (arm, index) in excluded:
                     continue
-                at = self.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=pre.q, opening=grasp.opening,
-                                         state=without_target)
-                if not at.success:
-                    reasons.append(f"{arm} grasp: {at.reason}")
-                    continue
-                lift = self.scene.solve_ik(arm, grasp.lifted(self.params.grasp), shelf=shelf, q_seed=at.q,
-                                           opening=grasp.across, state=held)
-                if not lift.success:
-                    reasons.append(f"{arm} lift: {lift.reason}")
-                    continue
-                options.append(_ArmOption(arm, grasp, pre.q, at.q, lift.q))
-                break
+                option, reason = self.grasp_option(arm, index, grasp, estimate, shelf, q_start, obstacles)
+                if option is not None:
+                    options.append(option)
+                    break
+                reasons.append(reason)
         if not options:
             raise ExecutionFailure("ik", "no arm reaches a grasp of the object: " + "; ".join(reasons[:4]))
         return options
+
+    def grasp_option(
+        self,
+        arm: str,
+        index: int,
+        grasp: Grasp,
+        estimate: ObjectEstimate,
+        shelf: ShelfPose,
+        q_seed: FloatArray,
+        obstacles: tuple[Obstacle, ...],
+    ) -> tuple[_ArmOption | None, str]:
+        """The arm's pre-grasp, grasp and lift configurations for a grasp and the straight
+        lines between them, or why not."""
+        gp = self.params.grasp
+        with_target = SceneState(obstacles + (estimate.obstacle(),))
+        without_target = SceneState(obstacles)
+        held = SceneState(obstacles, grasp.held(shrink=self.params.held_shrink))
+        pre = self.scene.solve_ik(arm, grasp.pregrasp(gp), shelf=shelf, q_seed=q_seed,
+                                  opening=grasp.opening, state=with_target)
+        if not pre.success:
+            return None, f"{arm} pre-grasp: {pre.reason}"
+        at = self.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=pre.q, opening=grasp.opening,
+                                 state=without_target, restarts=0)
+        if not at.success:
+            return None, f"{arm} grasp: {at.reason}"
+        lift = self.scene.solve_ik(arm, grasp.lifted(gp), shelf=shelf, q_seed=at.q,
+                                   opening=grasp.across, state=held, restarts=0)
+        if not lift.success:
+            return None, f"{arm} lift: {lift.reason}"
+        descend = self.line(arm, pre.q, at.q, grasp.pregrasp(gp), grasp.X_WG, grasp.opening, without_target, shelf)
+        if descend is None:
+            return None, f"{arm} descend: the straight line down to the grasp collides"
+        up = self.line(arm, at.q, lift.q, grasp.X_WG, grasp.lifted(gp), grasp.across, held, shelf,
+                       command=grasp.closed)
+        if up is None:
+            return None, f"{arm} lift: the straight line up from the grasp collides"
+        return _ArmOption(arm, index, grasp, pre.q, at.q, lift.q, descend, up), ""
+
+    def line(
+        self,
+        arm: str,
+        qa: FloatArray,
+        qb: FloatArray,
+        Xa: RigidTransform,
+        Xb: RigidTransform,
+        opening: float,
+        state: SceneState,
+        shelf: ShelfPose,
+        *,
+        command: float | None = None,
+    ) -> tuple[FloatArray, ...] | None:
+        """Via points (the arm's 9 rows, fingers at `command`, default `opening`) keeping the
+        gripper on the straight line Xa -> Xb, or None when the line collides (checked
+        with the fingers at `opening`)."""
+        try:
+            via = straight_line_via(self.scene, arm, qa, qb, Xa, Xb, shelf=shelf, opening=opening, state=state)
+        except PlanningError:
+            return None
+        rows = self.scene.arm_rows(arm)
+        polyline = np.array([q[rows] for q in [qa, *via, qb]])
+        polyline[:, 7:] = 0.5 * opening
+        self.scene.set_state(state, arm)
+        valid = self.scene.arm_validity(arm, qa)
+        step = self.params.motion.planner.edge_step / 2
+        if not all(edge_is_free(a, b, valid, step=step) for a, b in zip(polyline[:-1], polyline[1:])):
+            return None
+        polyline[:, 7:] = 0.5 * (opening if command is None else command)
+        return tuple(polyline[1:-1])
 
     def supports(self, shelf: ShelfPose) -> dict[str, Support]:
         """The surfaces objects rest on: the perceived shelf top and the table."""
@@ -437,13 +519,7 @@ class _Execution:
     ) -> tuple[Placement, _ArmOption, float]:
         """The placement (prototype first, then by activation) and the arm that reaches it
         with the shortest motion."""
-        pp = self.params.placement
-        try:
-            candidates = placement_candidates(self.goal.expectations, (shelf.x, shelf.y, shelf.yaw), rng=self.rng,
-                                              samples_per_model=pp.samples_per_model)
-        except PlanningError as err:
-            raise ExecutionFailure("place", err.reason) from None
-        candidates = [c for c in candidates if c.margin <= pp.max_margin]
+        candidates = self.goal_candidates(shelf)
         support = self.target_support(shelf)
         return self.place_among(estimate, options, others, shelf, q_start, candidates, support)
 
@@ -456,9 +532,21 @@ class _Execution:
         q_start: FloatArray,
     ) -> tuple[Placement, _ArmOption, float]:
         """A spot near the robot's mid-plane where an arm that grasps the object can put it
-        down and the other arm can pick it up (one arm alone cannot carry it to the goal)."""
+        down, and from which the other arm can grasp it and reach a free placement of the
+        goal (one arm alone cannot carry it there)."""
+        pp = self.params.placement
+        goal_support = self.target_support(shelf)
+        try:
+            choose_placement(
+                self.goal_candidates(shelf), estimate.footprint(), [goal_support],
+                [o.footprint() for o in others] + self.fixture_obstacles(goal_support, shelf),
+                clearance=pp.clearance, edge_margin=pp.edge_margin, turns=self.turns(estimate, goal_support),
+            )
+        except PlanningError as err:
+            raise ExecutionFailure("place", f"no relay helps: {err.reason} on the {goal_support.name}") from None
         grasping = {o.arm for o in options}
         receivers = [a for a in self.world.arms if a not in grasping]
+        obstacles = tuple(o.obstacle() for o in others)
         errors = []
         for support in self.supports(shelf).values():
             # A grid over the support, nearest the mid-plane first, then nearest the shoulders.
@@ -470,27 +558,49 @@ class _Execution:
             order = np.lexsort((grid[:, 0], np.round(np.abs(grid[:, 1]), 2)))
             candidates = [PlacementCandidate(grid[k].copy(), 0.0, 0.0) for k in order]
 
-            def receivable(placed: Footprint, sup: Support) -> bool:
+            def onward(placed: Footprint, sup: Support) -> bool:
+                # From the relay spot, the other arm must reach a grasp and a goal placement.
                 moved = dataclasses.replace(estimate, p_W=(placed.x, placed.y), yaw=placed.yaw, support=sup.name,
                                             support_z=sup.z)
-                state = SceneState(tuple(o.obstacle() for o in others))
                 for arm in receivers:
-                    for grasp in grasp_candidates(moved, self.params.grasp)[:2]:
-                        pre = self.scene.solve_ik(arm, grasp.pregrasp(self.params.grasp), shelf=shelf,
-                                                  q_seed=self.q_home, opening=grasp.opening, state=state)
-                        if pre.success and self.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=pre.q,
-                                                               opening=grasp.opening, state=state).success:
-                            return True
+                    for index, grasp in enumerate(grasp_candidates(moved, self.params.grasp)[:3]):
+                        option, _ = self.grasp_option(arm, index, grasp, moved, shelf, self.q_home, obstacles)
+                        if option is None:
+                            continue
+                        try:
+                            self.choose_place(moved, [option], others, shelf, self.q_home)
+                        except ExecutionFailure:
+                            continue
+                        return True
                 return False
 
             try:
-                return self.place_among(estimate, options, others, shelf, q_start, candidates, support,
-                                        also=receivable)
+                return self.place_among(estimate, options, others, shelf, q_start, candidates, support, also=onward)
             except ExecutionFailure as err:
                 errors.append(err.reason)
         raise ExecutionFailure(
-            "place", "no arm reaches both the object and the goal's region, and no relay spot that both arms "
-            "reach is free: " + "; ".join(errors))
+            "place", "no arm reaches both the object and the goal's region, and no relay spot is free from which "
+            "the other arm reaches the goal: " + "; ".join(errors))
+
+    def goal_candidates(self, shelf: ShelfPose) -> list[PlacementCandidate]:
+        """hE's placement candidates, prototype first, within the margin limit."""
+        pp = self.params.placement
+        try:
+            # The same samples at every call of this execution, so that a relay's check of
+            # the onward placement sees the candidates the onward plan will.
+            candidates = placement_candidates(self.goal.expectations, (shelf.x, shelf.y, shelf.yaw),
+                                              rng=np.random.default_rng(self.seed),
+                                              samples_per_model=pp.samples_per_model)
+        except PlanningError as err:
+            raise ExecutionFailure("place", err.reason) from None
+        return [c for c in candidates if c.margin <= pp.max_margin]
+
+    def turns(self, estimate: ObjectEstimate, support: Support) -> list[float]:
+        """Yaw offsets tried at each candidate: the object as it lies, then squared with
+        its support's edges (either way); a long object may fit only one way."""
+        turns = sorted({round(_half_turn(yaw - estimate.yaw), 3)
+                        for yaw in (estimate.yaw, support.top.yaw, support.top.yaw + math.pi / 2)}, key=abs)
+        return turns[: self.params.placement.max_turns]
 
     def place_among(
         self,
@@ -509,24 +619,29 @@ class _Execution:
         pp = self.params.placement
         obstacles = [o.footprint() for o in others] + self.fixture_obstacles(support, shelf)
         reached: dict[tuple[float, float, float], _ArmOption] = {}
-        # Keep the object as it lies, or square it with its support (a long object may
-        # fit only one way).
-        turns = sorted({round(_half_turn(yaw - estimate.yaw), 3)
-                        for yaw in (estimate.yaw, support.top.yaw, support.top.yaw + math.pi / 2)}, key=abs)
 
         def reachable(placed: Footprint, sup: Support) -> bool:
             turn = placed.yaw - estimate.yaw
             best = None
-            for option in options:
+            # The arm whose shoulder is nearest first; another arm only when that one fails,
+            # or when it is about as near (then the shorter motion decides).
+            by_reach = sorted(options, key=lambda o: float(np.hypot(placed.x - self.shoulders[o.arm][0],
+                                                                    placed.y - self.shoulders[o.arm][1])))
+            nearest = None
+            for option in by_reach:
+                reach = float(np.hypot(placed.x - self.shoulders[option.arm][0], placed.y - self.shoulders[option.arm][1]))
+                if best is not None and reach > nearest + pp.similar_reach:
+                    break
                 solution = self.place_solution(option, placed, sup, turn, others, shelf)
                 if solution is None:
                     continue
+                if nearest is None:
+                    nearest = reach
                 option.place[_key(placed)] = solution
-                q_place, q_preplace, q_retreat = solution
                 rows = self.scene.arm_rows(option.arm)[:7]
                 length = (joint_distance(q_start[rows], option.q_pregrasp[rows])
-                          + joint_distance(option.q_lift[rows], q_preplace[rows])
-                          + joint_distance(q_retreat[rows], self.q_home[rows]))
+                          + joint_distance(option.q_lift[rows], solution.q_preplace[rows])
+                          + joint_distance(solution.q_retreat[rows], self.q_home[rows]))
                 if best is None or length < best[0]:
                     best = (length, option)
             if best is None or (also is not None and not also(placed, sup)):
@@ -538,7 +653,7 @@ class _Execution:
             placement = choose_placement(
                 candidates, estimate.footprint(), [support], obstacles, reachable=reachable,
                 clearance=pp.clearance, edge_margin=pp.edge_margin, max_reach_checks=pp.max_reach_checks,
-                turns=turns[: pp.max_turns],
+                turns=self.turns(estimate, support),
             )
         except PlanningError as err:
             raise ExecutionFailure("place", f"{err.reason} on the {support.name}") from None
@@ -553,33 +668,43 @@ class _Execution:
         turn: float,
         others: list[ObjectEstimate],
         shelf: ShelfPose,
-    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
-        """IK for the place, pre-place and retreat poses of one arm option, or None."""
+    ) -> _PlaceSolution | None:
+        """IK for the place, pre-place and retreat poses of one arm option, and the free
+        straight lines down to the place and back up, or None."""
         gp = self.params.grasp
         grasp = option.grasp
+        arm = option.arm
         X_place = place_pose(grasp, [placed.x, placed.y], support.z, turn, gp)
         X_pre = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, gp.approach_height])
         obstacles = tuple(o.obstacle() for o in others)
         held = SceneState(obstacles, grasp.held(shrink=self.params.held_shrink))
+        free = SceneState(obstacles)
         # Holding, the fingers rest on the object's sides (`across`), not where commanded.
-        pre = self.scene.solve_ik(option.arm, X_pre, shelf=shelf, q_seed=option.q_lift, opening=grasp.across, state=held)
-        if not pre.success:
-            return None
-        at = self.scene.solve_ik(option.arm, X_place, shelf=shelf, q_seed=pre.q, opening=grasp.across, state=held)
+        # Many candidates are screened: no slow repair of colliding solutions here.
+        at = self.scene.solve_ik(arm, X_place, shelf=shelf, q_seed=option.q_lift, opening=grasp.across, state=held,
+                                 restarts=1, repair=False)
         if not at.success:
             return None
         # Open fingers around the placed object must not touch the others.
         release = self.release_opening(grasp)
         released = at.q.copy()
-        released[self.scene.arm_rows(option.arm)[7:]] = 0.5 * release
-        self.scene.set_state(SceneState(obstacles), option.arm)
+        released[self.scene.arm_rows(arm)[7:]] = 0.5 * release
+        self.scene.set_state(free, arm)
         if not self.scene.is_free(released):
             return None
-        retreat = self.scene.solve_ik(option.arm, X_pre, shelf=shelf, q_seed=at.q, opening=release,
-                                      state=SceneState(obstacles))
+        pre = self.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=at.q, opening=grasp.across, state=held, restarts=0)
+        if not pre.success:
+            return None
+        retreat = self.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=at.q, opening=release, state=free, restarts=0)
         if not retreat.success:
             return None
-        return at.q, pre.q, retreat.q
+        lower = self.line(arm, pre.q, at.q, X_pre, X_place, grasp.across, held, shelf, command=grasp.closed)
+        if lower is None:
+            return None
+        up = self.line(arm, at.q, retreat.q, X_place, X_pre, release, free, shelf)
+        if up is None:
+            return None
+        return _PlaceSolution(at.q, pre.q, retreat.q, lower, up)
 
     def release_opening(self, grasp: Grasp) -> float:
         return min(grasp.opening, grasp.across + 2 * self.params.grasp.release_clearance)
@@ -596,13 +721,11 @@ class _Execution:
     def moves(
         self,
         option: _ArmOption,
+        solution: _PlaceSolution,
         estimate: ObjectEstimate,
         placement: Placement,
         obstacles: tuple[Obstacle, ...],
         q_start: FloatArray,
-        q_preplace: FloatArray,
-        q_place: FloatArray,
-        q_retreat: FloatArray,
         shelf: ShelfPose,
     ) -> list[Move]:
         """The pick-and-place as moves of the arm's 9 rows."""
@@ -624,16 +747,9 @@ class _Execution:
                           placement.footprint.yaw)
         release = self.release_opening(grasp)
         home_opening = float(self.q_home[rows[7:]].sum())
-        X_pre, X_grasp = grasp.pregrasp(gp), grasp.X_WG
         turn = placement.footprint.yaw - estimate.yaw
         X_place = place_pose(grasp, [placement.footprint.x, placement.footprint.y], placement.support.z, turn, gp)
         X_preplace = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, gp.approach_height])
-
-        def line(qa: FloatArray, qb: FloatArray, Xa: RigidTransform, Xb: RigidTransform, opening: float,
-                 state: SceneState, *, command: float | None = None) -> tuple[FloatArray, ...]:
-            via = straight_line_via(self.scene, arm, qa, qb, Xa, Xb, shelf=shelf, opening=opening, state=state)
-            return tuple(row(q, opening if command is None else command) for q in via)
-
         with_target = SceneState(obstacles + (estimate.obstacle(),))
         ready = self.scene.ready.get(arm)
 
@@ -648,31 +764,27 @@ class _Execution:
         X_lift = grasp.lifted(gp)
         z_carry = max(X_lift.translation()[2], X_preplace.translation()[2])
         carry_via = []
-        for q_seed, X in ((option.q_lift, X_lift), (q_preplace, X_preplace)):
+        for q_seed, X in ((option.q_lift, X_lift), (solution.q_preplace, X_preplace)):
             if X.translation()[2] < z_carry - 0.01:
                 X_high = RigidTransform(X.rotation(), [*X.translation()[:2], z_carry])
                 high = self.scene.solve_ik(arm, X_high, shelf=shelf, q_seed=q_seed, opening=grasp.across,
-                                           state=carrying)
+                                           state=carrying, restarts=0)
                 if high.success:
                     carry_via.append(row(high.q, grasp.closed))
         return [
             Move("open", row(q_start, grasp.opening), with_target, mp.finger_speed),
             Move("approach", row(option.q_pregrasp, grasp.opening), with_target, mp.transit_speed, plan=True,
                  via=via_ready(grasp.opening)),
-            Move("descend", row(option.q_grasp, grasp.opening), free, mp.contact_speed,
-                 via=line(option.q_pregrasp, option.q_grasp, X_pre, X_grasp, grasp.opening, free)),
+            Move("descend", row(option.q_grasp, grasp.opening), free, mp.contact_speed, via=option.descend),
             Move("close", row(option.q_grasp, grasp.closed), free, mp.finger_speed, dwell=0.3, check=False),
-            Move("lift", row(option.q_lift, grasp.closed), carrying, mp.contact_speed,
-                 via=line(option.q_grasp, option.q_lift, X_grasp, grasp.lifted(gp), grasp.across, carrying,
-                          command=grasp.closed), check_opening=grasp.across),
-            Move("transit", row(q_preplace, grasp.closed), carrying, mp.transit_speed, plan=True,
-                 via=tuple(carry_via), check_opening=grasp.across),
-            Move("lower", row(q_place, grasp.closed), carrying, mp.contact_speed,
-                 via=line(q_preplace, q_place, X_preplace, X_place, grasp.across, carrying, command=grasp.closed),
+            Move("lift", row(option.q_lift, grasp.closed), carrying, mp.contact_speed, via=option.lift,
                  check_opening=grasp.across),
-            Move("release", row(q_place, release), free, mp.finger_speed, dwell=0.3, check=False),
-            Move("retreat", row(q_retreat, release), free, mp.contact_speed,
-                 via=line(q_place, q_retreat, X_place, X_preplace, release, free)),
+            Move("transit", row(solution.q_preplace, grasp.closed), carrying, mp.transit_speed, plan=True,
+                 via=tuple(carry_via), check_opening=grasp.across),
+            Move("lower", row(solution.q_place, grasp.closed), carrying, mp.contact_speed, via=solution.lower,
+                 check_opening=grasp.across),
+            Move("release", row(solution.q_place, release), free, mp.finger_speed, dwell=0.3, check=False),
+            Move("retreat", row(solution.q_retreat, release), free, mp.contact_speed, via=solution.retreat),
             Move("return", row(self.q_home, release), SceneState(obstacles + (placed,)), mp.transit_speed, plan=True,
                  via=via_ready(release)),
             Move("rest", row(self.q_home, home_opening), SceneState(obstacles + (placed,)), mp.finger_speed),

@@ -77,7 +77,7 @@ class GraspParams:
     lift_height: float = 0.10
     release_height: float = 0.004
     default_height: float = 0.02
-    extent_margin: float = 0.003
+    extent_margin: float = 0.0025
     max_offset: float = 0.035
 
 

@@ -35,7 +35,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver, SolverOptions
 
 from executor.ik import IkResult
-from executor.planning import PlannerParams, PlanningError, edge_is_free, first_collision_batch, plan_path
+from executor.planning import PlannerParams, PlanningError, densify, edge_is_free, first_collision_batch, plan_path
 from executor.scenario import Scenario
 from executor.tasks import ShelfPose
 from executor.timing import JointLimits, TimedPath, TimingError, time_path
@@ -111,8 +111,8 @@ class MotionParams:
     """
 
     planner: PlannerParams = PlannerParams(time_limit=1.0, edge_step=0.02, range=0.5)
-    padding: float = 0.002
-    ik_min_distance: float = 0.003
+    padding: float = 0.003
+    ik_min_distance: float = 0.005
     ik_restarts: int = 6
     jerk_per_acceleration: float = 10.0
     transit_speed: float = 0.8
@@ -184,10 +184,13 @@ class PlanningScene:
         self._ik_context = self.checker.MakeStandaloneModelContext()
         self._ik_plant_context = self._ik_context.plant_context()
         self._fk_context = self.plant.CreateDefaultContext()
+        # The robot at its zero configuration, for fixed geometry (shoulders, reach).
+        self._zero_context = self.plant.CreateDefaultContext()
+        self._joint_origins: dict[str, FloatArray] = {}
         self._snopt = SnoptSolver()
         self._snopt_options = SolverOptions()
         # A failing solve should fail fast: these poses are either easy or out of reach.
-        self._snopt_options.SetOption(self._snopt.solver_id(), "Major iterations limit", 150)
+        self._snopt_options.SetOption(self._snopt.solver_id(), "Major iterations limit", 80)
         self._obstacles: dict[str, Obstacle] = {}
         self._held: tuple[str, HeldObject] | None = None
         self.ready = {arm: self._ready_posture(arm) for arm in scenario.robot.arms}
@@ -219,8 +222,7 @@ class PlanningScene:
 
     def shoulder(self, arm: str) -> FloatArray:
         """The arm's shoulder position in W (at the robot's zero configuration)."""
-        joint = self.plant.GetJointByName(f"{arm}_shoulder_pitch", self.models.robot)
-        return joint.frame_on_child().CalcPoseInWorld(self.plant.CreateDefaultContext()).translation()
+        return self._joint_origin(f"{arm}_shoulder_pitch").copy()
 
     # --- The collision scene.
 
@@ -279,6 +281,19 @@ class PlanningScene:
 
         return valid
 
+    def collision_detail(self, q: npt.ArrayLike) -> str:
+        """Which robot body comes closest to what at robot positions `q` (18), for messages."""
+        clearance = self.checker.CalcRobotClearance(self.full_configuration(q), 0.05)
+        if clearance.size() == 0:
+            return "nothing within 5 cm"
+        k = int(np.argmin(clearance.distances()))
+        robot = self.plant.get_body(clearance.robot_indices()[k]).name()
+        other_body = self.plant.get_body(clearance.other_indices()[k])
+        other = "a perceived object" if other_body.index() == self.plant.world_body().index() else other_body.name()
+        if robot.endswith("palm") and self._held is not None and other != robot:
+            robot = f"{robot} (or the held object)"
+        return f"{robot} is {clearance.distances()[k] * 1000:.0f} mm from {other}"
+
     def arm_batch_validity(self, arm: str, q_base: npt.ArrayLike) -> Callable[[FloatArray], npt.NDArray[np.bool_]]:
         """Validity of many configurations (k, 9) of `arm`'s rows at once (in parallel)."""
         rows = self.arm_rows(arm)
@@ -303,6 +318,8 @@ class PlanningScene:
         q_seed: npt.ArrayLike,
         opening: float,
         state: SceneState,
+        restarts: int | None = None,
+        repair: bool = True,
     ) -> IkResult:
         """Robot positions that put `arm`'s gripper frame G at X_WG (top-down, the grasp
         turned by 180 degrees about z_G accepted) and are collision-free in `state`.
@@ -315,6 +332,10 @@ class PlanningScene:
                 rest of the robot stays.
             opening: the fingers' opening (m, both together).
             state: the obstacles and held object the solution must clear.
+            restarts: random initial guesses after the fixed ones (default
+                `MotionParams.ik_restarts`); 0 for poses near a known solution.
+            repair: when every solution collides, solve again with the minimum-distance
+                constraint (slow; False when many alternative poses are being screened).
 
         Returns:
             The result; `q` has all 18 positions.
@@ -334,7 +355,7 @@ class PlanningScene:
         seeds = [base[arm7]]
         for posture in (_REACHING_POSTURE, self.home[arm7]):
             seeds.append(np.asarray(posture, dtype=np.float64))
-        for _ in range(self.params.ik_restarts):
+        for _ in range(self.params.ik_restarts if restarts is None else restarts):
             seeds.append(rng.uniform(self.lower[arm7], self.upper[arm7]))
         colliding = []
         for k, guess in enumerate(seeds, start=1):
@@ -346,7 +367,7 @@ class PlanningScene:
             colliding.append(q)
             if len(colliding) >= 2:
                 break
-        for k, guess in enumerate(colliding, start=len(seeds) + 1):
+        for k, guess in enumerate(colliding if repair else (), start=len(seeds) + 1):
             q = self._solve(arm, X_WG, base, guess[arm7], min_distance=self.params.ik_min_distance)
             if q is not None and self.is_free(q):
                 return IkResult(True, arm, q, "", k)
@@ -407,12 +428,14 @@ class PlanningScene:
         return self.plant.GetFrameByName(f"{arm}_tool", self.models.robot).CalcPoseInWorld(self._fk_context)
 
     def _joint_origin(self, name: str) -> FloatArray:
-        joint = self.plant.GetJointByName(name, self.models.robot)
-        return joint.frame_on_child().CalcPoseInWorld(self.plant.CreateDefaultContext()).translation()
+        if name not in self._joint_origins:
+            joint = self.plant.GetJointByName(name, self.models.robot)
+            self._joint_origins[name] = joint.frame_on_child().CalcPoseInWorld(self._zero_context).translation()
+        return self._joint_origins[name]
 
     def _tool_depth(self, arm: str) -> float:
         G = self.plant.GetFrameByName(f"{arm}_tool", self.models.robot)
-        p_G = G.CalcPoseInWorld(self.plant.CreateDefaultContext()).translation()
+        p_G = G.CalcPoseInWorld(self._zero_context).translation()
         return float(np.linalg.norm(p_G - self._joint_origin(f"{arm}_wrist_pitch")))
 
     def _reach(self, arm: str) -> float:
@@ -576,7 +599,8 @@ def _plan_and_time(
         edge_is_free(a, b, valid, step=step / 2) for a, b in zip(polyline[:-1], polyline[1:])
     )
     if not move.plan and not polyline_free:
-        raise PlanningError(f"path:{stage}", "the straight move collides with the scene")
+        raise PlanningError(f"path:{stage}", f"the straight move collides with the scene: "
+                            f"{_first_contact(scene, arm, q_base, polyline, valid)}")
     searches = 0
     while True:
         if polyline_free:
@@ -599,6 +623,19 @@ def _plan_and_time(
                 + (f" (after {searches} searches)" if searches else "")
             )
         polyline_free = False
+
+
+def _first_contact(
+    scene: PlanningScene, arm: str, q_base: FloatArray, polyline: FloatArray, valid: Callable[[FloatArray], bool]
+) -> str:
+    """What the first colliding configuration along a polyline touches."""
+    points, _ = densify(polyline, step=scene.params.planner.edge_step / 2)
+    q = np.asarray(q_base, dtype=np.float64).copy()
+    for point in points:
+        if not valid(point):
+            q[scene.arm_rows(arm)] = point
+            return scene.collision_detail(q)
+    return "between its checked points"
 
 
 def _search(
@@ -642,18 +679,25 @@ def straight_line_via(
     tolerance = scene.params.straight_tolerance
     p_from, p_to = X_from.translation(), X_to.translation()
 
+    x_line = X_from.rotation().matrix()[:, 0]
+
     def off_line(q: FloatArray) -> float:
-        p = scene.gripper_pose(arm, q).translation()
+        X = scene.gripper_pose(arm, q)
+        p = X.translation()
         d = p_to - p_from
         s = float(np.clip((p - p_from) @ d / max(d @ d, 1e-12), 0.0, 1.0))
-        return float(np.linalg.norm(p - (p_from + s * d)))
+        # A turn of the hand about its approach axis sweeps the fingers sideways: 1 rad
+        # counts as 5 cm (the fingers' reach from G), modulo the hand's half-turn symmetry.
+        turn = math.acos(min(1.0, abs(float(X.rotation().matrix()[:, 0] @ x_line))))
+        return max(float(np.linalg.norm(p - (p_from + s * d))), 0.05 * turn)
 
     def split(qa: FloatArray, qb: FloatArray, Xa: RigidTransform, Xb: RigidTransform, level: int) -> list[FloatArray]:
         if level >= depth or off_line(0.5 * (qa + qb)) <= tolerance:
             return []
         p_mid = 0.5 * (Xa.translation() + Xb.translation())
         X_mid = RigidTransform(Xa.rotation(), p_mid)
-        result = scene.solve_ik(arm, X_mid, shelf=shelf, q_seed=0.5 * (qa + qb), opening=opening, state=state)
+        result = scene.solve_ik(arm, X_mid, shelf=shelf, q_seed=0.5 * (qa + qb), opening=opening, state=state,
+                                restarts=0)
         if not result.success:
             raise PlanningError("ik:line", f"no IK solution on the straight line at {np.round(p_mid, 3).tolist()}: "
                                 f"{result.reason}")

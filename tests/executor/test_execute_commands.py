@@ -1,0 +1,52 @@
+"""`grounded execute` and `grounded evaluate`: options, help and bad input (exit code 2).
+
+The commands' real work is tested end to end in test_execution.py (the library they call);
+here only what the commands add, which needs no simulation.
+"""
+
+import numpy as np
+import pytest
+
+from executor.cli import build_parser, main
+from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
+from learning.model import PerceptModel
+
+
+@pytest.fixture
+def t1_goal_file(tmp_path):
+    rng = np.random.default_rng(0)
+    model = PerceptModel(sigma_floor=1e-3).fit(rng.normal(size=(10, 2)))
+    goal = TaskGoal("T1", (GoalTerm("location", CRITERION, model),), (GoalTerm("location", EXPECTATION, model),))
+    return goal.save(tmp_path / "goal_T1.json")
+
+
+@pytest.mark.parametrize("command", ["execute", "evaluate"])
+def test_help_has_an_example_and_the_shared_options(command, capsys):
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    text = capsys.readouterr().out
+    assert "example" in text and f"grounded {command} --task" in text
+    for option in ("--task", "--goal", "--library", "--seed", "--out", "--scenario", "--time-step"):
+        assert option in text
+
+
+def test_defaults(tmp_path):
+    args = build_parser().parse_args(["execute", "--task", "T1", "--out", str(tmp_path)])
+    assert args.scenario is None and args.seed == 0 and args.goal is None and args.time_step == 0.005
+    args = build_parser().parse_args(["evaluate", "--task", "T1", "--out", str(tmp_path)])
+    assert args.scenes == 20
+
+
+def test_bad_input_exits_with_2_and_says_why(tmp_path, t1_goal_file, capsys):
+    assert main(["execute", "--task", "T9", "--goal", str(t1_goal_file), "--out", str(tmp_path)]) == 2
+    assert "unknown task 'T9'" in capsys.readouterr().err
+    assert main(["execute", "--task", "T2", "--goal", str(t1_goal_file), "--out", str(tmp_path)]) == 2
+    assert "is a goal of 'T1', not of --task T2" in capsys.readouterr().err
+    assert main(["execute", "--task", "T1", "--goal", str(tmp_path / "none.json"), "--out", str(tmp_path)]) == 2
+    capsys.readouterr()
+    assert main(["evaluate", "--task", "T1", "--scenes", "0", "--goal", str(t1_goal_file), "--out", str(tmp_path)]) == 2
+    assert "--scenes 0 must be at least 1" in capsys.readouterr().err
+    assert main(["execute", "--task", "T1", "--time-step", "0.5", "--goal", str(t1_goal_file),
+                 "--out", str(tmp_path)]) == 2
+    assert "--time-step 0.5" in capsys.readouterr().err
+    assert not any(tmp_path.glob("*.html"))

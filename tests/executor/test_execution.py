@@ -1,0 +1,167 @@
+"""End to end: a goal carried out by the humanoid in simulation, graded, and replayed.
+
+One short pick-and-place at the small scenario's 5 ms step (a green tea bag from the left
+of the table to the right half, T2) feeds every test here: its report, the true pose of
+the object at the end, the replay's decoded Meshcat commands, and a headless Chromium
+screenshot of the replay.
+"""
+
+import base64
+import math
+import re
+import subprocess
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+import umsgpack
+
+from executor.execution import ExecutionParams, execute_task
+from executor.layout import Layout
+from executor.motion import PlanningScene
+from executor.scenario import SCENARIOS_DIR, load_scenario
+from executor.tasks import ShelfPose, satisfies
+from executor.verdicts import SUCCESSES
+from executor.world import build_world
+from tests.executor.goal_fixtures import ground_truth_goal_fixture
+
+SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
+
+
+def _pose(x: float, y: float, yaw: float, z: float) -> np.ndarray:
+    X = np.eye(4)
+    X[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+    X[:3, 3] = [x, y, z]
+    return X
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario(SMALL)
+
+
+@pytest.fixture(scope="module")
+def goal(scenario):
+    # A ground-truth test fixture, not a taught goal: fitted from T2's true predicate.
+    return ground_truth_goal_fixture(build_world(scenario), "T2", seed=1)
+
+
+@pytest.fixture(scope="module")
+def layout(scenario):
+    top = scenario.table.top_z
+    kinds = scenario.kinds
+    return Layout(
+        ShelfPose.default(scenario),
+        {
+            # The work: a green tea bag on the left, within the right arm's reach.
+            "teabag_green": _pose(0.22, 0.21, 0.3, top + 0.5 * kinds["teabag"].size[2]),
+            # Bystanders: a red tea bag on the right, a marker on the left.
+            "teabag_red": _pose(0.44, -0.33, -0.4, top + 0.5 * kinds["teabag"].size[2]),
+            "marker_blue": _pose(0.45, 0.3, 1.2, top + 0.5 * kinds["marker"].size[2]),
+        },
+        {"teabag_green": "table", "teabag_red": "table", "marker_blue": "table"},
+    )
+
+
+@pytest.fixture(scope="module")
+def run(scenario, goal, layout, tmp_path_factory):
+    """Execute T2 on the layout with a Meshcat recording; the world's final state too."""
+    from pydrake.geometry import Meshcat
+
+    from executor.replay import ReplayRecorder
+
+    meshcat = Meshcat()
+    world = build_world(scenario, meshcat=meshcat)
+    context = world.create_context()
+    world.apply_layout(context, layout)
+    recorder = ReplayRecorder(meshcat)
+    report = execute_task(world, context, goal, "T2", seed=3, params=ExecutionParams(), replay=recorder)
+    out = tmp_path_factory.mktemp("replay")
+    html = out / "replay.html"
+    html.write_text(recorder.finish(), encoding="utf-8")
+    return report, world, context, html
+
+
+def test_the_object_ends_inside_its_target_and_both_verdicts_agree(run, scenario):
+    report, world, context, _ = run
+    assert [o.truth for o in report.objects] == ["teabag_green"], report.to_json()
+    result = report.objects[0]
+    assert result.stage == "done", result
+    assert result.verdict_true in SUCCESSES and result.verdict_learned in SUCCESSES
+    assert result.attempts >= 1 and result.arm in ("left", "right")
+    # The true end pose: resting in the right half of the table, off the shelf.
+    truth = {t.name: t for t in world.object_truths(context)}["teabag_green"]
+    assert satisfies(truth, scenario.task("T2"), scenario, world.shelf_pose(context))
+    assert result.signed_distance_m is not None and result.signed_distance_m > 0
+    # Nothing else was knocked about, and the time was accounted for.
+    assert report.disturbed == () and report.bystanders == 2
+    skipped = {s.truth: s.reason for s in report.skipped}
+    assert "hC fails" in skipped["teabag_red"] and "hC fails" in skipped["marker_blue"]
+    assert report.timing.simulated_s > 5 and report.timing.planning_s > 0
+    print(report.to_json()["objects"], report.timing)
+
+
+def test_report_json_names_every_field_the_commands_promise(run):
+    report = run[0]
+    document = report.to_json()
+    assert {"task", "seed", "objects", "disturbed", "timing"} <= set(document)
+    assert {"planning_s", "simulated_s", "wall_s"} <= set(document["timing"])
+    fields = {"id", "verdict_learned", "verdict_true", "margin", "signed_distance_m", "stage", "reason", "attempts"}
+    assert fields <= set(document["objects"][0])
+
+
+def _commands(html: str) -> list[dict]:
+    blobs = re.findall(r'fetch\("data:application/octet-binary;base64,([A-Za-z0-9+/=]+)"\)', html)
+    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
+
+
+def test_replay_holds_the_animation_regions_targets_and_verdicts(run):
+    report, world, _, html = run
+    commands = _commands(html.read_text(encoding="utf-8"))
+    paths = {c.get("path", "") for c in commands if c["type"] == "set_object"}
+    assert any(p.startswith("/execution/regions/location") for p in paths)
+    assert any(p.startswith("/execution/regions/true") for p in paths)
+    assert any(p.startswith("/execution/targets/") for p in paths)
+    label = next(c for c in commands if c["type"] == "set_object" and c["path"].endswith("/label"))
+    assert label["object"]["object"]["type"] == "_meshfile_object" and label["object"]["object"]["resources"]
+    # Translucent regions.
+    region = next(c for c in commands if c["type"] == "set_object" and "/regions/" in c["path"])
+    assert region["object"]["materials"][0]["transparent"] and region["object"]["materials"][0]["opacity"] < 1
+    animation = next(c for c in commands if c["type"] == "set_animation")
+    tracks = {a["path"] for a in animation["animations"]}
+    assert "/drake/visualizer/teabag_green/body" in tracks and "/drake/visualizer/humanoid/right_palm" in tracks
+    clip = animation["animations"][0]["clip"]
+    frames = len(clip["tracks"][0]["keys"])
+    # The recording covers the whole simulated execution at 30 frames per second.
+    assert frames >= 0.9 * 30 * report.timing.simulated_s
+
+
+def test_replay_opens_in_headless_chromium_and_shows_the_scene(run):
+    html = run[3]
+    with tempfile.TemporaryDirectory() as profile:
+        shot = Path(profile) / "shot.png"
+        result = subprocess.run(
+            ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+             "--disable-background-networking", "--disable-component-update", "--disable-sync",
+             f"--user-data-dir={profile}", "--enable-unsafe-swiftshader", "--enable-logging=stderr", "--v=0",
+             "--window-size=800,600", "--virtual-time-budget=5000", f"--screenshot={shot}", html.as_uri()],
+            capture_output=True, text=True, timeout=120,
+        )
+        assert shot.is_file(), result.stderr[-2000:]
+        import cv2
+
+        image = cv2.imread(str(shot))
+    assert not re.search(r"INFO:CONSOLE.*Uncaught", result.stderr), result.stderr[-2000:]
+    assert image is not None and image.shape[:2] == (600, 800)
+    # Not blank: the robot, table and objects make a varied picture.
+    assert float(image.std()) > 20.0
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 500
+    # The objects' saturated colours are there (green tea bag, red, blue).
+    hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
+    assert np.count_nonzero(hsv[..., 1] > 120) > 200
+
+
+def test_planning_scene_is_reusable_and_seeded(scenario):
+    scene = PlanningScene(scenario, seed=5)
+    assert scene.ready["left"] is not None and scene.ready["right"] is not None

@@ -1,0 +1,149 @@
+"""Arm motion on the real planning scene: key poses, timed moves within the model's limits,
+the held object in the checker, and the dense check catching a trajectory made to collide."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from executor.ik import top_down_pose
+from executor.motion import HeldObject, Move, Obstacle, PlanningScene, SceneState, plan_motion
+from executor.planning import PlanningError, first_collision_batch
+from executor.scenario import load_scenario
+from executor.tasks import ShelfPose
+
+
+@pytest.fixture(scope="module")
+def scenario():
+    return load_scenario()
+
+
+@pytest.fixture(scope="module")
+def scene(scenario):
+    return PlanningScene(scenario, seed=0)
+
+
+@pytest.fixture(scope="module")
+def shelf(scenario):
+    return ShelfPose.default(scenario)
+
+
+def _row(scene, arm, q, opening):
+    out = np.asarray(q, dtype=float)[scene.arm_rows(arm)].copy()
+    out[7:] = 0.5 * opening
+    return out
+
+
+@pytest.fixture(scope="module")
+def approach(scene, shelf):
+    """Right arm: open, then from home to above a point on the right of the table and down."""
+    arm = "right"
+    X_pre = top_down_pose([0.36, -0.30, 0.85], math.radians(25))
+    X_at = top_down_pose([0.36, -0.30, 0.775], math.radians(25))
+    pre = scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=scene.home, opening=0.06, state=SceneState())
+    at = scene.solve_ik(arm, X_at, shelf=shelf, q_seed=pre.q, opening=0.06, state=SceneState())
+    assert pre.success and at.success, (pre.reason, at.reason)
+    moves = [
+        Move("open", _row(scene, arm, scene.home, 0.06), SceneState(), 0.5),
+        Move("approach", _row(scene, arm, pre.q, 0.06), SceneState(), 0.8, plan=True),
+        Move("descend", _row(scene, arm, at.q, 0.06), SceneState(), 0.25),
+    ]
+    motion = plan_motion(scene, arm, scene.home, moves, shelf=shelf, seed=0)
+    return arm, moves, motion, X_at
+
+
+def test_key_pose_ik_puts_the_gripper_at_the_pose(scene, shelf):
+    X = top_down_pose([0.40, -0.28, 0.78], math.radians(30))
+    result = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState())
+    assert result.success, result.reason
+    X_got = scene.gripper_pose("right", result.q)
+    assert np.abs(X_got.translation() - X.translation()).max() <= 1.5e-3
+    # Pointing down, fingers closing along the requested line (either way round).
+    assert X_got.rotation().matrix()[2, 2] < -0.999
+    assert abs(abs(X_got.rotation().matrix()[:, 1] @ X.rotation().matrix()[:, 1]) - 1) < 1e-3
+    far = scene.solve_ik("left", top_down_pose([1.2, 0.2, 0.8], 0.0), shelf=shelf, q_seed=scene.home,
+                         opening=0.05, state=SceneState())
+    assert not far.success and "out of reach" in far.reason
+
+
+def test_ik_rejects_a_solution_that_touches_a_perceived_object(scene, shelf):
+    X = top_down_pose([0.40, -0.28, 0.78], 0.0)
+    block = Obstacle("block", (0.40, -0.28, 0.80), (0.06, 0.06, 0.06), 0.0)
+    result = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState((block,)))
+    assert not result.success and "perceived object" in result.reason
+
+
+def test_timed_motion_respects_velocity_acceleration_and_jerk_limits(scene, approach):
+    arm, moves, motion, _ = approach
+    model = scene.model_limits(arm)
+    path = motion.path
+    assert np.all(np.abs(path.v) <= model.velocity + 1e-9)
+    assert np.all(np.abs(path.a) <= model.acceleration + 1e-9)
+    assert np.all(np.abs(path.jerk()) <= model.jerk * (1 + 1e-6))
+    # Each move within its own share of the limits.
+    for move in moves:
+        limits = scene.limits(arm, move.share)
+        inside = (path.t >= motion.starts[move.name]) & (path.t <= motion.ends[move.name])
+        assert np.all(np.abs(path.v[inside]) <= limits.velocity + 1e-9), move.name
+        assert np.all(np.abs(path.a[inside]) <= limits.acceleration + 1e-9), move.name
+    # It starts at rest at home and ends at rest on the last goal.
+    assert path.q[0] == pytest.approx(scene.home[scene.arm_rows(arm)][:7].tolist() + [0.02, 0.02])
+    assert path.q[-1] == pytest.approx(moves[-1].goal) and np.allclose(path.v[-1], 0.0)
+
+
+def test_descend_follows_a_straight_vertical_line(scene, approach):
+    arm, _, motion, X_at = approach
+    inside = motion.path.t >= motion.starts["descend"]
+    rows = scene.arm_rows(arm)
+    q = scene.home.copy()
+    drift = []
+    for q9 in motion.path.q[inside][::10]:
+        q[rows] = q9
+        p = scene.gripper_pose(arm, q).translation()
+        drift.append(np.hypot(*(p[:2] - X_at.translation()[:2])))
+    assert max(drift) < 0.008
+
+
+def test_dense_check_catches_a_trajectory_made_to_collide(scene, approach):
+    arm, moves, motion, _ = approach
+    batch = scene.arm_batch_validity(arm, scene.home)
+    scene.set_state(SceneState(), arm)
+    assert first_collision_batch(motion.path.q, batch, step=0.01) is None
+    # Put a box where the gripper is half way through the approach.
+    k = int(np.searchsorted(motion.path.t, 0.5 * (motion.starts["approach"] + motion.ends["approach"])))
+    q = scene.home.copy()
+    q[scene.arm_rows(arm)] = motion.path.q[k]
+    p = scene.gripper_pose(arm, q).translation()
+    box = SceneState((Obstacle("in the way", tuple(p), (0.05, 0.05, 0.05), 0.0),))
+    scene.set_state(box, arm)
+    hit = first_collision_batch(motion.path.q, batch, step=0.01)
+    assert hit is not None and hit <= k
+    # Planning with the box in the scene goes around it or says why not; never through it.
+    blocked = [Move(m.name, m.goal, box, m.share, plan=m.plan) for m in moves[:2]]
+    try:
+        around = plan_motion(scene, arm, scene.home, blocked, shelf=ShelfPose.default(scene.scenario), seed=1)
+    except PlanningError as err:
+        assert err.stage.split(":")[0] in ("path", "check")
+    else:
+        scene.set_state(box, arm)
+        assert first_collision_batch(around.path.q, batch, step=0.01) is None
+    # A straight move through the box is refused.
+    with pytest.raises(PlanningError, match="path:through"):
+        plan_motion(scene, arm, scene.home, [moves[0], Move("through", moves[1].goal, box, 0.8)],
+                    shelf=ShelfPose.default(scene.scenario), seed=2)
+    scene.set_state(SceneState(), arm)
+
+
+def test_a_held_object_moves_with_the_hand_in_the_checker(scene, approach):
+    arm, _, motion, _ = approach
+    q = scene.home.copy()
+    q[scene.arm_rows(arm)] = motion.path.q[-1]  # gripper 2.5 cm above the table
+    scene.set_state(SceneState(), arm)
+    assert scene.is_free(q)
+    # A 6 cm tall box hanging below G reaches into the table.
+    tall = HeldObject((0.05, 0.04, 0.06), RigidTransform([0.0, 0.0, 0.03]))
+    scene.set_state(SceneState(held=tall), arm)
+    assert not scene.is_free(q)
+    scene.set_state(SceneState(), arm)
+    assert scene.is_free(q)
