@@ -10,7 +10,7 @@ $(STAMP): pyproject.toml
 	scripts/setup-system.sh
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet --editable '.[test]'
+	$(PY) -m pip install --quiet --editable '.[test,cluster]'
 	touch $(STAMP)
 
 setup: $(STAMP)

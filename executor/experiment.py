@@ -27,7 +27,8 @@ from executor.layout import sample_layout
 from executor.perception_eval import make_perceiver
 from executor.progress import progress_bar
 from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
-from executor.scenario import Scenario
+from executor.parallel import cached, run_jobs
+from executor.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.tasks import in_task, satisfies
 from executor.teachers import TeacherSet, load_teachers
 from executor.teaching import teach_task
@@ -83,12 +84,19 @@ def run_experiment(
     teachers: TeacherSet | None = None,
     cache_dir: str | os.PathLike | None = DEFAULT_CACHE,
     progress: bool = True,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> dict[str, Any]:
     """Run the whole experiment and write results.json, table1.md, the figures and
-    concepts.json into `out`. Returns the results document."""
+    concepts.json into `out`. Returns the results document.
+
+    `workers` local processes, or the Ray cluster at `ray_address`, record the teachers'
+    demonstrations and render the held-out scenes; the results are the same either way.
+    """
     out = Path(out)
     teachers = teachers or load_teachers()
-    recorder = Recorder.for_scenario(scenario)
+    local = workers == 1 and ray_address is None
+    recorder = Recorder.for_scenario(scenario) if local else None
     tasks = [t for t in ("T1", "T2", "T3", "T4", "T5") if t in scenario.tasks]
     missing = [t for t in SOURCE_TASKS + (CURVE_TASK,) if t not in scenario.tasks]
     if missing:
@@ -106,6 +114,8 @@ def run_experiment(
                 recorder=recorder,
                 cache_dir=cache_dir,
                 progress=update,
+                workers=workers,
+                ray_address=ray_address,
             )
 
     # The first tasks ground the library with continuous models only, as in the paper.
@@ -162,16 +172,27 @@ def run_experiment(
         }
 
     heldout: dict[str, Any] = {}
-    with progress_bar("held-out scenes", total=len(tasks) * config.heldout_scenes, enabled=progress) as update:
-        for i, task in enumerate(tasks):
-            heldout[task] = heldout_accuracy(
-                recorder,
-                task,
-                goals[task],
-                scenes=config.heldout_scenes,
-                seed=config.seed + 1000,
-                progress=lambda k, n, m, i=i: update(i * config.heldout_scenes + k, len(tasks) * config.heldout_scenes, m),
-            )
+    total = len(tasks) * config.heldout_scenes
+    with progress_bar("held-out scenes", total=total, enabled=progress) as update:
+        if local:
+            for i, task in enumerate(tasks):
+                heldout[task] = heldout_accuracy(
+                    recorder,
+                    task,
+                    goals[task],
+                    scenes=config.heldout_scenes,
+                    seed=config.seed + 1000,
+                    progress=lambda k, n, m, i=i: update(i * config.heldout_scenes + k, total, m),
+                )
+        else:
+            text = scenario_to_yaml(scenario)
+            jobs = [
+                (text, task, {k: g.to_json() for k, g in goals[task].items()}, config.heldout_scenes, config.seed + 1000)
+                for task in tasks
+            ]
+            found = run_jobs(_heldout_job, jobs, workers=workers, ray_address=ray_address,
+                             progress=lambda d, n: update(d * config.heldout_scenes, total, f"{d} of {n} tasks"))
+            heldout = dict(zip(tasks, found))
 
     concepts = [
         {
@@ -190,6 +211,8 @@ def run_experiment(
     results = {
         "protocol": {
             "seed": config.seed,
+            "version_space_tolerance": GoalLearner().consistency_tolerance,
+            "min_informativeness": GoalLearner().min_informativeness,
             "orderings": config.orderings,
             "heldout_scenes": config.heldout_scenes,
             "teachers": list(config.teacher_names or [t.name for t in teachers.teachers]),
@@ -292,6 +315,12 @@ def heldout_accuracy(
     result["goal_used"] = "grounded" if "grounded" in goals else "continuous"
     result.update({k: v for k, v in result[result["goal_used"]].items() if k != "counts"})
     return result
+
+
+def _heldout_job(scenario_yaml: str, task: str, goals: dict[str, dict], scenes: int, seed: int) -> dict[str, Any]:
+    """`heldout_accuracy` in a worker process, on a world built once per process."""
+    recorder = cached(("recorder", scenario_yaml), lambda: Recorder.for_scenario(scenario_from_yaml(scenario_yaml)))
+    return heldout_accuracy(recorder, task, {k: TaskGoal.from_json(g) for k, g in goals.items()}, scenes=scenes, seed=seed)
 
 
 def _percent(value: float | None) -> str:

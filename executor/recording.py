@@ -23,7 +23,8 @@ from pydrake.multibody.math import SpatialVelocity
 
 from executor.layout import sample_layout
 from executor.perception_eval import calibrate, make_perceiver, match_beliefs
-from executor.scenario import PROJECT_ROOT, Scenario
+from executor.parallel import cached, run_jobs
+from executor.scenario import PROJECT_ROOT, Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.teachers import (
     NothingToDemonstrate,
     TeacherProfile,
@@ -35,6 +36,7 @@ from executor.teachers import (
 from executor.world import World, build_world
 from learning.demonstration import analyse_demonstration
 from perception.calibration import Calibration
+from perception.percepts import BASE_PERCEPTS
 from perception.state import Dataset, Demonstration, DroppedDemonstration, WorldState
 
 # Bump when a change to recording changes the data it produces (invalidates caches).
@@ -179,6 +181,8 @@ def record_dataset(
     recorder: Recorder | None = None,
     cache_dir: str | os.PathLike | None = DEFAULT_CACHE,
     progress: Progress | None = None,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> Dataset:
     """Demonstrations of `task` by simulated teachers, observed through the camera.
 
@@ -193,6 +197,8 @@ def record_dataset(
         recorder: a built world to reuse (default: built when needed).
         cache_dir: where recorded datasets are kept (None: no cache).
         progress: called as progress(done, total, message) after each demonstration.
+        workers, ray_address: record the teachers in parallel local processes or on a Ray
+            cluster (see `executor.parallel.run_jobs`); the dataset is the same.
 
     Returns:
         The usable demonstrations, with the dropped ones and their reasons.
@@ -212,22 +218,32 @@ def record_dataset(
     cached = None if cache_dir is None else Path(cache_dir) / "datasets" / f"{task}-{key}.json"
     if cached is not None and cached.is_file():
         return Dataset.load(cached)
-    recorder = recorder or Recorder.for_scenario(scenario)
     demos: list[Demonstration] = []
     dropped: list[DroppedDemonstration] = []
-    total = len(names) * n
-    for t, name in enumerate(names):
-        # One generator per (task, teacher): a teacher's demonstrations do not depend on
-        # which other teachers take part.
-        rng = np.random.default_rng([seed, _task_number(task), _stable_hash(name)])
-        for k in range(n):
-            demo_id = f"{task}-{name}-{k + 1}"
-            result = recorder.demonstrate(
-                task, profiles[name], rng, demo_id=demo_id, satisfied_share=teachers.satisfied_share
-            )
-            (demos if isinstance(result, Demonstration) else dropped).append(result)
-            if progress is not None:
-                progress(t * n + k + 1, total, demo_id)
+    if workers == 1 and ray_address is None:
+        recorder = recorder or Recorder.for_scenario(scenario)
+        for t, name in enumerate(names):
+            done = t * n
+
+            def step(k: int, demo_id: str, done: int = done) -> None:
+                if progress is not None:
+                    progress(done + k, len(names) * n, demo_id)
+
+            for result in _record_teacher(recorder, profiles[name], task, seed, n, teachers.satisfied_share, step):
+                (demos if isinstance(result, Demonstration) else dropped).append(result)
+    else:
+        text = scenario_to_yaml(scenario)
+        jobs = [(text, profiles[name], task, seed, n, teachers.satisfied_share) for name in names]
+        per_teacher_docs = run_jobs(
+            _record_teacher_job, jobs, workers=workers, ray_address=ray_address,
+            progress=None if progress is None else (lambda d, total: progress(d * n, total * n, f"{d} of {total} teachers")),
+        )
+        for docs in per_teacher_docs:
+            for kind, doc in docs:
+                if kind == "demonstration":
+                    demos.append(Demonstration.from_json(doc, BASE_PERCEPTS))
+                else:
+                    dropped.append(DroppedDemonstration(**doc))
     dataset = Dataset(
         tuple(demos),
         dropped=tuple(dropped),
@@ -244,6 +260,43 @@ def record_dataset(
     if cached is not None:
         dataset.save(cached)
     return dataset
+
+
+def _record_teacher(
+    recorder: Recorder,
+    profile: TeacherProfile,
+    task: str,
+    seed: int,
+    n: int,
+    satisfied_share: float,
+    step: Callable[[int, str], None] | None = None,
+) -> list[Demonstration | DroppedDemonstration]:
+    """One teacher's n demonstrations of a task."""
+    # One generator per (task, teacher): a teacher's demonstrations do not depend on which
+    # other teachers take part, nor on where they were recorded.
+    rng = np.random.default_rng([seed, _task_number(task), _stable_hash(profile.name)])
+    results = []
+    for k in range(n):
+        demo_id = f"{task}-{profile.name}-{k + 1}"
+        results.append(recorder.demonstrate(task, profile, rng, demo_id=demo_id, satisfied_share=satisfied_share))
+        if step is not None:
+            step(k + 1, demo_id)
+    return results
+
+
+def _record_teacher_job(
+    scenario_yaml: str, profile: TeacherProfile, task: str, seed: int, n: int, satisfied_share: float
+) -> list[tuple[str, dict]]:
+    """`_record_teacher` in a worker process, on a world built once per process; the
+    results as JSON documents (world states hold read-only mappings, which do not pickle)."""
+    recorder = cached(("recorder", scenario_yaml), lambda: Recorder.for_scenario(scenario_from_yaml(scenario_yaml)))
+    out = []
+    for result in _record_teacher(recorder, profile, task, seed, n, satisfied_share):
+        if isinstance(result, Demonstration):
+            out.append(("demonstration", result.to_json()))
+        else:
+            out.append(("dropped", dataclasses.asdict(result)))
+    return out
 
 
 def _task_number(task: str) -> int:

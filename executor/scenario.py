@@ -265,6 +265,19 @@ def _load_file(file: Path, *, chain: tuple[Path, ...]) -> Scenario:
     return scenario
 
 
+def scenario_to_yaml(scenario: Scenario) -> str:
+    """The whole scenario as YAML text (e.g. to send it to another process: the Drake
+    structs inside it cannot be pickled)."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    return yaml_dump_typed(scenario)
+
+
+def scenario_from_yaml(text: str) -> Scenario:
+    """The scenario written by `scenario_to_yaml` (already resolved and validated)."""
+    return yaml_load_typed(schema=Scenario, data=text, defaults=Scenario())
+
+
 def validate(scenario: Scenario, *, where: str | os.PathLike = "scenario") -> None:
     """Check enum-like strings, numeric ranges and cross-references.
 
@@ -537,5 +550,7 @@ __all__ = [
     "TaskSpec",
     "load_scenario",
     "load_typed_file",
+    "scenario_from_yaml",
+    "scenario_to_yaml",
     "validate",
 ]

@@ -33,6 +33,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--orderings", type=int, default=None, help="random orderings per learning curve")
     parser.add_argument("--heldout-scenes", type=int, default=None, help="fresh scenes per task for held-out accuracy")
     parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
+    options.add_parallel(parser)
     parser.set_defaults(run=run)
 
 
@@ -64,9 +65,17 @@ def run(args: argparse.Namespace) -> int:
             if value < 1:
                 raise UserError(f"--{name.replace('_', '-')} {value} must be at least 1")
             config = dataclasses.replace(config, **{"per_teacher" if name == "demos" else name: value})
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers} must be at least 1")
     start = time.perf_counter()
-    results = run_experiment(scenario, args.out, config=config, teachers=teachers,
-                             cache_dir=None if args.no_cache else DEFAULT_CACHE)
+    try:
+        results = run_experiment(scenario, args.out, config=config, teachers=teachers,
+                                 cache_dir=None if args.no_cache else DEFAULT_CACHE,
+                                 workers=args.workers, ray_address=args.ray)
+    except RuntimeError as err:
+        if "--ray needs Ray" in str(err):
+            raise UserError(str(err)) from None
+        raise
     out = Path(args.out)
     print((out / "table1.md").read_text())
     curve = results["learning_curve"]

@@ -41,3 +41,16 @@ def add_teachers(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--teachers-file", default=None, metavar="FILE", help="teacher profiles YAML (default: scenarios/teachers.yaml)"
     )
+
+
+def add_parallel(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--workers", type=int, default=1, metavar="N", help="spread the work over N local processes (default 1)"
+    )
+    parser.add_argument(
+        "--ray",
+        default=None,
+        metavar="ADDRESS",
+        help="run on an existing Ray cluster ('auto', 'ray://host:10001', or 'local' to start one here); "
+        "needs pip install 'grounded-goals[cluster]'",
+    )
