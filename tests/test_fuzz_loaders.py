@@ -2,6 +2,7 @@
 product's own DataFormatError, never a bare traceback from deep inside."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -115,3 +116,71 @@ def test_arbitrary_text_is_a_clear_error(tmp_path, text):
             loader(path)
         except DataFormatError:
             pass
+
+
+SCENARIO_TEXT = (Path(__file__).resolve().parents[1] / "scenarios" / "default.scenario.yaml").read_text()
+SCENARIO_LINES = SCENARIO_TEXT.splitlines()
+line_edits = st.lists(
+    st.tuples(
+        st.integers(0, len(SCENARIO_LINES) - 1),
+        st.sampled_from(["delete", "duplicate", "garble_value", "misspell_key", "dedent", "insert"]),
+        st.text(alphabet="abc:{}[]-!# 0123456789.,'\"", max_size=8),
+    ),
+    min_size=1,
+    max_size=3,
+)
+
+
+def _edit_scenario(edits) -> str:
+    lines = list(SCENARIO_LINES)
+    for index, action, junk in edits:
+        index %= len(lines)
+        line = lines[index]
+        if action == "delete":
+            del lines[index]
+        elif action == "duplicate":
+            lines.insert(index, line)
+        elif action == "garble_value" and ":" in line:
+            key, _, _ = line.partition(":")
+            lines[index] = f"{key}: {junk}"
+        elif action == "misspell_key" and ":" in line:
+            key, sep, rest = line.partition(":")
+            lines[index] = key + junk.replace(":", "") + sep + rest
+        elif action == "dedent":
+            lines[index] = line.lstrip()
+        else:
+            lines.insert(index, junk)
+        if not lines:
+            lines = [""]
+    return "\n".join(lines) + "\n"
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(edits=line_edits)
+def test_scenario_loader(tmp_path, edits):
+    from executor.scenario import ScenarioError, load_scenario
+
+    path = tmp_path / "edited.scenario.yaml"
+    path.write_text(_edit_scenario(edits))
+    try:
+        scenario = load_scenario(path)
+    except ScenarioError as err:
+        assert str(path) in str(err)
+        return
+    assert scenario.table.top_z > 0 and scenario.plant_config.time_step > 0
+    for obj in scenario.objects:
+        assert obj.kind in scenario.kinds and obj.colour in scenario.colours
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(text=st.text(max_size=120))
+def test_teachers_loader(tmp_path, text):
+    from executor.scenario import ScenarioError
+    from executor.teachers import load_teachers
+
+    path = tmp_path / "teachers.yaml"
+    path.write_text(text)
+    try:
+        load_teachers(path)
+    except ScenarioError as err:
+        assert str(path) in str(err)
