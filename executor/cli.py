@@ -19,7 +19,7 @@ EXIT_BAD_INPUT = 2
 
 # Each command lives in executor/commands/<module>.py with `register(subparsers)`; the
 # module is imported only to build the parser, heavy imports happen inside `run`.
-COMMANDS = ("demo", "teach", "experiment", "render", "perception_report", "concepts", "execute", "evaluate")
+COMMANDS = ("demo", "teach", "execute", "evaluate", "experiment", "render", "perception_report", "replay", "concepts")
 
 
 class UserError(Exception):
