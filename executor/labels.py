@@ -45,13 +45,16 @@ def category_values(
         return _region_values(percept, scenario, seed=seed, per_region=per_region)
     by_category: dict[str, list[npt.NDArray[np.float64]]] = {}
     names = _kind_names(scenario)
+    known = {o.name: o for o in scenario.objects}
     for ds in datasets:
         for demo in ds.demonstrations:
             for state in (demo.start, demo.end):
                 for b in state.beliefs:
-                    if b.truth is None or percept not in b.values:
+                    # Only beliefs matched to the scenario's own objects carry ground truth (a
+                    # real robot's dataset has none, and its concepts stay unlabelled).
+                    spec = known.get(b.truth) if b.truth is not None else None
+                    if spec is None or percept not in b.values:
                         continue
-                    spec = scenario.object(b.truth)
                     category = spec.colour if percept == "hue" else names[spec.kind]
                     by_category.setdefault(category, []).append(b.values[percept])
     return {k: np.array(v) for k, v in by_category.items()}

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     if not report.is_file():
         raise UserError(f"{folder} holds no report.json to re-run")
     document = json.loads(report.read_text())
-    goal_path = document.get("goal")
+    goal_path = document.get("goal") or (document.get("source") or {}).get("goal")
     if not goal_path or not Path(goal_path).is_file():
         raise UserError(
             f"{report} does not name a goal file that exists (goal: {goal_path!r}); re-run it with "
