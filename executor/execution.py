@@ -56,7 +56,7 @@ from executor.placement import (
     placement_candidates,
 )
 from executor.planning import PlanningError, edge_is_free
-from executor.tasks import ShelfPose, marker_polygon, target_signed_distance
+from executor.tasks import ShelfPose, marker_polygon, target_signed_distance, true_region
 from executor.timing import to_piecewise_polynomial
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, ObjectResult, Skipped
 from executor.verdicts import SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
@@ -73,22 +73,33 @@ class PlacementParams:
     Attributes:
         samples_per_model: uniform samples drawn in each location model's PCA box.
         max_margin: only targets with hE margin r at most this are used, so that the object
-            lands well inside the learned region (perception and placement err by mm).
+            lands inside the learned region (perception and placement err by mm).
+        preferred_margin: targets with r at most this are tried first (graded clearly).
         clearance: least gap (m) between the placed footprint and other objects' or fixtures'.
         edge_margin: how far inside its support's edges the footprint stays (m).
         max_reach_checks: unreachable candidates tried before giving up.
+        reach_checks_before_relay: the same when only one arm reaches the object and the
+            other might take it from a relay spot.
         similar_reach: when one arm reaches a candidate, another is tried too only if its
             shoulder is at most this much farther from it (m); the shorter motion decides.
+        relay_margin: a relay spot is chosen only when the onward placement fits with the
+            object's footprint grown by this (m) on every side.
+        relay_onward_checks: relay spots whose onward placement is checked before the
+            search gives up.
         max_turns: how many yaws are tried at each candidate: the object as it lies, then
             squared with its support's edges (either way).
     """
 
     samples_per_model: int = 500
-    max_margin: float = 0.9
+    max_margin: float = 0.97
+    preferred_margin: float = 0.7
     clearance: float = 0.006
     edge_margin: float = 0.01
     max_reach_checks: int = 25
+    reach_checks_before_relay: int = 6
     similar_reach: float = 0.1
+    relay_margin: float = 0.002
+    relay_onward_checks: int = 3
     max_turns: int = 3
 
 
@@ -372,11 +383,16 @@ class _Execution:
                     break
                 raise
             relay = False
+            # Only one arm reaches the object: the other may reach the goal's region, so
+            # give up on the first sooner.
+            relay_possible = allow_relay and {o.arm for o in options} != set(self.world.arms)
             try:
-                placement, option, turn = self.choose_place(estimate, options, others, shelf, q_start)
+                placement, option, turn = self.choose_place(
+                    estimate, options, others, shelf, q_start,
+                    max_unreachable=self.params.placement.reach_checks_before_relay if relay_possible else None,
+                )
             except ExecutionFailure as err:
-                # Only one arm reaches the object: maybe the other reaches the goal's region.
-                if not allow_relay or {o.arm for o in options} == set(self.world.arms):
+                if not relay_possible:
                     raise
                 try:
                     placement, option, turn = self.choose_relay(estimate, options, others, shelf, q_start)
@@ -516,12 +532,16 @@ class _Execution:
         others: list[ObjectEstimate],
         shelf: ShelfPose,
         q_start: FloatArray,
+        *,
+        max_unreachable: int | None = None,
     ) -> tuple[Placement, _ArmOption, float]:
         """The placement (prototype first, then by activation) and the arm that reaches it
-        with the shortest motion."""
+        with the shortest motion; give up after `max_unreachable` unreachable candidates
+        (default `PlacementParams.max_reach_checks`)."""
         candidates = self.goal_candidates(shelf)
         support = self.target_support(shelf)
-        return self.place_among(estimate, options, others, shelf, q_start, candidates, support)
+        return self.place_among(estimate, options, others, shelf, q_start, candidates, support,
+                                max_unreachable=max_unreachable)
 
     def choose_relay(
         self,
@@ -548,6 +568,7 @@ class _Execution:
         receivers = [a for a in self.world.arms if a not in grasping]
         obstacles = tuple(o.obstacle() for o in others)
         errors = []
+        onward_checks = [0]
         for support in self.supports(shelf).values():
             # A grid over the support, nearest the mid-plane first, then nearest the shoulders.
             top = support.top
@@ -560,17 +581,26 @@ class _Execution:
 
             def onward(placed: Footprint, sup: Support) -> bool:
                 # From the relay spot, the other arm must reach a grasp and a goal placement.
+                # Set down, it will be seen a few millimetres and degrees off: check the onward
+                # placement with a footprint grown by that much.
+                grow = 2 * pp.relay_margin
                 moved = dataclasses.replace(estimate, p_W=(placed.x, placed.y), yaw=placed.yaw, support=sup.name,
-                                            support_z=sup.z)
+                                            support_z=sup.z, length=estimate.length + grow,
+                                            width=estimate.width + grow)
                 for arm in receivers:
                     for index, grasp in enumerate(grasp_candidates(moved, self.params.grasp)[:3]):
                         option, _ = self.grasp_option(arm, index, grasp, moved, shelf, self.q_home, obstacles)
                         if option is None:
                             continue
+                        # Only a few spots get the (costly) onward check: the goal's region is
+                        # the same from every relay spot.
+                        onward_checks[0] += 1
+                        if onward_checks[0] > pp.relay_onward_checks:
+                            raise _StopSearch()
                         try:
                             self.choose_place(moved, [option], others, shelf, self.q_home)
                         except ExecutionFailure:
-                            continue
+                            break
                         return True
                 return False
 
@@ -578,6 +608,10 @@ class _Execution:
                 return self.place_among(estimate, options, others, shelf, q_start, candidates, support, also=onward)
             except ExecutionFailure as err:
                 errors.append(err.reason)
+            except _StopSearch:
+                errors.append(f"from the first {pp.relay_onward_checks} relay spots the other arm reaches no free "
+                              "goal placement")
+                break
         raise ExecutionFailure(
             "place", "no arm reaches both the object and the goal's region, and no relay spot is free from which "
             "the other arm reaches the goal: " + "; ".join(errors))
@@ -593,7 +627,10 @@ class _Execution:
                                               samples_per_model=pp.samples_per_model)
         except PlanningError as err:
             raise ExecutionFailure("place", err.reason) from None
-        return [c for c in candidates if c.margin <= pp.max_margin]
+        # Candidates well inside the learned region first (both in activation order): the
+        # object lands a few millimetres off its target, and should still be clearly in.
+        inside = [c for c in candidates if c.margin <= pp.preferred_margin]
+        return inside + [c for c in candidates if pp.preferred_margin < c.margin <= pp.max_margin]
 
     def turns(self, estimate: ObjectEstimate, support: Support) -> list[float]:
         """Yaw offsets tried at each candidate: the object as it lies, then squared with
@@ -613,6 +650,7 @@ class _Execution:
         support: Support,
         *,
         also: Callable[[Footprint, Support], bool] | None = None,
+        max_unreachable: int | None = None,
     ) -> tuple[Placement, _ArmOption, float]:
         """The first candidate on `support` that is free and that an arm option reaches (and
         that passes `also`), with the arm of the shortest motion."""
@@ -620,8 +658,14 @@ class _Execution:
         obstacles = [o.footprint() for o in others] + self.fixture_obstacles(support, shelf)
         reached: dict[tuple[float, float, float], _ArmOption] = {}
 
+        # Arms that cannot reach a spot at all (not merely collide there): other turns of the
+        # object at the same spot are not tried with them.
+        beyond: dict[tuple[float, float], set[str]] = {}
+
         def reachable(placed: Footprint, sup: Support) -> bool:
             turn = placed.yaw - estimate.yaw
+            spot = (round(placed.x, 6), round(placed.y, 6))
+            unreachable = beyond.setdefault(spot, set())
             best = None
             # The arm whose shoulder is nearest first; another arm only when that one fails,
             # or when it is about as near (then the shorter motion decides).
@@ -632,8 +676,12 @@ class _Execution:
                 reach = float(np.hypot(placed.x - self.shoulders[option.arm][0], placed.y - self.shoulders[option.arm][1]))
                 if best is not None and reach > nearest + pp.similar_reach:
                     break
+                if option.arm in unreachable:
+                    continue
                 solution = self.place_solution(option, placed, sup, turn, others, shelf)
-                if solution is None:
+                if isinstance(solution, str):
+                    if solution == "out of reach":
+                        unreachable.add(option.arm)
                     continue
                 if nearest is None:
                     nearest = reach
@@ -652,7 +700,8 @@ class _Execution:
         try:
             placement = choose_placement(
                 candidates, estimate.footprint(), [support], obstacles, reachable=reachable,
-                clearance=pp.clearance, edge_margin=pp.edge_margin, max_reach_checks=pp.max_reach_checks,
+                clearance=pp.clearance, edge_margin=pp.edge_margin,
+                max_reach_checks=pp.max_reach_checks if max_unreachable is None else max_unreachable,
                 turns=self.turns(estimate, support),
             )
         except PlanningError as err:
@@ -668,9 +717,10 @@ class _Execution:
         turn: float,
         others: list[ObjectEstimate],
         shelf: ShelfPose,
-    ) -> _PlaceSolution | None:
+    ) -> _PlaceSolution | str:
         """IK for the place, pre-place and retreat poses of one arm option, and the free
-        straight lines down to the place and back up, or None."""
+        straight lines down to the place and back up; or why not: "out of reach" when no
+        configuration reaches the place pose, "blocked" otherwise."""
         gp = self.params.grasp
         grasp = option.grasp
         arm = option.arm
@@ -684,26 +734,28 @@ class _Execution:
         at = self.scene.solve_ik(arm, X_place, shelf=shelf, q_seed=option.q_lift, opening=grasp.across, state=held,
                                  restarts=1, repair=False)
         if not at.success:
-            return None
+            # Colliding with its own body is as good as out of reach; other turns won't help.
+            blocked = at.reason.startswith("every configuration") and "the robot itself" not in at.reason
+            return "blocked" if blocked else "out of reach"
         # Open fingers around the placed object must not touch the others.
         release = self.release_opening(grasp)
         released = at.q.copy()
         released[self.scene.arm_rows(arm)[7:]] = 0.5 * release
         self.scene.set_state(free, arm)
         if not self.scene.is_free(released):
-            return None
+            return "blocked"
         pre = self.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=at.q, opening=grasp.across, state=held, restarts=0)
         if not pre.success:
-            return None
+            return "blocked"
         retreat = self.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=at.q, opening=release, state=free, restarts=0)
         if not retreat.success:
-            return None
+            return "blocked"
         lower = self.line(arm, pre.q, at.q, X_pre, X_place, grasp.across, held, shelf, command=grasp.closed)
         if lower is None:
-            return None
+            return "blocked"
         up = self.line(arm, at.q, retreat.q, X_place, X_pre, release, free, shelf)
         if up is None:
-            return None
+            return "blocked"
         return _PlaceSolution(at.q, pre.q, retreat.q, lower, up)
 
     def release_opening(self, grasp: Grasp) -> float:
@@ -855,6 +907,10 @@ class _Execution:
         self.settle()
 
 
+class _StopSearch(Exception):
+    """Ends a relay search that has checked enough spots (internal)."""
+
+
 class _Abort(Exception):
     """The execution cannot go on (the arm is stuck away from home)."""
 
@@ -944,12 +1000,15 @@ def execute_task(
             _handle(run, track, tracks, state if k == 0 else None, outcome)
         except ExecutionFailure as err:
             outcome.fail(err.stage, err.reason)
+            if err.stage == "place" and track.truth is not None:
+                outcome.room = true_room(world, context, track.truth, run.task_spec)
         except _Abort as err:
             outcome.fail("path", str(err))
             aborted = f"not attempted: {err}"
     results, disturbed, bystanders = _verify(run, work, tracks, outcomes, start_poses)
     if replay is not None:
-        replay.show_verdicts(results, {t.id: t.belief for t in work}, world.scenario.table.top_z)
+        replay.show_verdicts(results, {t.id: t.belief for t in work}, world.scenario.table.top_z,
+                             time=context.get_time())
     timing = ExecutionTiming(run.planning_s, run.simulated_s, run.simulation_wall_s, time.perf_counter() - wall0)
     return ExecutionReport(
         task=task, seed=seed, time_step=float(world.plant.time_step()), objects=tuple(results),
@@ -970,6 +1029,7 @@ class _Outcome:
     target: tuple[float, float, float] | None = None
     support: str | None = None
     planning_s: list[float] = dataclasses.field(default_factory=list)
+    room: bool | None = None
 
     def fail(self, stage: str, reason: str) -> None:
         self.stage, self.reason = stage, reason
@@ -1022,7 +1082,7 @@ def _handle(run: _Execution, track: _Track, tracks: list[_Track], state: WorldSt
         outcome.attempts += 1
         outcome.arm, outcome.target, outcome.support = plan.arm, plan.target, plan.placement.support.name
         if run.replay is not None:
-            run.replay.mark_target(track.id, plan.target, relay=plan.relay)
+            run.replay.mark_target(track.id, plan.target, time=run.context.get_time(), relay=plan.relay)
         track.moved = True
         failure = run.run(plan)
         state = None
@@ -1073,7 +1133,7 @@ def _verify(
             id=track.id, truth=track.truth, stage=stage, reason=reason, attempts=outcome.attempts,
             relays=outcome.relays, verdict_learned=v_learned, verdict_true=v_true, margin=margin,
             signed_distance_m=d, arm=outcome.arm, target=outcome.target, support=outcome.support,
-            planning_s=tuple(outcome.planning_s),
+            planning_s=tuple(outcome.planning_s), room_in_true_region=outcome.room,
         ))
     # The others: every object the robot did not set out to move.
     handled = {t.truth for t in work if t.moved and t.truth is not None}
@@ -1086,3 +1146,43 @@ def _verify(
         if moved > params.disturbed_distance:
             disturbed.append(Disturbance(name, moved))
     return results, disturbed, len(start_poses) - len(handled)
+
+
+def true_room(world: World, context: Context, name: str, task: Any, *, clearance: float = 0.005) -> bool:
+    """Ground truth, for grading a "place" failure: whether the true target region had a
+    spot for the object at all, given where everything truly is (its true size, the other
+    objects' true footprints, `clearance` from them, the support's edge and the shelf's
+    base). False means the scene was full, whatever the placement strategy.
+
+    The spots tried: a 1 cm grid over the region, six yaws each.
+    """
+    scenario = world.scenario
+    shelf = world.shelf_pose(context)
+    area = true_region(task, scenario, shelf)
+    kind = scenario.kinds[scenario.object(name).kind]
+    size = kind.size[:2] if kind.shape != "cylinder_z" else [kind.size[0], kind.size[0]]
+    on_shelf = task.target == "shelf_top"
+    if on_shelf:
+        support = Footprint(shelf.x, shelf.y, *scenario.shelf.size, shelf.yaw)
+    else:
+        support = Footprint(*scenario.table.center_xy, *scenario.table.size)
+    obstacles = []
+    for truth in world.object_truths(context):
+        if truth.name == name or abs(truth.X_WO[2, 3] - area.surface_z) > 0.1:
+            continue
+        other = scenario.kinds[truth.kind]
+        other_size = other.size[:2] if other.shape != "cylinder_z" else [other.size[0], other.size[0]]
+        obstacles.append(Footprint(truth.X_WO[0, 3], truth.X_WO[1, 3], *other_size,
+                                   math.atan2(truth.X_WO[1, 0], truth.X_WO[0, 0])))
+    if not on_shelf:
+        obstacles.append(Footprint(shelf.x, shelf.y, *scenario.shelf.size, shelf.yaw))
+    lo, hi = area.bounds()
+    grid = np.array([[x, y] for x in np.arange(lo[0], hi[0], 0.01) for y in np.arange(lo[1], hi[1], 0.01)])
+    grid = grid[np.asarray(area.signed_distance(grid)) > 0]
+    candidates = [PlacementCandidate(p, 0.0, 0.0) for p in grid]
+    try:
+        choose_placement(candidates, Footprint(0.0, 0.0, *size), [Support("support", support, 0.0)], obstacles,
+                         clearance=clearance, edge_margin=clearance, turns=tuple(k * math.pi / 6 for k in range(6)))
+    except PlanningError:
+        return False
+    return True

@@ -6,10 +6,11 @@ top above the table from depth (`top_height`). From these, `estimate_object` mak
 object's box for planning and its likely width:
 
 - an ellipse fitted to a rectangle has axes 2/sqrt(3) times its sides, to a disc the
-  diameter; the area and axis ratio give the rectangle's sides, sqrt(A r) and sqrt(A / r),
-  which for a disc come out 11 % small. The grasp uses the smaller of the two estimates of
-  the width (a grip a little too tight only squeezes harder, up to the fingers' force
-  limit); obstacles and footprints use the estimated sides plus a small margin.
+  diameter; the area and axis ratio give the rectangle's sides, sqrt(A r) and sqrt(A / r).
+  A round blob with a many-cornered outline is a disc, whose diameter is the ellipse's
+  axis. The grasp uses the smaller estimate of the width (a grip a little too tight only
+  squeezes harder, up to the fingers' force limit); obstacles and footprints use the
+  estimated sides plus a small margin.
 - the support (table or shelf top) is where the footprint's centre lies on the perceived
   shelf; the object's height is its top above that support.
 
@@ -39,6 +40,10 @@ FloatArray = npt.NDArray[np.float64]
 PAD_HALF_HEIGHT = 0.0125
 # Widest opening of the parallel-jaw gripper (m): two fingers of 0 to 5 cm each.
 MAX_OPENING = 0.10
+# A footprint this round (minor / major axis) whose simplified outline has at least this
+# many corners is a disc; a rectangle's outline has four.
+DISC_RATIO = 0.9
+DISC_CORNERS = 6
 
 
 class GraspError(ValueError):
@@ -77,7 +82,7 @@ class GraspParams:
     lift_height: float = 0.10
     release_height: float = 0.004
     default_height: float = 0.02
-    extent_margin: float = 0.0025
+    extent_margin: float = 0.0015
     max_offset: float = 0.035
 
 
@@ -151,8 +156,13 @@ def estimate_object(
     if not (width > 0 and length > 0 and area > 0):
         raise GraspError(f"belief {belief.id} has a degenerate footprint (width {width}, height {length}, area {area})")
     ratio = width / length
-    grip_width = min(width, math.sqrt(area * ratio))
-    grip_length = min(length, math.sqrt(area / ratio))
+    corners = float(belief.values["corners"][0]) if "corners" in belief.values else 4.0
+    if ratio >= DISC_RATIO and corners >= DISC_CORNERS:
+        # A round footprint (an upright cylinder): the ellipse's axes are its diameter.
+        grip_width = grip_length = width
+    else:
+        grip_width = min(width, math.sqrt(area * ratio))
+        grip_length = min(length, math.sqrt(area / ratio))
     x, y = (float(v) for v in belief.values["location"])
     on_shelf = shelf is not None and Footprint(shelf[0], shelf[1], *scenario.shelf.size, shelf[2]).contains_points(
         [[x, y]]

@@ -282,14 +282,20 @@ class PlanningScene:
         return valid
 
     def collision_detail(self, q: npt.ArrayLike) -> str:
-        """Which robot body comes closest to what at robot positions `q` (18), for messages."""
+        """Which robot body comes closest to what at robot positions `q` (18), for messages;
+        "the robot itself" when the nearest is another of the robot's bodies."""
         clearance = self.checker.CalcRobotClearance(self.full_configuration(q), 0.05)
         if clearance.size() == 0:
             return "nothing within 5 cm"
         k = int(np.argmin(clearance.distances()))
         robot = self.plant.get_body(clearance.robot_indices()[k]).name()
         other_body = self.plant.get_body(clearance.other_indices()[k])
-        other = "a perceived object" if other_body.index() == self.plant.world_body().index() else other_body.name()
+        if other_body.index() == self.plant.world_body().index():
+            other = "a perceived object"
+        elif self.checker.IsPartOfRobot(other_body):
+            other = f"the robot itself ({other_body.name()})"
+        else:
+            other = other_body.name()
         if robot.endswith("palm") and self._held is not None and other != robot:
             robot = f"{robot} (or the held object)"
         return f"{robot} is {clearance.distances()[k] * 1000:.0f} mm from {other}"
@@ -372,8 +378,8 @@ class PlanningScene:
             if q is not None and self.is_free(q):
                 return IkResult(True, arm, q, "", k)
         if colliding:
-            reason = (f"every configuration of the {arm} arm that reaches the pose touches the fixtures, "
-                      "a perceived object or the body")
+            reason = (f"every configuration of the {arm} arm that reaches the pose collides "
+                      f"({self.collision_detail(colliding[0])})")
         else:
             reason = f"no configuration of the {arm} arm reaches the pose (from {len(seeds)} initial guesses)"
         return IkResult(False, arm, None, reason, len(seeds) + len(colliding))
@@ -538,6 +544,7 @@ def plan_motion(
     current = q_base[rows].copy()
     times, qs, vs, accs = [np.array([0.0])], [current[None]], [np.zeros((1, 9))], [np.zeros((1, 9))]
     starts, ends, waypoints = {}, {}, {}
+    corners: list[FloatArray] = [np.array([0.0])]
     clock = 0.0
     dt = scene.params.sample_dt
     for k, move in enumerate(moves):
@@ -545,6 +552,7 @@ def plan_motion(
         path, timed = _plan_and_time(scene, arm, q_base, current, move, seed=seed + k)
         starts[move.name] = clock
         waypoints[move.name] = path
+        corners.append(clock + timed.waypoint_times)
         times.append(clock + timed.t[1:])
         qs.append(timed.q[1:])
         vs.append(timed.v[1:])
@@ -564,7 +572,7 @@ def plan_motion(
     # Moves of zero length leave repeated times; keep the first sample of each time.
     keep = np.concatenate([[True], np.diff(t) > 1e-9])
     path = TimedPath(t=t[keep], q=q[keep], v=np.vstack(vs)[keep], a=np.vstack(accs)[keep],
-                     waypoint_times=np.array([ends[m.name] for m in moves]))
+                     waypoint_times=np.unique(np.concatenate(corners)))
     return TimedMotion(arm, path, tuple(m.name for m in moves), starts, ends, waypoints)
 
 
@@ -614,7 +622,11 @@ def _plan_and_time(
             raise PlanningError(f"timing:{stage}", str(err)) from None
         if not move.check:
             return path, timed
-        hit = first_collision_batch(timed.q, batch_valid, step=scene.params.dense_step)
+        # The timed samples at the waypoints are where the motion turns; between them it
+        # runs straight (phase synchronisation), which lets the check skip close samples.
+        corners = np.searchsorted(timed.t, timed.waypoint_times - 1e-9)
+        hit = first_collision_batch(timed.q, batch_valid, step=scene.params.dense_step,
+                                    corners=np.clip(corners, 0, len(timed.t) - 1))
         if hit is None:
             return path, timed
         if not move.plan or searches > scene.params.replans:

@@ -219,6 +219,15 @@ def choose_placement(
             counts once, by the reason its last turn was rejected for).
     """
     rejected = {"collides": 0, "overhangs": 0, "unreachable": 0}
+    # Bounding circles of the obstacles, to test only the near ones exactly.
+    centres = np.array([[o.x, o.y] for o in obstacles]).reshape(-1, 2)
+    radii = np.array([0.5 * math.hypot(o.length, o.width) for o in obstacles])
+    own = 0.5 * math.hypot(footprint.length, footprint.width)
+
+    def collides(placed: Footprint) -> bool:
+        near = np.hypot(centres[:, 0] - placed.x, centres[:, 1] - placed.y) <= radii + own + clearance
+        return any(obstacles[k].overlaps(placed, clearance=clearance) for k in np.flatnonzero(near))
+
     for cand in candidates:
         support = next((s for s in supports if s.top.contains_points(cand.p_W[None])[0]), None)
         reason = "overhangs"
@@ -227,7 +236,7 @@ def choose_placement(
             if support is None or not placed.inside(support.top, margin=edge_margin):
                 reason = "overhangs"
                 continue
-            if any(placed.overlaps(o, clearance=clearance) for o in obstacles):
+            if collides(placed):
                 reason = "collides"
                 continue
             if reachable is not None and not reachable(placed, support):

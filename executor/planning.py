@@ -235,11 +235,36 @@ def densify(q: npt.ArrayLike, *, step: float) -> tuple[FloatArray, npt.NDArray[n
 
 
 def first_collision_batch(
-    q: npt.ArrayLike, are_free: Callable[[FloatArray], npt.NDArray[np.bool_]], *, step: float = 0.01
+    q: npt.ArrayLike,
+    are_free: Callable[[FloatArray], npt.NDArray[np.bool_]],
+    *,
+    step: float = 0.01,
+    corners: npt.ArrayLike | None = None,
 ) -> int | None:
     """`first_collision` with one batched validity call (e.g. the checker's parallel
-    CheckConfigsCollisionFree) over the densified samples."""
-    points, owners = densify(q, step=step)
+    CheckConfigsCollisionFree) over the densified samples.
+
+    Args:
+        q: the samples, shape (k, d).
+        are_free: validity of configurations (m, d) at once.
+        step: largest joint step between checked configurations.
+        corners: indices of the samples where the motion may turn (a path's waypoints).
+            When given, the motion is taken to be straight between them (as ruckig's
+            phase-synchronised edges are), and the samples closer than `step` to the
+            last kept one are skipped: the same motion, checked with fewer configurations.
+    """
+    Q = np.asarray(q, dtype=np.float64)
+    index = np.arange(len(Q))
+    if corners is not None:
+        turn = np.zeros(len(Q), dtype=bool)
+        turn[np.asarray(corners, dtype=np.int64)] = True
+        turn[[0, -1]] = True
+        kept = [0]
+        for k in range(1, len(Q)):
+            if turn[k] or np.max(np.abs(Q[k] - Q[kept[-1]])) >= step:
+                kept.append(k)
+        index = np.array(kept)
+    points, owners = densify(Q[index], step=step)
     free = np.asarray(are_free(points), dtype=bool)
     bad = np.flatnonzero(~free)
-    return None if len(bad) == 0 else int(owners[bad[0]])
+    return None if len(bad) == 0 else int(index[owners[bad[0]]])

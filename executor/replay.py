@@ -112,20 +112,22 @@ class ReplayRecorder:
             self._flat_box(name, centre, size, yaw + yaw_offset, z, Rgba(*colour, 0.28))
             self._flat_box(f"{name}_clearly", centre, 0.75 * size, yaw + yaw_offset, z + 0.0003, Rgba(*colour, 0.32))
 
-    def mark_target(self, object_id: str, target: Sequence[float], *, relay: bool = False) -> None:
-        """Mark a chosen placement target (x, y, z of the footprint centre on its support):
-        red for the goal, orange for a relay spot on the way."""
+    def mark_target(self, object_id: str, target: Sequence[float], *, time: float, relay: bool = False) -> None:
+        """Mark a chosen placement target (x, y, z of the footprint centre on its support),
+        shown from simulation time `time` on: red for the goal, orange for a relay spot."""
         x, y, z = (float(v) for v in target)
         self._targets += 1
         path = f"{ROOT}/targets/{object_id}_{self._targets}"
+        self._show_from(path, time)
         colour = Rgba(0.95, 0.55, 0.05, 0.9) if relay else Rgba(0.9, 0.1, 0.1, 0.9)
         self.meshcat.SetObject(f"{path}/disc", Cylinder(0.012, 0.002), colour)
         self.meshcat.SetTransform(f"{path}/disc", RigidTransform([x, y, z + 0.001]))
         self.meshcat.SetObject(f"{path}/pin", Cylinder(0.002, 0.12), colour)
         self.meshcat.SetTransform(f"{path}/pin", RigidTransform([x, y, z + 0.06]))
 
-    def show_verdicts(self, results: Sequence[Any], beliefs: Mapping[str, Any], table_z: float) -> None:
-        """Label each object with its verdicts, above where it ended (or its target)."""
+    def show_verdicts(self, results: Sequence[Any], beliefs: Mapping[str, Any], table_z: float, *, time: float) -> None:
+        """Label each object with its verdicts, above where it ended (or its target), shown
+        from simulation time `time` (the end) on."""
         folder = Path(self._labels.name)
         for k, result in enumerate(results):
             belief = beliefs.get(result.id)
@@ -146,6 +148,7 @@ class ReplayRecorder:
                 lines.append(f"stage: {result.stage}")
             obj = _write_label(folder, f"label_{k}", lines, VERDICT_RGB[result.verdict_true])
             path = f"{ROOT}/verdicts/{result.id}"
+            self._show_from(path, time)
             self.meshcat.SetObject(f"{path}/label", Mesh(str(obj)))
             p = np.array([x, y, top + 0.11])
             self.meshcat.SetTransform(f"{path}/label", RigidTransform(_facing_camera(p), p))
@@ -159,6 +162,13 @@ class ReplayRecorder:
         html = self.meshcat.StaticHtml()
         self._labels.cleanup()
         return html
+
+    def _show_from(self, path: str, time: float) -> None:
+        """Hide `path` in the recording until simulation time `time`."""
+        recording = self.meshcat.get_mutable_recording()
+        frame = recording.frame(max(0.0, time - recording.start_time()))
+        recording.SetProperty(0, path, "visible", False)
+        recording.SetProperty(frame, path, "visible", True)
 
     def _flat_box(self, path: str, centre: npt.ArrayLike, size: npt.ArrayLike, yaw: float, z: float, rgba: Rgba) -> None:
         c = np.asarray(centre, dtype=np.float64)

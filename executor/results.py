@@ -39,6 +39,8 @@ class ObjectResult:
         target: (x, y, z) of the chosen placement (footprint centre on its support), or None.
         support: "table" or "shelf": where it was to be placed.
         planning_s: seconds spent planning each attempt (IK, placement, paths, timing, checks).
+        room_in_true_region: for a "place" failure, whether the true target region had a
+            spot for the object at all (ground truth; False: the scene was full), else None.
     """
 
     id: str
@@ -55,6 +57,7 @@ class ObjectResult:
     target: tuple[float, float, float] | None = None
     support: str | None = None
     planning_s: tuple[float, ...] = ()
+    room_in_true_region: bool | None = None
 
     @property
     def succeeded(self) -> bool:

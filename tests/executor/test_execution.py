@@ -131,10 +131,14 @@ def test_replay_holds_the_animation_regions_targets_and_verdicts(run):
     animation = next(c for c in commands if c["type"] == "set_animation")
     tracks = {a["path"] for a in animation["animations"]}
     assert "/drake/visualizer/teabag_green/body" in tracks and "/drake/visualizer/humanoid/right_palm" in tracks
-    clip = animation["animations"][0]["clip"]
-    frames = len(clip["tracks"][0]["keys"])
+    by_path = {a["path"]: a["clip"] for a in animation["animations"]}
+    frames = len(by_path["/drake/visualizer/teabag_green/body"]["tracks"][0]["keys"])
     # The recording covers the whole simulated execution at 30 frames per second.
     assert frames >= 0.9 * 30 * report.timing.simulated_s
+    # The verdicts appear at the end, the targets when chosen.
+    visible = by_path[f"/execution/verdicts/{report.objects[0].id}"]["tracks"][0]
+    assert visible["name"] == ".visible" and [k["value"] for k in visible["keys"]] == [False, True]
+    assert visible["keys"][1]["time"] >= 0.9 * frames
 
 
 def test_replay_opens_in_headless_chromium_and_shows_the_scene(run):

@@ -119,6 +119,10 @@ def test_dense_check_catches_a_trajectory_made_to_collide(scene, approach):
     scene.set_state(box, arm)
     hit = first_collision_batch(motion.path.q, batch, step=0.01)
     assert hit is not None and hit <= k
+    # Skipping close samples between the path's corners finds it too.
+    corners = np.searchsorted(motion.path.t, motion.path.waypoint_times - 1e-9)
+    thinned = first_collision_batch(motion.path.q, batch, step=0.01, corners=corners)
+    assert thinned is not None and abs(thinned - hit) <= 0.01 / 0.005 * 20
     # Planning with the box in the scene goes around it or says why not; never through it.
     blocked = [Move(m.name, m.goal, box, m.share, plan=m.plan) for m in moves[:2]]
     try:
