@@ -29,10 +29,11 @@ import numpy as np
 from executor.execution import ExecutionParams, execute_task
 from executor.layout import sample_layout
 from executor.motion import PlanningScene
+from executor.parallel import cached, run_jobs
 from executor.results import ExecutionReport
-from executor.scenario import Scenario
+from executor.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.verdicts import ALMOST, CLEARLY, FAILED, SUCCESSES, VERDICTS
-from executor.world import World, build_world
+from executor.world import build_world
 from learning.goal import TaskGoal
 from perception.files import write_json_atomic, write_text_atomic
 
@@ -182,9 +183,13 @@ def evaluate_task(
     params: ExecutionParams = ExecutionParams(),
     time_step: float | None = DEFAULT_TIME_STEP,
     progress: Callable[[int, ExecutionReport], None] | None = None,
-    world: World | None = None,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> EvaluationReport:
     """Execute a goal on `scenes` seeded random scenes (no replay) and gather the figures.
+
+    Each scene depends only on its own seed, so the report is the same whether the scenes
+    ran in this process, over local worker processes or on a Ray cluster.
 
     Args:
         scenario: the world.
@@ -194,19 +199,43 @@ def evaluate_task(
         seed: scene k is laid out and executed with seed + k.
         params: execution parameters.
         time_step: the plant's time step (s); None keeps the scenario's.
-        progress: called after each scene with its index and report.
-        world: a world to reuse (built when None).
+        progress: called after each scene with its index and report (as scenes finish,
+            which with several workers need not be in order).
+        workers: local processes to spread the scenes over.
+        ray_address: an existing Ray cluster ("auto", "ray://host:10001", or "local");
+            overrides `workers`.
     """
     if scenes < 1:
         raise ValueError(f"scenes={scenes!r} must be >= 1")
-    world = world if world is not None else build_world(scenario, time_step=time_step)
-    plan_scene = PlanningScene(scenario, params=params.motion, seed=seed)
-    reports = []
-    for k in range(scenes):
-        context = world.create_context()
-        world.apply_layout(context, sample_layout(scenario, np.random.default_rng(seed + k), task=task))
-        report = execute_task(world, context, goal, task, seed=seed + k, params=params, scene=plan_scene)
-        reports.append(report)
+    text = scenario_to_yaml(scenario)
+    goal_doc = goal.to_json()
+    jobs = [(text, goal_doc, task, seed + k, params, time_step) for k in range(scenes)]
+    if workers == 1 and ray_address is None:
+        # In this process, scene by scene, so that progress is reported as each ends.
+        reports = []
+        for k, args in enumerate(jobs):
+            reports.append(_scene_job(*args))
+            if progress is not None:
+                progress(k, reports[-1])
+    else:
+        reports = run_jobs(_scene_job, jobs, workers=workers, ray_address=ray_address)
         if progress is not None:
-            progress(k, report)
-    return EvaluationReport(task, seed, float(world.plant.time_step()), tuple(reports))
+            for k, report in enumerate(reports):
+                progress(k, report)
+    step = time_step if time_step is not None else scenario.plant_config.time_step
+    return EvaluationReport(task, seed, float(step), tuple(reports))
+
+
+def _scene_job(
+    scenario_yaml: str, goal_doc: dict[str, Any], task: str, seed: int, params: ExecutionParams,
+    time_step: float | None,
+) -> ExecutionReport:
+    """One evaluated scene; the world and planning scene are built once per process."""
+    world = cached(("world", scenario_yaml, time_step),
+                   lambda: build_world(scenario_from_yaml(scenario_yaml), time_step=time_step))
+    plan_scene = cached(("planning-scene", scenario_yaml, params.motion),
+                        lambda: PlanningScene(world.scenario, params=params.motion, seed=seed))
+    context = world.create_context()
+    world.apply_layout(context, sample_layout(world.scenario, np.random.default_rng(seed), task=task))
+    return execute_task(world, context, TaskGoal.from_json(goal_doc), task, seed=seed, params=params,
+                        scene=plan_scene)

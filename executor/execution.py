@@ -55,6 +55,7 @@ from executor.placement import (
     from_frame,
     placement_candidates,
 )
+from executor.goal_reach import check_goal_reachable
 from executor.planning import PlanningError, edge_is_free
 from executor.tasks import ShelfPose, marker_polygon, target_signed_distance, true_region
 from executor.timing import to_piecewise_polynomial
@@ -971,12 +972,16 @@ def execute_task(
     Returns:
         The report: per selected object its stage, reason, attempts and both verdicts,
         the disturbed objects and the timing.
+
+    Raises:
+        UnreachableGoalError: hE's location region lies beyond both arms (nothing is run).
     """
     wall0 = time.perf_counter()
     if scene is None:
         scene = PlanningScene(world.scenario, params=params.motion, seed=seed)
     else:
         scene.seed = seed
+    check_goal_reachable(goal, scene)
     run = _Execution(world, context, goal, task, seed=seed, params=params, scene=scene, replay=replay)
     run.settle()
     state = run.perceive()

@@ -351,11 +351,11 @@ class PlanningScene:
         rows = self.arm_rows(arm)
         base = np.asarray(q_seed, dtype=np.float64).copy()
         base[rows[7:]] = 0.5 * opening
-        p_wrist = X_WG.translation() - X_WG.rotation().matrix()[:, 2] * self._tool_depth(arm)
+        p_wrist = X_WG.translation() - X_WG.rotation().matrix()[:, 2] * self.tool_depth(arm)
         distance = float(np.linalg.norm(p_wrist - self._joint_origin(f"{arm}_shoulder_pitch")))
-        if distance > self._reach(arm):
+        if distance > self.reach(arm):
             return IkResult(False, arm, None, f"out of reach: the wrist would be {distance:.3f} m from the {arm} "
-                            f"shoulder, the arm reaches {self._reach(arm):.3f} m", 0)
+                            f"shoulder, the arm reaches {self.reach(arm):.3f} m", 0)
         rng = np.random.default_rng(self.seed)
         arm7 = rows[:7]
         seeds = [base[arm7]]
@@ -439,12 +439,14 @@ class PlanningScene:
             self._joint_origins[name] = joint.frame_on_child().CalcPoseInWorld(self._zero_context).translation()
         return self._joint_origins[name]
 
-    def _tool_depth(self, arm: str) -> float:
+    def tool_depth(self, arm: str) -> float:
+        """Distance (m) from the arm's wrist centre to its grasp point (the tool frame)."""
         G = self.plant.GetFrameByName(f"{arm}_tool", self.models.robot)
         p_G = G.CalcPoseInWorld(self._zero_context).translation()
         return float(np.linalg.norm(p_G - self._joint_origin(f"{arm}_wrist_pitch")))
 
-    def _reach(self, arm: str) -> float:
+    def reach(self, arm: str) -> float:
+        """Distance (m) from the shoulder to the wrist centre with the arm straight."""
         p_S = self._joint_origin(f"{arm}_shoulder_pitch")
         p_E = self._joint_origin(f"{arm}_elbow")
         p_W = self._joint_origin(f"{arm}_wrist_pitch")

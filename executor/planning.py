@@ -6,12 +6,14 @@ edge at a resolution given as a fraction of the space's extent; we set it from a
 absolute joint step so edges are checked as finely as the dense re-check will be.
 Every failure raises `PlanningError` naming the stage and the reason.
 
-Determinism: OMPL draws every planner's random seed from one process-wide generator,
-whose seed can be set only before its first use (`ompl.util.RNG.setSeed`; later calls are
-refused). `seed_ompl` sets it once, at the first plan; the paths of a run are then the same
-for the same seed and the same sequence of queries. Simplification is a deterministic greedy shortcut
-(`shortcut`), not OMPL's randomised simplifier run for a wall-clock time, so that the
-machine's speed does not change the result.
+Determinism: OMPL draws every planner's random seed from one process-wide generator
+(`ompl.util.RNG.setSeed`). `seed_ompl` re-seeds it before every query (OMPL logs an error
+that sampling is no longer deterministic once seeds were drawn, which is silenced: a
+planner created right after the re-seed draws the same seed every time), so a path
+depends only on its query and seed, not on what the process planned before: the same
+scene plans the same in a fresh process, after other scenes, or on a Ray worker.
+Simplification is a deterministic greedy shortcut (`shortcut`), not OMPL's randomised
+simplifier run for a wall-clock time, so that the machine's speed does not change the result.
 """
 
 import dataclasses
@@ -58,19 +60,16 @@ class PlannerParams:
     retries: int = 2
 
 
-_ompl_seed: int | None = None
-
-
 def seed_ompl(seed: int) -> int:
-    """Seed OMPL's process-wide generator, once; returns the seed in force (the first one
-    given: OMPL refuses to change it after its first use)."""
-    global _ompl_seed
-    if _ompl_seed is None:
-        from ompl import util as ou
+    """Re-seed OMPL's process-wide generator, so that the next planner created samples
+    the same sequence for the same seed; returns OMPL's seed (1 .. 2**31 - 1)."""
+    from ompl import util as ou
 
-        _ompl_seed = int(seed) % (2**31 - 1) + 1
-        ou.RNG.setSeed(_ompl_seed)
-    return _ompl_seed
+    value = int(seed) % (2**31 - 1) + 1
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    ou.RNG.setSeed(value)
+    ou.setLogLevel(ou.LogLevel.LOG_WARN)
+    return value
 
 
 def edge_is_free(a: FloatArray, b: FloatArray, is_free: Validity, *, step: float) -> bool:
@@ -100,8 +99,8 @@ def plan_path(
         q_start, q_goal: joint vectors of shape (d,).
         is_free: validity of one configuration (True when collision-free).
         lower, upper: joint limits, shape (d,).
-        seed: seeds OMPL's random generator at the first plan of the process (see
-            `seed_ompl`).
+        seed: seeds OMPL's random generator for this query (see `seed_ompl`); a repeated
+            search after a clipped path uses the next seeds.
         params: planner parameters.
         stage: name used in errors.
 
@@ -123,8 +122,8 @@ def plan_path(
             raise PlanningError(stage, f"the {name} configuration is in collision")
     if edge_is_free(a, b, is_free, step=params.edge_step / 2):
         return np.vstack([a, b])
-    for _ in range(params.retries + 1):
-        simplified, raw = _rrt_connect(a, b, is_free, lo, hi, seed=seed, params=params, stage=stage)
+    for attempt in range(params.retries + 1):
+        simplified, raw = _rrt_connect(a, b, is_free, lo, hi, seed=seed + attempt, params=params, stage=stage)
         # OMPL checks edges at points edge_step apart (Euclidean); a shortcut may clip a
         # corner between them. Keep a path whose every edge passes at half that step, per joint.
         for path in (simplified, raw):
@@ -141,9 +140,7 @@ def _rrt_connect(
     """The simplified path and the path as found (both with exact endpoints)."""
     from ompl import base as ob
     from ompl import geometric as og
-    from ompl import util as ou
 
-    ou.setLogLevel(ou.LogLevel.LOG_WARN)
     seed_ompl(seed)
     d = len(a)
     space = ob.RealVectorStateSpace(d)

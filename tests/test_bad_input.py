@@ -113,3 +113,49 @@ def test_a_good_teach_writes_goal_summary_and_library(tmp_path, dataset_file, ca
     goal = json.loads((tmp_path / "out" / "goal_T1.json").read_text())
     assert goal["format"] == "grounded-goals.goal" and goal["n_demonstrations"] == 4
     assert GoalLearner().clone() is not None
+
+
+def _location_goal(task: str, centre, path):
+    """A goal whose criteria accept anything on the table and whose expectation is a 10 cm
+    location region centred at `centre` (robot frame)."""
+    import numpy as np
+
+    from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
+    from learning.model import PerceptModel
+
+    rng = np.random.default_rng(0)
+    anywhere = PerceptModel().fit(rng.uniform([0.2, -0.6], [0.9, 0.6], size=(40, 2)))
+    target = PerceptModel().fit(np.asarray(centre) + rng.uniform(-0.05, 0.05, size=(40, 2)))
+    goal = TaskGoal(task, (GoalTerm("location", CRITERION, anywhere),), (GoalTerm("location", EXPECTATION, target),))
+    return goal.save(path)
+
+
+def test_task_with_no_qualifying_object(tmp_path, capsys):
+    scenario = tmp_path / "no_purple.scenario.yaml"
+    text = DEFAULT_SCENARIO.read_text()
+    assert "    kinds: [marker]\n    source: table" in text
+    scenario.write_text(text.replace("    kinds: [marker]\n    source: table",
+                                     "    kinds: [marker]\n    colours: [purple]\n    source: table"))
+    goal = _location_goal("T1", [0.5, 0.0], tmp_path / "goal_T1.json")
+    before = _digest(goal)
+    code, err = _run(["execute", "--task", "T1", "--scenario", scenario, "--goal", goal, "--no-replay",
+                      "--out", tmp_path / "out"], capsys)
+    assert code == 2
+    assert f"no object of scenario {scenario} qualifies for T1" in err and "a purple marker" in err
+    assert "add one under 'objects:'" in err
+    code, err = _run(["teach", "--task", "T1", "--scenario", scenario, "--out", tmp_path / "taught"], capsys)
+    assert code == 2 and "qualifies for T1" in err
+    assert _digest(goal) == before and not (tmp_path / "out").exists() and not (tmp_path / "taught").exists()
+
+
+def test_target_region_beyond_the_robots_reach(tmp_path, capsys):
+    goal = _location_goal("T2", [2.5, -1.0], tmp_path / "goal_T2.json")
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "report.json").write_text('{"kept": true}')
+    before = _digest(out / "report.json")
+    code, err = _run(["execute", "--task", "T2", "--goal", goal, "--no-replay", "--out", out], capsys)
+    assert code == 2
+    assert "the goal's target region (hE location, centred at x=2.50 m, y=-1.00 m" in err
+    assert "beyond the robot's reach" in err and "teach it again in this scenario" in err
+    assert _digest(out / "report.json") == before and sorted(p.name for p in out.iterdir()) == ["report.json"]

@@ -21,7 +21,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=(
             "writes DIR/evaluation.json (figures, then every scene's report)\n"
             "exit code: 0 every selected object of every scene done, 1 some not, 2 bad usage or input\n"
-            "example: grounded evaluate --task T2 --scenes 20 --seed 0 --out runs/eval_T2"
+            "example: grounded evaluate --task T2 --scenes 20 --seed 0 --out runs/eval_T2\n"
+            "         grounded evaluate --task T5 --scenes 8 --workers 2 --out runs/eval_T5"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -31,6 +32,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     options.add_seed(parser, "the first scene (scene k uses seed + k)")
     options.add_out(parser)
     options.add_scenario(parser)
+    options.add_parallel(parser)
     parser.set_defaults(run=run)
 
 
@@ -40,11 +42,14 @@ def run(args: argparse.Namespace) -> int:
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.commands.execute import load_goal
     from executor.evaluation import evaluate_task
+    from executor.goal_reach import UnreachableGoalError
     from executor.scenario import load_scenario
     from perception.files import write_json_atomic
 
     if args.scenes < 1:
         raise UserError(f"--scenes {args.scenes} must be at least 1")
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers} must be at least 1")
     scenario = load_scenario(args.scenario)
     goal, source = load_goal(args, scenario)
 
@@ -53,8 +58,16 @@ def run(args: argparse.Namespace) -> int:
         print(f"scene {k + 1}/{args.scenes} (seed {report.seed}): {done}/{len(report.objects)} done, "
               f"{len(report.disturbed)} disturbed, {report.timing.wall_s:.0f} s", flush=True)
 
-    evaluation = evaluate_task(scenario, goal, args.task, scenes=args.scenes, seed=args.seed,
-                               time_step=args.time_step, progress=progress)
+    try:
+        evaluation = evaluate_task(scenario, goal, args.task, scenes=args.scenes, seed=args.seed,
+                                   time_step=args.time_step, progress=progress, workers=args.workers,
+                                   ray_address=args.ray)
+    except RuntimeError as err:
+        if "--ray needs Ray" in str(err):
+            raise UserError(str(err)) from None
+        raise
+    except UnreachableGoalError as err:
+        raise UserError(f"{args.goal or 'the taught goal'}: {err}") from None
     document = evaluation.to_json()
     document = {**{k: v for k, v in document.items() if k != "reports"}, "source": source,
                 "scenario": scenario.source_path or scenario.name, "reports": document["reports"]}

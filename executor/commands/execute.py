@@ -51,13 +51,30 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def require_task(scenario: Any, task: str) -> None:
+    """The task must be the scenario's, and some object of the scenario must qualify for it
+    (else no scene of it can be laid out, taught or executed)."""
+    from executor.cli import UserError
+    from executor.tasks import qualifies
+
+    if task not in scenario.tasks:
+        raise UserError(f"unknown task {task!r}; the scenario's tasks are {', '.join(sorted(scenario.tasks))}")
+    spec = scenario.tasks[task]
+    if not any(qualifies(o, spec) for o in scenario.objects):
+        wanted = " ".join(filter(None, ["/".join(spec.colours), "/".join(spec.kinds) or "object"]))
+        raise UserError(
+            f"no object of scenario {scenario.source_path or scenario.name} qualifies for {task} "
+            f"({spec.description}: a {wanted}); add one under 'objects:' or change tasks.{task}.kinds "
+            "or .colours"
+        )
+
+
 def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, Any]]:
     """The goal to carry out and where it came from: --goal FILE, or taught now."""
     from executor.cli import UserError
     from learning.goal import TaskGoal
 
-    if args.task not in scenario.tasks:
-        raise UserError(f"unknown task {args.task!r}; the scenario's tasks are {', '.join(sorted(scenario.tasks))}")
+    require_task(scenario, args.task)
     if not 0.0 < args.time_step <= 0.02:
         raise UserError(f"--time-step {args.time_step} must be in (0, 0.02] seconds")
     if args.goal is not None:
@@ -85,16 +102,20 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
 
 
 def run(args: argparse.Namespace) -> int:
-    from executor.cli import EXIT_OK, EXIT_PARTIAL
+    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.evaluation import run_scene
+    from executor.goal_reach import UnreachableGoalError
     from executor.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     goal, source = load_goal(args, scenario)
-    scene = run_scene(
-        scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,
-        replay=not args.no_replay, extra={"source": source},
-    )
+    try:
+        scene = run_scene(
+            scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,
+            replay=not args.no_replay, extra={"source": source},
+        )
+    except UnreachableGoalError as err:
+        raise UserError(f"{args.goal or 'the taught goal'}: {err}") from None
     report = scene.report
     for o in report.objects:
         where = "" if o.stage == "done" else f"  [{o.stage}] {o.reason}"

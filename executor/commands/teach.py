@@ -46,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
 
     from executor.cli import UserError
     from executor.progress import progress_bar
+    from executor.commands.execute import require_task
     from executor.scenario import load_scenario
     from executor.teachers import load_teachers
     from executor.teaching import teach_task, write_teaching
@@ -61,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
             f"unknown task {args.task!r}; the scenario's tasks are {', '.join(sorted(scenario.tasks))} "
             "(or pass --dataset FILE with demonstrations of your own task)"
         )
+    if dataset is None:
+        require_task(scenario, args.task)
     teachers = load_teachers(args.teachers_file)
     names = None
     if args.teachers is not None:

@@ -33,20 +33,26 @@ def test_rrt_connect_finds_the_gap_and_every_edge_is_free():
     assert len(path) >= 3
 
 
-def test_the_same_seed_gives_the_same_path_in_a_new_process():
-    # OMPL's generator is process-wide and can be seeded once, before its first use.
+def test_a_path_depends_only_on_its_query_and_seed():
+    # OMPL's generator is process-wide: a path must not depend on what the process planned
+    # before (a scene evaluated after others, or alone on a worker, plans the same).
     script = (
         "import numpy as np\n"
         "from executor.planning import PlannerParams, plan_path\n"
         "from tests.executor.test_motion_core import wall_with_gap\n"
-        "path = plan_path([0.1, 0.1], [0.9, 0.1], wall_with_gap, np.zeros(2), np.ones(2), seed=7,\n"
-        "                 params=PlannerParams(edge_step=0.005))\n"
-        "print(path.round(12).tolist())\n"
+        "params = PlannerParams(edge_step=0.005)\n"
+        "if {before}:\n"
+        "    plan_path([0.9, 0.2], [0.2, 0.1], wall_with_gap, np.zeros(2), np.ones(2), seed=3, params=params)\n"
+        "path = plan_path([0.1, 0.1], [0.9, 0.1], wall_with_gap, np.zeros(2), np.ones(2), seed=7, params=params)\n"
+        "other = plan_path([0.1, 0.1], [0.9, 0.1], wall_with_gap, np.zeros(2), np.ones(2), seed=8, params=params)\n"
+        "print(path.round(12).tolist(), len(other) != len(path) or not np.allclose(other, path))\n"
     )
     root = Path(__file__).resolve().parents[2]
-    runs = [subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, cwd=root, check=True)
-            for _ in range(2)]
-    assert runs[0].stdout == runs[1].stdout and runs[0].stdout.startswith("[[0.1, 0.1]")
+    runs = [subprocess.run([sys.executable, "-c", script.format(before=before)], capture_output=True, text=True,
+                           cwd=root, check=True).stdout for before in (False, False, True)]
+    assert runs[0] == runs[1] == runs[2] and runs[0].startswith("[[0.1, 0.1]")
+    # Another seed finds another path (the seed is used at all).
+    assert runs[0].strip().endswith("True")
 
 
 def test_planning_failures_name_the_stage_and_reason():
