@@ -20,6 +20,7 @@ from learning.concepts import Concept, ConceptLibrary
 from learning.goal import TaskGoal
 from learning.learner import GoalLearner
 from learning.metrics import coverage
+from perception.files import DataFormatError
 from perception.state import Dataset
 
 
@@ -93,6 +94,13 @@ def teach_task(
             progress=progress,
         )
     demos = [d for d in dataset.demonstrations if not d.task or d.task == task]
+    if dataset.demonstrations and not demos:
+        others = sorted({d.task for d in dataset.demonstrations})
+        raise DataFormatError(
+            "demonstrations[].task",
+            f"no demonstration is of task {task!r}, only of {', '.join(map(repr, others))}; pass the task "
+            "they are of (--task), or set their \"task\" to this one",
+        )
     if max_demonstrations is not None:
         if max_demonstrations < 1:
             raise ValueError(f"max_demonstrations={max_demonstrations!r} must be >= 1")

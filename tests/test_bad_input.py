@@ -159,3 +159,15 @@ def test_target_region_beyond_the_robots_reach(tmp_path, capsys):
     assert "the goal's target region (hE location, centred at x=2.50 m, y=-1.00 m" in err
     assert "beyond the robot's reach" in err and "teach it again in this scenario" in err
     assert _digest(out / "report.json") == before and sorted(p.name for p in out.iterdir()) == ["report.json"]
+
+
+def test_dataset_of_another_task(tmp_path, capsys):
+    from executor.scenario import PROJECT_ROOT
+
+    example = PROJECT_ROOT / "docs" / "example_dataset.json"
+    code, err = _run(["teach", "--task", "T1", "--dataset", example, "--out", tmp_path / "out"], capsys)
+    assert code == 2 and f"{example}: demonstrations[].task: no demonstration is of task 'T1', only of 'tidy'" in err
+    assert not (tmp_path / "out").exists()
+    # The example teaches its own task.
+    code, _ = _run(["teach", "--task", "tidy", "--dataset", example, "--out", tmp_path / "out"], capsys)
+    assert code == 0 and (tmp_path / "out" / "goal_tidy.json").is_file()

@@ -53,6 +53,7 @@ def run(args: argparse.Namespace) -> int:
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
     from perception.percepts import BASE_PERCEPTS
+    from perception.files import DataFormatError
     from perception.state import Dataset
 
     scenario = load_scenario(args.scenario)
@@ -90,6 +91,8 @@ def run(args: argparse.Namespace) -> int:
             )
     except NoUsableDemonstrationsError as err:
         raise UserError(str(err)) from None
+    except DataFormatError as err:
+        raise (err.with_path(args.dataset) if args.dataset and err.path is None else err) from None
     out = Path(args.out)
     paths = write_teaching(result, out)
     paths["dataset"] = result.dataset.save(out / f"dataset_{args.task}.json")
