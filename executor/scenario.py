@@ -161,6 +161,50 @@ class LayoutSpec:
 
 
 @dc.dataclass(kw_only=True)
+class FaultSpec:
+    """Faults injected on purpose, to check that each has a defined outcome. The defaults
+    inject none: a scenario without a `faults:` section behaves exactly as before (no
+    random draws are added, no property of the world changes).
+
+    The camera's faults apply to every frame the robot captures of a scene (what
+    perception reads, `executor.perception_eval.Camera`); their random draws come from
+    their own generator, seeded by the run's seed, so that layouts and every other choice
+    stay those of the seed. The ground truth (poses, grading) is never perturbed.
+    """
+
+    # Standard deviation of Gaussian noise added to each colour channel of every captured
+    # frame, the background frame of the fixtures included (intensity levels, 0-255).
+    pixel_noise: float = 0.0
+    # The same for each depth value (m).
+    depth_noise: float = 0.0
+    # Probability that a captured frame of the scene is lost (each capture independently).
+    # The executor captures again, a few times (`ExecutionParams.capture_attempts`), then
+    # fails at "perceive" (or "verify"); a recorded demonstration whose W(tS) or W(tE) is
+    # lost is dropped with the reason. The fixtures' background frame, taken at set-up,
+    # is not lost.
+    dropped_frame_rate: float = 0.0
+    # Frames lost whatever the rate, by their number in the camera's order, from 1: an
+    # execution's captures in turn (the first perception first, the verification last),
+    # or a demonstration's (1: W(tS), 2: W(tE)).
+    dropped_frames: list[int] = dc.field(default_factory=list)
+    # Factor on the friction coefficients (static and dynamic) of the robot's finger pads,
+    # in [0, 1]. The fingers squeeze hard (about 10 N each), so grasps of the light objects
+    # slip only when the pads' friction is nearly gone: 0.05 still holds a tea bag, 0 holds
+    # nothing. The executor notices a slip (the fingers close past the object), backs off
+    # and tries a new grasp, up to `ExecutionParams.max_attempts`, then fails at "grasp".
+    finger_friction_scale: float = 1.0
+    # Layouts drawn for a task (`sample_layout`) pack its target region with the other
+    # objects (every object but the one left to do), so that no free spot for it is left:
+    # the executor fails at "place", the report's room_in_true_region is false. A region
+    # the scenario has too few objects to fill is refused (LayoutError).
+    fill_target: bool = False
+    # Objects that lie on their side in every layout drawn: a box stands on a long edge
+    # (turned 90 degrees about its x axis), an upright cylinder (pill bottle) lies along
+    # its footprint's y. Markers already lie and cannot be knocked over.
+    knocked_over: list[str] = dc.field(default_factory=list)
+
+
+@dc.dataclass(kw_only=True)
 class Scenario:
     """The YAML format of one tabletop world."""
 
@@ -194,6 +238,8 @@ class Scenario:
     # The tasks by name (T1-T5 of the paper).
     tasks: dict[str, TaskSpec] = dc.field(default_factory=dict)
     layout: LayoutSpec = dc.field(default_factory=LayoutSpec)
+    # Faults injected on purpose (none by default).
+    faults: FaultSpec = dc.field(default_factory=FaultSpec)
     # Where the file was read from (set by the loader, not written in YAML).
     source_path: str = ""
 
@@ -365,6 +411,28 @@ def validate(scenario: Scenario, *, where: str | os.PathLike = "scenario") -> No
     for key in ("attempts_per_object", "restarts"):
         if getattr(lay, key) < 1:
             fail(f"layout.{key}", f"must be >= 1, got {getattr(lay, key)!r}")
+    faults = scenario.faults
+    if not (_finite(faults.pixel_noise) and 0 <= faults.pixel_noise <= 255):
+        fail("faults.pixel_noise", f"must be in [0, 255] intensity levels, got {faults.pixel_noise!r}")
+    if not (_finite(faults.depth_noise) and 0 <= faults.depth_noise <= 1):
+        fail("faults.depth_noise", f"must be in [0, 1] m, got {faults.depth_noise!r}")
+    if not (_finite(faults.dropped_frame_rate) and 0 <= faults.dropped_frame_rate <= 1):
+        fail("faults.dropped_frame_rate", f"must be a probability in [0, 1], got {faults.dropped_frame_rate!r}")
+    for i, number in enumerate(faults.dropped_frames):
+        if number < 1 or number in faults.dropped_frames[:i]:
+            fail(f"faults.dropped_frames[{i}]", f"expected distinct frame numbers >= 1, got {number!r}")
+    if not (_finite(faults.finger_friction_scale) and 0 <= faults.finger_friction_scale <= 1):
+        fail("faults.finger_friction_scale", f"must be in [0, 1] (1: the models' friction), got "
+             f"{faults.finger_friction_scale!r}")
+    for i, name in enumerate(faults.knocked_over):
+        key = f"faults.knocked_over[{i}]"
+        _one_of(fail, key, name, tuple(o.name for o in scenario.objects))
+        if name in faults.knocked_over[:i]:
+            fail(key, f"the object {name!r} is named twice")
+        kind = scenario.object(name).kind
+        if scenario.kinds[kind].shape == "cylinder_x":
+            fail(key, f"{name!r} is a {kind} (shape cylinder_x), which already lies on its side; boxes and "
+                 "upright cylinders can be knocked over")
 
 
 def _finite(value: Any) -> bool:
@@ -539,6 +607,7 @@ def _describe(node: Any) -> str:
 __all__ = [
     "DEFAULT_SCENARIO",
     "MODELS_PACKAGE_XML",
+    "FaultSpec",
     "KindSpec",
     "LayoutSpec",
     "ObjectSpec",

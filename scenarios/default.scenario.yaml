@@ -142,7 +142,18 @@ layout:
   object_clearance: 0.02
   table_margin: 0.02
   shelf_margin: 0.005
-  shelf_clearance: 0.03
+  shelf_clearance: 0.06
   region_margin: 0.02
   attempts_per_object: 300
   restarts: 50
+
+# Faults injected on purpose, to see each one's defined outcome (none by default; every key
+# is described in FaultSpec, executor/scenario.py). For example:
+# faults:
+#   pixel_noise: 4.0                    # Gaussian noise on each colour channel (0-255 levels)
+#   depth_noise: 0.001                  # ... and on each depth value (m)
+#   dropped_frame_rate: 0.1             # each captured frame is lost with this probability
+#   dropped_frames: [3]                 # these captures are lost (1: a run's first)
+#   finger_friction_scale: 0.0          # the finger pads' friction times this (0: grasps slip)
+#   fill_target: true                   # a task's target region packed full of other objects
+#   knocked_over: [pill_bottle_orange]  # lies on its side in every layout
