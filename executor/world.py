@@ -29,8 +29,10 @@ from pydrake.geometry import (
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
+    ProximityProperties,
     RenderEngineVtkParams,
     Role,
+    RoleAssign,
     SceneGraph,
 )
 from pydrake.math import RigidTransform
@@ -42,7 +44,7 @@ from pydrake.multibody.parsing import (
     Parser,
     ProcessModelDirectives,
 )
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.multibody.tree import FixedOffsetFrame, Frame, ModelInstanceIndex, PlanarJoint, RigidBody
 from pydrake.systems.analysis import Simulator
@@ -64,6 +66,8 @@ ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist
 FINGER_JOINTS = ("finger_1_joint", "finger_2_joint")
 # Objects below this height are hidden (not part of the scene).
 HIDDEN_BELOW_Z = -1.0
+# The name of the finger pads' collision geometries in the robot's model.
+PAD_GEOMETRY = "pad"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -133,6 +137,26 @@ def add_scene_models(plant: MultibodyPlant, scenario: Scenario, *, objects: bool
         shelf_joint=shelf_joint,
         objects={o.name: added[o.name] for o in scenario.objects} if objects else {},
     )
+
+
+def scale_finger_friction(plant: MultibodyPlant, scene_graph: SceneGraph, robot: ModelInstanceIndex,
+                          scale: float) -> int:
+    """Multiply the friction coefficients (static and dynamic) of the robot's finger pads
+    by `scale`, in the scene graph's model (before any context is made); the pads' other
+    proximity properties stay. Returns how many pads were changed."""
+    inspector = scene_graph.model_inspector()
+    changed = 0
+    for body_index in plant.GetBodyIndices(robot):
+        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index)):
+            if inspector.GetName(gid).rsplit("::", 1)[-1] != PAD_GEOMETRY:
+                continue
+            properties = ProximityProperties(inspector.GetProximityProperties(gid))
+            friction = properties.GetProperty("material", "coulomb_friction")
+            properties.UpdateProperty("material", "coulomb_friction", CoulombFriction(
+                scale * friction.static_friction(), scale * friction.dynamic_friction()))
+            scene_graph.AssignRole(plant.get_source_id(), gid, properties, RoleAssign.kReplace)
+            changed += 1
+    return changed
 
 
 def exclude_shelf_table_collisions(plant: MultibodyPlant, scene_graph: SceneGraph, models: SceneModels) -> None:
@@ -531,6 +555,12 @@ def build_world(scenario: Scenario, *, meshcat: Meshcat | None = None, time_step
     plant.Finalize()
     exclude_shelf_table_collisions(plant, scene_graph, models)
     check_models(plant, scene_graph, models, scenario)
+    # An injected fault: slippery finger pads.
+    if scenario.faults.finger_friction_scale != 1.0:
+        if scale_finger_friction(plant, scene_graph, models.robot, scenario.faults.finger_friction_scale) == 0:
+            raise ScenarioError("faults.finger_friction_scale", f"the robot model {scenario.robot.file} has no "
+                                f"collision geometry named {PAD_GEOMETRY!r} to make slippery",
+                                path=scenario.source_path or "scenario")
     # The overhead RGB-D camera, rendered headless by VTK.
     sensor = _add_camera(builder, scene_graph, scenario)
     # The joint commands, into the plant's PD actuators as desired states [q; v].
