@@ -97,6 +97,7 @@ def make_perceiver(
     calibration: Calibration | None = None,
     percepts: PerceptSet = BASE_PERCEPTS,
     params: PerceptionParams | None = None,
+    camera: "Camera | None" = None,
 ) -> Perceiver:
     """A perception pipeline for the scene in `context`: its background frame is the
     fixtures alone at the context's shelf pose (rendered now, objects hidden).
@@ -107,8 +108,13 @@ def make_perceiver(
         calibration: the camera's calibration (default: `calibrate(world)`).
         percepts: the base percepts to compute.
         params: pipeline parameters (default: `perception_params(world.scenario)`).
+        camera: the camera that takes the background frame, with its injected faults
+            (default: the renderer's exact frame).
     """
-    background_rgb, background_depth = world.render_background(context)
+    if camera is None:
+        background_rgb, background_depth = world.render_background(context)
+    else:
+        background_rgb, background_depth = camera.background(context)
     return Perceiver(
         calibrate(world) if calibration is None else calibration,
         background_rgb,
@@ -119,10 +125,22 @@ def make_perceiver(
 
 
 def footprint_polygon(kind: KindSpec, X_WO: npt.ArrayLike, *, sides: int = 64) -> FloatArray:
-    """The exact outline (k, 2) on the table plane of an object resting upright: a
-    rectangle for boxes and lying cylinders, a disc (as a `sides`-gon) for upright ones."""
+    """The exact outline (k, 2) on the table plane of an object resting on a face: a
+    rectangle for boxes and lying cylinders, a disc (as a `sides`-gon) for upright ones.
+    An object knocked over (its frame's z axis not the most vertical) rests on another
+    face: the rectangle of its two horizontal axes, or the disc of a cylinder on its end."""
     X = np.asarray(X_WO, dtype=np.float64)
     centre = X[:2, 3]
+    up = int(np.argmax(np.abs(X[2, :3])))
+    if up != 2:
+        axis = {"cylinder_z": 2, "cylinder_x": 0}.get(kind.shape)
+        if up == axis:
+            diameter = kind.size[(axis + 1) % 3]
+            angles = np.arange(sides) * 2.0 * math.pi / sides
+            return centre + 0.5 * diameter * np.column_stack([np.cos(angles), np.sin(angles)])
+        i, j = (k for k in range(3) if k != up)
+        hi, hj = 0.5 * kind.size[i] * X[:2, i], 0.5 * kind.size[j] * X[:2, j]
+        return centre + np.array([-hi - hj, hi - hj, hi + hj, -hi + hj])
     if kind.shape == "cylinder_z":
         angles = np.arange(sides) * 2.0 * math.pi / sides
         return centre + 0.5 * kind.size[0] * np.column_stack([np.cos(angles), np.sin(angles)])
@@ -217,6 +235,49 @@ class CameraNoise:
         return rgb, depth
 
 
+class Camera:
+    """The overhead camera as the robot reads it: the world's rendered frames with the
+    scenario's injected faults (`Scenario.faults`): Gaussian noise on colour and depth,
+    and lost frames. Without faults its frames are the renderer's, unchanged, and it draws
+    no random numbers.
+
+    Args:
+        world: the simulated world.
+        rng: the generator of the faults' draws (seed it from the run's seed, apart from the
+            generator of the run's other choices).
+
+    Attributes:
+        captured, lost: how many frames of the scene were captured, and how many of them lost.
+    """
+
+    def __init__(self, world: World, rng: np.random.Generator) -> None:
+        faults = world.scenario.faults
+        self.world = world
+        self.noise = CameraNoise(faults.pixel_noise, faults.depth_noise)
+        self.dropped_frame_rate = float(faults.dropped_frame_rate)
+        self.dropped_frames = frozenset(faults.dropped_frames)
+        self.rng = rng
+        self.captured = 0
+        self.lost = 0
+
+    def capture(self, context: Context) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]] | None:
+        """A frame (colour, depth) of the scene in `context` (see `World.render`), or None
+        when the frame is lost (at the fault's rate, or by its number)."""
+        self.captured += 1
+        # The rate's draw is made whether or not the number is dropped, so that numbered
+        # drops do not change the other frames' faults.
+        by_rate = self.dropped_frame_rate > 0 and self.rng.uniform() < self.dropped_frame_rate
+        if by_rate or self.captured in self.dropped_frames:
+            self.lost += 1
+            return None
+        return self.noise.apply(*self.world.render(context), self.rng)
+
+    def background(self, context: Context) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
+        """The frame of the fixtures alone (see `World.render_background`), taken at
+        set-up: noisy like every frame, but never lost."""
+        return self.noise.apply(*self.world.render_background(context), self.rng)
+
+
 @dataclasses.dataclass(frozen=True)
 class ObjectRecord:
     """One object of one scene, as the simulator has it and as perception saw it.
@@ -309,7 +370,8 @@ def evaluate_perception(
         world: a world built from `scenario` (default: built here).
         percepts: the base percepts to compute.
         noise: sensor noise added to every rendered frame (background frames included), as
-            a real camera has; None for the renderer's exact images.
+            a real camera has; None for the scenario's injected noise (`faults.pixel_noise`,
+            `faults.depth_noise`: none by default, the renderer's exact images).
         progress: called with (scenes done, scenes) after each scene.
 
     Returns:
@@ -328,7 +390,7 @@ def evaluate_perception(
     hue_bins = percepts["hue"].dim
     rng = np.random.default_rng(seed)
     # The sensor's own generator: layouts stay those of the seed with or without noise.
-    sensor = CameraNoise() if noise is None else noise
+    sensor = CameraNoise(scenario.faults.pixel_noise, scenario.faults.depth_noise) if noise is None else noise
     noise_rng = np.random.default_rng([seed, 1])
     data = EvaluationData()
     for scene in range(scenes):
