@@ -22,6 +22,10 @@ planning-integrated executor on the scene in `context`:
 The robot's decisions use perception only. The simulator's ground truth is read for
 grading alone: the true verdicts, which objects were disturbed, and the names in the
 report. Every object not done says the stage that failed and why.
+
+The camera is the scenario's (`executor.perception_eval.Camera`), with its injected
+faults: a lost frame is captured again, up to `capture_attempts` times, before the
+perception fails (the object's stage "perceive", or "verify" at the end).
 """
 
 import dataclasses
@@ -45,6 +49,7 @@ from executor.grasping import (
     grasp_candidates,
     place_pose,
 )
+from executor.layout import room_in_region
 from executor.motion import MotionParams, Move, Obstacle, PlanningScene, SceneState, TimedMotion, joint_distance, plan_motion, straight_line_via
 from executor.placement import (
     Footprint,
@@ -57,7 +62,7 @@ from executor.placement import (
 )
 from executor.goal_reach import check_goal_reachable
 from executor.planning import PlanningError, edge_is_free
-from executor.tasks import ShelfPose, marker_polygon, target_signed_distance, true_region
+from executor.tasks import ShelfPose, marker_polygon, target_signed_distance
 from executor.timing import to_piecewise_polynomial
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, ObjectResult, Skipped
 from executor.verdicts import SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
@@ -66,6 +71,9 @@ from learning.goal import GoalTerm, TaskGoal
 from perception.state import Belief, WorldState
 
 FloatArray = npt.NDArray[np.float64]
+
+# The camera's faults draw from np.random.default_rng([seed, CAMERA_STREAM]).
+CAMERA_STREAM = 1
 
 @dataclasses.dataclass(frozen=True)
 class PlacementParams:
@@ -125,6 +133,8 @@ class ExecutionParams:
         start_delay: seconds between planning and the start of a motion in simulation.
         held_shrink: how far (m) the held object's planning box is shrunk per face, so that
             it does not touch the support it leaves or lands on (above the checker's padding).
+        capture_attempts: how many frames are captured, when the camera loses them, before
+            a perception fails.
     """
 
     max_attempts: int = 3
@@ -138,10 +148,13 @@ class ExecutionParams:
     disturbed_distance: float = 0.01
     start_delay: float = 0.05
     held_shrink: float = 0.007
+    capture_attempts: int = 3
 
     def __post_init__(self) -> None:
         if self.max_attempts < 1:
             raise ValueError(f"max_attempts={self.max_attempts!r} must be >= 1")
+        if self.capture_attempts < 1:
+            raise ValueError(f"capture_attempts={self.capture_attempts!r} must be >= 1")
         if self.held_shrink <= self.motion.padding:
             raise ValueError(
                 f"held_shrink={self.held_shrink!r} must exceed the checker's padding {self.motion.padding!r}, "
@@ -158,6 +171,21 @@ class ExecutionFailure(Exception):
         self.stage = stage
         self.reason = reason
         super().__init__(f"{stage}: {reason}")
+
+
+class PerceptionFailure(RuntimeError):
+    """The first perception of an execution failed (the camera lost every frame it
+    captured): nothing was selected, nothing moved.
+
+    Attributes:
+        stage: "perceive".
+        reason: why, for people.
+    """
+
+    def __init__(self, reason: str) -> None:
+        self.stage = "perceive"
+        self.reason = reason
+        super().__init__(f"perceive: {reason}")
 
 
 def stage_of(error: PlanningError) -> str:
@@ -262,7 +290,7 @@ class _Execution:
         scene: PlanningScene,
         replay: Any,
     ) -> None:
-        from executor.perception_eval import make_perceiver
+        from executor.perception_eval import Camera, make_perceiver
 
         self.world = world
         self.scenario = world.scenario
@@ -280,7 +308,9 @@ class _Execution:
         self.planning_s = 0.0
         self.simulated_s = 0.0
         self.simulation_wall_s = 0.0
-        self.perceiver = make_perceiver(world, context)
+        # The camera's injected faults draw from their own stream of the seed.
+        self.camera = Camera(world, np.random.default_rng([seed, CAMERA_STREAM]))
+        self.perceiver = make_perceiver(world, context, camera=self.camera)
         if replay is not None:
             replay.start()
         self.simulator = world.make_simulator(context)
@@ -304,7 +334,22 @@ class _Execution:
         self.simulated_s += self.context.get_time() - start
 
     def perceive(self) -> WorldState:
-        rgb, depth = self.world.render(self.context)
+        """What the camera sees now; a lost frame is captured again.
+
+        Raises:
+            ExecutionFailure: at "perceive", when `capture_attempts` frames in a row were lost.
+        """
+        attempts = self.params.capture_attempts
+        for attempt in range(attempts):
+            frame = self.camera.capture(self.context)
+            if frame is not None:
+                break
+            self.issues.append(f"camera: frame {self.camera.captured} lost at t = {self.context.get_time():.2f} s"
+                               + ("; captured again" if attempt < attempts - 1 else ""))
+        else:
+            raise ExecutionFailure("perceive", f"the camera lost {attempts} frames in a row at t = "
+                                   f"{self.context.get_time():.2f} s, so the scene was not seen")
+        rgb, depth = frame
         state = self.perceiver.perceive(rgb, depth, time=self.context.get_time())
         for issue in state.issues:
             if issue not in self.issues:
@@ -870,6 +915,22 @@ class _Execution:
         self.advance(t0 + motion.duration)
         return None
 
+    def clear_of(self, arm: str, q: FloatArray, obstacles: tuple[Obstacle, ...]) -> tuple[Obstacle, ...]:
+        """The obstacles that the robot at `q` does not overlap (all of them when `q`
+        collides without any)."""
+        self.scene.set_state(SceneState(), arm)
+        if not self.scene.is_free(q):
+            return obstacles
+        self.scene.set_state(SceneState(obstacles), arm)
+        if self.scene.is_free(q):
+            return obstacles
+        kept = []
+        for obstacle in obstacles:
+            self.scene.set_state(SceneState((obstacle,)), arm)
+            if self.scene.is_free(q):
+                kept.append(obstacle)
+        return tuple(kept)
+
     def recover(self, plan: PickPlacePlan) -> None:
         """After a failed grasp: open the fingers, back off straight up, go home."""
         arm = plan.arm
@@ -877,14 +938,21 @@ class _Execution:
         q_now = self.world.robot_positions(self.context)
         q_command = q_now.copy()
         q_command[rows[7:]] = 0.5 * plan.grasp.opening
-        state = self.perceive()
-        shelf = self.shelf_of(state)
+        try:
+            state = self.perceive()
+            shelf = self.shelf_of(state)
+        except ExecutionFailure as err:
+            raise _Abort(f"after a failed grasp the {arm} arm's way home is unknown: {err.reason}",
+                         stage=err.stage) from None
         obstacles = tuple(estimate_object(b, self.scenario, (shelf.x, shelf.y, shelf.yaw)).obstacle()
                           for b in state.beliefs)
         X_now = self.scene.gripper_pose(arm, q_now)
         X_up = RigidTransform(X_now.rotation(), X_now.translation() + [0.0, 0.0, self.params.grasp.approach_height])
         up = self.scene.solve_ik(arm, X_up, shelf=shelf, q_seed=q_command, opening=plan.grasp.opening,
                                  state=SceneState())
+        # The camera sees the arm, still down at the object, as objects: what the arm
+        # occupies where the way home starts is the arm itself (or what slipped from it).
+        obstacles = self.clear_of(arm, up.q if up.success else q_command, obstacles)
         moves = [Move("release", q_command[rows], SceneState(), self.params.motion.finger_speed, dwell=0.2,
                       check=False)]
         if up.success:
@@ -913,7 +981,12 @@ class _StopSearch(Exception):
 
 
 class _Abort(Exception):
-    """The execution cannot go on (the arm is stuck away from home)."""
+    """The execution cannot go on (the arm is stuck away from home); `stage` is the
+    report's stage of the object it happened to ("path", or "perceive")."""
+
+    def __init__(self, reason: str, *, stage: str = "path") -> None:
+        super().__init__(reason)
+        self.stage = stage
 
 
 def _key(fp: Footprint) -> tuple[float, float, float]:
@@ -975,6 +1048,8 @@ def execute_task(
 
     Raises:
         UnreachableGoalError: hE's location region lies beyond both arms (nothing is run).
+        PerceptionFailure: the camera lost every frame of the first perception (the
+            scenario's `faults.dropped_frame_rate`); nothing was selected or moved.
     """
     wall0 = time.perf_counter()
     if scene is None:
@@ -984,7 +1059,10 @@ def execute_task(
     check_goal_reachable(goal, scene)
     run = _Execution(world, context, goal, task, seed=seed, params=params, scene=scene, replay=replay)
     run.settle()
-    state = run.perceive()
+    try:
+        state = run.perceive()
+    except ExecutionFailure as err:
+        raise PerceptionFailure(f"{err.reason}; nothing was selected or moved") from None
     truth = run.truth_names(state)
     start_poses = {n: X.translation().copy() for n, X in world.object_poses(context).items()}
     tracks = [
@@ -999,7 +1077,7 @@ def execute_task(
     for k, track in enumerate(work):
         outcome = outcomes[track.id] = _Outcome()
         if aborted is not None:
-            outcome.fail("path", aborted)
+            outcome.fail(*aborted)
             continue
         try:
             _handle(run, track, tracks, state if k == 0 else None, outcome)
@@ -1008,8 +1086,8 @@ def execute_task(
             if err.stage == "place" and track.truth is not None:
                 outcome.room = true_room(world, context, track.truth, run.task_spec)
         except _Abort as err:
-            outcome.fail("path", str(err))
-            aborted = f"not attempted: {err}"
+            outcome.fail(err.stage, str(err))
+            aborted = (err.stage, f"not attempted: {err}")
     results, disturbed, bystanders = _verify(run, work, tracks, outcomes, start_poses)
     if replay is not None:
         replay.show_verdicts(results, {t.id: t.belief for t in work}, world.scenario.table.top_z,
@@ -1114,8 +1192,14 @@ def _verify(
     learned goal and the true predicate, and find the other objects that moved."""
     world, params = run.world, run.params
     run.settle()
-    state = run.perceive()
-    run.match(tracks, state, gate=0.08)
+    unseen = None
+    try:
+        state = run.perceive()
+        run.match(tracks, state, gate=0.08)
+    except ExecutionFailure as err:
+        unseen = err.reason
+        for track in tracks:
+            track.belief = None
     true_shelf = world.shelf_pose(run.context)
     truths = {t.name: t for t in world.object_truths(run.context)}
     results = []
@@ -1132,6 +1216,8 @@ def _verify(
         if stage == "done" and (v_learned not in SUCCESSES or v_true not in SUCCESSES):
             stage = "verify"
             r_text = "lost from view" if margin is None else f"r = {margin:.2f} ({v_learned})"
+            if unseen is not None:
+                r_text = f"not seen ({unseen})"
             d_text = "not resting on the target surface" if d is None else f"d = {d * 100:+.1f} cm ({v_true})"
             reason = f"after placing: learned goal {r_text}; true predicate {d_text}"
         results.append(ObjectResult(
@@ -1159,35 +1245,7 @@ def true_room(world: World, context: Context, name: str, task: Any, *, clearance
     objects' true footprints, `clearance` from them, the support's edge and the shelf's
     base). False means the scene was full, whatever the placement strategy.
 
-    The spots tried: a 1 cm grid over the region, six yaws each.
+    The spots tried: a 1 cm grid over the region, six yaws each (`layout.room_in_region`).
     """
-    scenario = world.scenario
-    shelf = world.shelf_pose(context)
-    area = true_region(task, scenario, shelf)
-    kind = scenario.kinds[scenario.object(name).kind]
-    size = kind.size[:2] if kind.shape != "cylinder_z" else [kind.size[0], kind.size[0]]
-    on_shelf = task.target == "shelf_top"
-    if on_shelf:
-        support = Footprint(shelf.x, shelf.y, *scenario.shelf.size, shelf.yaw)
-    else:
-        support = Footprint(*scenario.table.center_xy, *scenario.table.size)
-    obstacles = []
-    for truth in world.object_truths(context):
-        if truth.name == name or abs(truth.X_WO[2, 3] - area.surface_z) > 0.1:
-            continue
-        other = scenario.kinds[truth.kind]
-        other_size = other.size[:2] if other.shape != "cylinder_z" else [other.size[0], other.size[0]]
-        obstacles.append(Footprint(truth.X_WO[0, 3], truth.X_WO[1, 3], *other_size,
-                                   math.atan2(truth.X_WO[1, 0], truth.X_WO[0, 0])))
-    if not on_shelf:
-        obstacles.append(Footprint(shelf.x, shelf.y, *scenario.shelf.size, shelf.yaw))
-    lo, hi = area.bounds()
-    grid = np.array([[x, y] for x in np.arange(lo[0], hi[0], 0.01) for y in np.arange(lo[1], hi[1], 0.01)])
-    grid = grid[np.asarray(area.signed_distance(grid)) > 0]
-    candidates = [PlacementCandidate(p, 0.0, 0.0) for p in grid]
-    try:
-        choose_placement(candidates, Footprint(0.0, 0.0, *size), [Support("support", support, 0.0)], obstacles,
-                         clearance=clearance, edge_margin=clearance, turns=tuple(k * math.pi / 6 for k in range(6)))
-    except PlanningError:
-        return False
-    return True
+    return room_in_region(world.scenario, world.shelf_pose(context), world.object_truths(context), name, task,
+                          clearance=clearance)
