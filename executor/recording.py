@@ -4,7 +4,13 @@ One demonstration: a seeded random layout; the robot takes a background frame of
 fixtures and observes W(tS); the teacher picks an object and carries it to its spot (set
 down just above it, as a hand lets go) and physics lets it settle; the robot observes
 W(tE). What perception cannot use (an object hidden or merged with a neighbour, no change
-seen) is dropped with the reason, as the paper's experimenters dropped examples.
+seen, a frame the camera lost) is dropped with the reason, as the paper's experimenters
+dropped examples.
+
+The camera carries the scenario's injected faults (`executor.perception_eval.Camera`),
+drawn from a generator of their own per teacher, so that a teacher's layouts and choices
+are the same with and without them: a demonstration whose W(tS) or W(tE) frame is lost is
+still demonstrated, then dropped.
 
 Datasets are cached on disk by everything that determines them (scenario and teachers
 files, task, seed, counts, recorder version), so a second run does not re-render.
@@ -22,7 +28,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 
 from executor.layout import sample_layout
-from executor.perception_eval import calibrate, make_perceiver, match_beliefs
+from executor.perception_eval import Camera, calibrate, make_perceiver, match_beliefs
 from executor.parallel import cached, run_jobs
 from executor.scenario import PROJECT_ROOT, Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.teachers import (
@@ -60,9 +66,22 @@ class Recorder:
         world = build_world(scenario, time_step=time_step)
         return cls(world, calibrate(world))
 
-    def observe(self, context, perceiver, *, time: float = 0.0) -> WorldState:
-        """What the robot sees now, each belief tagged with the object it really is."""
-        rgb, depth = self.world.render(context)
+    def observe(self, context, perceiver, *, time: float = 0.0, camera: Camera | None = None) -> WorldState | None:
+        """What the robot sees now, each belief tagged with the object it really is.
+
+        Args:
+            context, perceiver: the scene and the perception pipeline.
+            time: the world state's time.
+            camera: the camera with the scenario's faults (default: the renderer's exact
+                frame, never lost).
+
+        Returns:
+            The world state; None when the camera lost the frame.
+        """
+        frame = self.world.render(context) if camera is None else camera.capture(context)
+        if frame is None:
+            return None
+        rgb, depth = frame
         state = perceiver.perceive(rgb, depth, time=time)
         truths = {o.name: o.X_WO[:2, 3] for o in self.world.object_truths(context)}
         names = match_beliefs(state.beliefs, truths)
@@ -71,16 +90,35 @@ class Recorder:
         )
 
     def demonstrate(
-        self, task: str, teacher: TeacherProfile, rng: np.random.Generator, *, demo_id: str, satisfied_share: float
+        self,
+        task: str,
+        teacher: TeacherProfile,
+        rng: np.random.Generator,
+        *,
+        demo_id: str,
+        satisfied_share: float,
+        camera_rng: np.random.Generator | None = None,
     ) -> Demonstration | DroppedDemonstration:
-        """One demonstration of `task` by `teacher`, as the robot observes it."""
+        """One demonstration of `task` by `teacher`, as the robot observes it.
+
+        Args:
+            task, teacher: what is demonstrated, by whom.
+            rng: the teacher's generator (layout and choices).
+            demo_id, satisfied_share: the demonstration's id; the layout's share of
+                qualifying objects in the target region already.
+            camera_rng: the generator of the camera's injected faults (default: seeded by
+                `demo_id`); unused without faults.
+        """
         world, scenario = self.world, self.world.scenario
         layout = sample_layout(scenario, rng, task=task, satisfied_share=satisfied_share)
         context = world.create_context()
         world.apply_layout(context, layout)
         simulator = world.make_simulator(context)
-        perceiver = make_perceiver(world, context, calibration=self.calibration)
-        start = self.observe(context, perceiver, time=context.get_time())
+        if camera_rng is None:
+            camera_rng = np.random.default_rng([_stable_hash(demo_id), 1])
+        camera = Camera(world, camera_rng)
+        perceiver = make_perceiver(world, context, calibration=self.calibration, camera=camera)
+        start = self.observe(context, perceiver, time=context.get_time(), camera=camera)
         objects = world.object_truths(context)
 
         def dropped(reason: str) -> DroppedDemonstration:
@@ -101,7 +139,11 @@ class Recorder:
         settled = world.settle(simulator, max_time=1.5)
         if not settled.settled:
             return dropped(f"the scene did not come to rest after {teacher.name} set {moved.name} down")
-        end = self.observe(context, perceiver, time=context.get_time())
+        end = self.observe(context, perceiver, time=context.get_time(), camera=camera)
+        lost = [which for which, state in (("the start state W(tS)", start), ("the end state W(tE)", end))
+                if state is None]
+        if lost:
+            return dropped(f"the camera lost the frame of {' and of '.join(lost)}")
         demo = Demonstration(start, end, teacher=teacher.name, task=task, id=demo_id)
         analysis = analyse_demonstration(demo)
         if not analysis.accepted:
@@ -275,10 +317,13 @@ def _record_teacher(
     # One generator per (task, teacher): a teacher's demonstrations do not depend on which
     # other teachers take part, nor on where they were recorded.
     rng = np.random.default_rng([seed, _task_number(task), _stable_hash(profile.name)])
+    # The camera's injected faults draw from a stream of their own.
+    camera_rng = np.random.default_rng([seed, _task_number(task), _stable_hash(profile.name), 1])
     results = []
     for k in range(n):
         demo_id = f"{task}-{profile.name}-{k + 1}"
-        results.append(recorder.demonstrate(task, profile, rng, demo_id=demo_id, satisfied_share=satisfied_share))
+        results.append(recorder.demonstrate(task, profile, rng, demo_id=demo_id, satisfied_share=satisfied_share,
+                                            camera_rng=camera_rng))
         if step is not None:
             step(k + 1, demo_id)
     return results
