@@ -185,6 +185,7 @@ def evaluate_task(
     progress: Callable[[int, ExecutionReport], None] | None = None,
     workers: int = 1,
     ray_address: str | None = None,
+    finished: Callable[[int, int], None] | None = None,
 ) -> EvaluationReport:
     """Execute a goal on `scenes` seeded random scenes (no replay) and gather the figures.
 
@@ -204,6 +205,8 @@ def evaluate_task(
         workers: local processes to spread the scenes over.
         ray_address: an existing Ray cluster ("auto", "ray://host:10001", or "local");
             overrides `workers`.
+        finished: with several workers or Ray, called as finished(done, total) as scenes end
+            (their reports come back together at the end).
     """
     if scenes < 1:
         raise ValueError(f"scenes={scenes!r} must be >= 1")
@@ -218,7 +221,7 @@ def evaluate_task(
             if progress is not None:
                 progress(k, reports[-1])
     else:
-        reports = run_jobs(_scene_job, jobs, workers=workers, ray_address=ray_address)
+        reports = run_jobs(_scene_job, jobs, workers=workers, ray_address=ray_address, progress=finished)
         if progress is not None:
             for k, report in enumerate(reports):
                 progress(k, report)
@@ -239,3 +242,19 @@ def _scene_job(
     world.apply_layout(context, sample_layout(world.scenario, np.random.default_rng(seed), task=task))
     return execute_task(world, context, TaskGoal.from_json(goal_doc), task, seed=seed, params=params,
                         scene=plan_scene)
+
+
+# What depends on the machine's speed, not on the seeds: left out when comparing runs.
+TIMING_KEYS = ("planning_s_median", "planning_s_max", "realtime_factor_median", "wall_s")
+
+
+def without_timing(document: dict[str, Any]) -> dict[str, Any]:
+    """An evaluation.json document without its wall-clock figures: what must be identical
+    for the same seeds however the scenes ran (one process, several, or Ray)."""
+    out = {k: v for k, v in document.items() if k not in TIMING_KEYS}
+    out["reports"] = [
+        {**{k: v for k, v in r.items() if k != "timing"},
+         "objects": [{k: v for k, v in o.items() if k != "planning_s"} for o in r["objects"]]}
+        for r in document.get("reports", [])
+    ]
+    return out

@@ -95,8 +95,8 @@ class PlacementParams:
             object's footprint grown by this (m) on every side.
         relay_onward_checks: relay spots whose onward placement is checked before the
             search gives up.
-        max_turns: how many yaws are tried at each candidate: the object as it lies, then
-            squared with its support's edges (either way).
+        max_turns: how many yaws are tried at each candidate (see `turns`): the object as
+            it lies, squared with its support's edges, alongside its neighbours, every 30°.
     """
 
     samples_per_model: int = 500
@@ -109,7 +109,7 @@ class PlacementParams:
     similar_reach: float = 0.1
     relay_margin: float = 0.002
     relay_onward_checks: int = 3
-    max_turns: int = 3
+    max_turns: int = 10
 
 
 @dataclasses.dataclass(frozen=True)
@@ -606,7 +606,7 @@ class _Execution:
             choose_placement(
                 self.goal_candidates(shelf), estimate.footprint(), [goal_support],
                 [o.footprint() for o in others] + self.fixture_obstacles(goal_support, shelf),
-                clearance=pp.clearance, edge_margin=pp.edge_margin, turns=self.turns(estimate, goal_support),
+                clearance=pp.clearance, edge_margin=pp.edge_margin, turns=self.turns(estimate, goal_support, others),
             )
         except PlanningError as err:
             raise ExecutionFailure("place", f"no relay helps: {err.reason} on the {goal_support.name}") from None
@@ -678,11 +678,22 @@ class _Execution:
         inside = [c for c in candidates if c.margin <= pp.preferred_margin]
         return inside + [c for c in candidates if pp.preferred_margin < c.margin <= pp.max_margin]
 
-    def turns(self, estimate: ObjectEstimate, support: Support) -> list[float]:
+    def turns(self, estimate: ObjectEstimate, support: Support, others: Sequence[ObjectEstimate] = ()) -> list[float]:
         """Yaw offsets tried at each candidate: the object as it lies, then squared with
-        its support's edges (either way); a long object may fit only one way."""
-        turns = sorted({round(_half_turn(yaw - estimate.yaw), 3)
-                        for yaw in (estimate.yaw, support.top.yaw, support.top.yaw + math.pi / 2)}, key=abs)
+        its support's edges (either way), then alongside the objects on that support
+        (either way), then every 30 degrees. A long object in a crowded region may fit
+        only one way: lined up with the edge or with its neighbour."""
+        top = support.top
+        beside = [o.yaw for o in others if o.support == support.name]
+        yaws = [estimate.yaw, top.yaw, top.yaw + math.pi / 2]
+        yaws += [y + k * math.pi / 2 for y in beside for k in (0, 1)]
+        yaws += [top.yaw + k * math.pi / 6 for k in range(1, 6) if k != 3]
+        turns: list[float] = []
+        for yaw in yaws:
+            turn = round(_half_turn(yaw - estimate.yaw), 3)
+            # The footprint is symmetric: turns half a turn apart, or nearly equal, are one.
+            if all(abs(_half_turn(turn - t)) > 0.05 for t in turns):
+                turns.append(turn)
         return turns[: self.params.placement.max_turns]
 
     def place_among(
@@ -748,7 +759,7 @@ class _Execution:
                 candidates, estimate.footprint(), [support], obstacles, reachable=reachable,
                 clearance=pp.clearance, edge_margin=pp.edge_margin,
                 max_reach_checks=pp.max_reach_checks if max_unreachable is None else max_unreachable,
-                turns=self.turns(estimate, support),
+                turns=self.turns(estimate, support, others),
             )
         except PlanningError as err:
             raise ExecutionFailure("place", f"{err.reason} on the {support.name}") from None

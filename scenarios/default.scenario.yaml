@@ -142,7 +142,7 @@ layout:
   object_clearance: 0.02
   table_margin: 0.02
   shelf_margin: 0.005
-  shelf_clearance: 0.06
+  shelf_clearance: 0.06   # the palm, 12 cm across the fingers, clears the shelf when grasping beside it
   region_margin: 0.02
   attempts_per_object: 300
   restarts: 50

@@ -43,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.commands.execute import load_goal
     from executor.evaluation import evaluate_task
     from executor.goal_reach import UnreachableGoalError
+    from executor.progress import progress_bar
     from executor.scenario import load_scenario
     from perception.files import write_json_atomic
 
@@ -58,10 +59,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"scene {k + 1}/{args.scenes} (seed {report.seed}): {done}/{len(report.objects)} done, "
               f"{len(report.disturbed)} disturbed, {report.timing.wall_s:.0f} s", flush=True)
 
+    spread = args.workers > 1 or args.ray is not None
+    where = f"on Ray ({args.ray})" if args.ray is not None else f"over {args.workers} processes"
     try:
-        evaluation = evaluate_task(scenario, goal, args.task, scenes=args.scenes, seed=args.seed,
-                                   time_step=args.time_step, progress=progress, workers=args.workers,
-                                   ray_address=args.ray)
+        with progress_bar(f"{args.scenes} scenes {where}", total=args.scenes, enabled=spread) as update:
+            evaluation = evaluate_task(
+                scenario, goal, args.task, scenes=args.scenes, seed=args.seed, time_step=args.time_step,
+                progress=progress, workers=args.workers, ray_address=args.ray,
+                finished=lambda done, total: update(done, total, "scenes"),
+            )
     except RuntimeError as err:
         if "--ray needs Ray" in str(err):
             raise UserError(str(err)) from None
