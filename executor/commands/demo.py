@@ -24,7 +24,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         epilog=(
             "writes OUT/replay.html, report.json, goal_T1.json, goal_T2.json, goal_T5.json, the summaries, "
             "concepts.json and fig4_concepts.png (OUT defaults to runs/<timestamp>)\n"
-            "example: grounded demo --seed 3 --out runs/demo"
+            "example: grounded demo --seed 3 --out runs/demo\n"
+            "         grounded demo --teachers 2 --demos 4 --out runs/quick   (T1 and T2 from fewer demonstrations)"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -34,6 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--t5-demos", type=int, default=2, metavar="N", help="demonstrations of T5 to learn from (default 2)"
     )
+    options.add_teachers(parser)
     parser.set_defaults(run=run)
 
 
@@ -60,7 +62,14 @@ def run(args: argparse.Namespace) -> int:
     for task in ("T1", "T2", "T5"):
         if task not in scenario.tasks:
             raise UserError(f"the demo teaches T1, T2 and T5, but the scenario has no {task}")
-    teachers = load_teachers()
+    teachers = load_teachers(args.teachers_file)
+    names = None
+    if args.teachers is not None:
+        if not 1 <= args.teachers <= len(teachers.teachers):
+            raise UserError(f"--teachers {args.teachers} must be between 1 and {len(teachers.teachers)}")
+        names = [t.name for t in teachers.teachers[: args.teachers]]
+    if args.demos is not None and args.demos < 1:
+        raise UserError(f"--demos {args.demos} must be at least 1")
     library = ConceptLibrary()
     recorder = Recorder.for_scenario(scenario)
     results = {}
@@ -68,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
         with progress_bar(f"teaching {task}: {scenario.tasks[task].description}") as update:
             results[task] = teach_task(
                 task, scenario=scenario, seed=args.seed, library=library, transfer=False, teachers=teachers,
-                recorder=recorder, progress=update,
+                teacher_names=names, per_teacher=args.demos, recorder=recorder, progress=update,
             )
         write_teaching(results[task], out)
         r = results[task]

@@ -9,8 +9,6 @@ screenshot of the replay.
 import base64
 import math
 import re
-import subprocess
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +22,7 @@ from executor.scenario import SCENARIOS_DIR, load_scenario
 from executor.tasks import ShelfPose, satisfies
 from executor.verdicts import SUCCESSES
 from executor.world import build_world
+from tests.executor.browser import assert_scene_drawn
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
@@ -142,28 +141,7 @@ def test_replay_holds_the_animation_regions_targets_and_verdicts(run):
 
 
 def test_replay_opens_in_headless_chromium_and_shows_the_scene(run):
-    html = run[3]
-    with tempfile.TemporaryDirectory() as profile:
-        shot = Path(profile) / "shot.png"
-        result = subprocess.run(
-            ["chromium", "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-             "--disable-background-networking", "--disable-component-update", "--disable-sync",
-             f"--user-data-dir={profile}", "--enable-unsafe-swiftshader", "--enable-logging=stderr", "--v=0",
-             "--window-size=800,600", "--virtual-time-budget=5000", f"--screenshot={shot}", html.as_uri()],
-            capture_output=True, text=True, timeout=120,
-        )
-        assert shot.is_file(), result.stderr[-2000:]
-        import cv2
-
-        image = cv2.imread(str(shot))
-    assert not re.search(r"INFO:CONSOLE.*Uncaught", result.stderr), result.stderr[-2000:]
-    assert image is not None and image.shape[:2] == (600, 800)
-    # Not blank: the robot, table and objects make a varied picture.
-    assert float(image.std()) > 20.0
-    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 500
-    # The objects' saturated colours are there (green tea bag, red, blue).
-    hsv = cv2.cvtColor(image, cv2.COLOR_BGR2HSV)
-    assert np.count_nonzero(hsv[..., 1] > 120) > 200
+    assert_scene_drawn(run[3])
 
 
 def test_planning_scene_is_reusable_and_seeded(scenario):
