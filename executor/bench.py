@@ -2,37 +2,306 @@
 
 Run on demand (not part of the tests): `make bench` or `python -m executor.bench`.
 Writes bench.json (or --out) and prints a table.
+
+Sections (`--only NAME`, repeatable):
+
+- learning: learning one task from 40 synthetic demonstrations, and learning curves.
+- perception: one overhead frame of the default scenario rendered and perceived.
+- ik: one key pose (pre-grasp, grasp, lift, pre-place) of the perceived objects of seeded
+  layouts, by `PlanningScene.solve_ik` as the executor calls it.
+- path: one path query of those key poses (home -> pre-grasp with the object to grasp as an
+  obstacle; lift -> pre-place holding it) by `plan_path` (straight edge, else OMPL's
+  RRTConnect and shortcuts).
+- timing: ruckig's timing of one of those paths (`time_path`, 5 ms samples).
+- sim: simulated seconds per wall second at the execution time step, from the executions.
+- pick_and_place: one execution of T1 (a marker onto the shelf) with its taught goal on a
+  seeded layout with one marker: its wall time and planning time.
+- planners: the same path queries planned by the product's planner and by Drake's
+  KinematicTrajectoryOptimization (executor.trajopt): success, time, and the least
+  clearance on a dense check of each path.
+
+Figures are medians; the machine's other work makes them noisy (about ±30 %).
 """
 
 import argparse
-import json
+import dataclasses
+import functools
+import math
 import statistics
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from perception.files import write_json_atomic
+
+# The task of the pick-and-place runs and the seed its goal is taught with (T1's
+# demonstrations are recorded once and cached, see executor.recording).
+PICK_TASK = "T1"
+TEACH_SEED = 0
 
 
 def median_seconds(fn: Callable[[], object], *, repeats: int, warmup: int = 1) -> float:
     """Median wall time of `fn` over `repeats` runs, after `warmup` untimed runs."""
     for _ in range(warmup):
         fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    return statistics.median(timed(fn)[1] for _ in range(repeats))
 
 
-def bench_learning(repeats: int) -> dict[str, float]:
+def timed(fn: Callable[[], Any]) -> tuple[Any, float]:
+    """`fn()`'s value and its wall time (s)."""
+    t0 = time.perf_counter()
+    value = fn()
+    return value, time.perf_counter() - t0
+
+
+def _median(values: list[float]) -> float:
+    return statistics.median(values) if values else math.nan
+
+
+def _rate(hits: int, total: int) -> float:
+    return hits / total if total else math.nan
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Query:
+    """A joint-space path query of one arm among the real scene's obstacles.
+
+    Attributes:
+        name: "approach" (home -> pre-grasp) or "transit" (lift -> pre-place, holding).
+        arm: the arm.
+        shelf: the perceived shelf pose.
+        state: the collision scene (perceived objects, held object).
+        q_base: the robot's 18 positions: where the other arm stays.
+        start, goal: the arm's 9 rows (7 joints, 2 fingers) at the ends.
+    """
+
+    name: str
+    arm: str
+    shelf: Any
+    state: Any
+    q_base: np.ndarray
+    start: np.ndarray
+    goal: np.ndarray
+
+
+class Bench:
+    """What the sections share, built on first use: the default scenario, its world at the
+    execution time step, one planning scene, perceived seeded layouts, their key poses and
+    path queries, and the pick-and-place executions.
+
+    Args:
+        repeats: timed runs per figure.
+        layouts: seeded layouts of the perception, ik and path sections.
+        queries: path queries of the planner comparison (the first ones of the layouts).
+        seed: the first layout's seed.
+        kto: the trajectory optimisation's parameters (default `KtoParams()`).
+    """
+
+    def __init__(self, *, repeats: int = 5, layouts: int = 3, queries: int = 8, seed: int = 0,
+                 kto: Any = None) -> None:
+        if repeats < 1:
+            raise ValueError(f"repeats={repeats!r} must be >= 1")
+        if layouts < 1 or queries < 1:
+            raise ValueError(f"layouts={layouts!r} and queries={queries!r} must be >= 1")
+        self.repeats = repeats
+        self.layouts = layouts
+        self.queries = queries
+        self.seed = seed
+        self.kto = kto
+        # IK times per kind of key pose, filled by `key_poses`.
+        self.ik_times: dict[str, list[float]] = {}
+        self.ik_outcomes: list[bool] = []
+
+    @functools.cached_property
+    def scenario(self):
+        from executor.scenario import load_scenario
+
+        return load_scenario()
+
+    @functools.cached_property
+    def world(self):
+        from executor.evaluation import DEFAULT_TIME_STEP
+        from executor.world import build_world
+
+        return build_world(self.scenario, time_step=DEFAULT_TIME_STEP)
+
+    @functools.cached_property
+    def params(self):
+        from executor.execution import ExecutionParams
+
+        return ExecutionParams()
+
+    @functools.cached_property
+    def scene(self):
+        from executor.motion import PlanningScene
+
+        return PlanningScene(self.scenario, params=self.params.motion, seed=self.seed)
+
+    @functools.cached_property
+    def scenes(self) -> list[dict[str, Any]]:
+        """Per seeded layout: its context, perceiver, frame and perceived state."""
+        from executor.layout import sample_layout
+        from executor.perception_eval import make_perceiver
+
+        out = []
+        for k in range(self.layouts):
+            context = self.world.create_context()
+            layout = sample_layout(self.scenario, np.random.default_rng(self.seed + k))
+            self.world.apply_layout(context, layout)
+            perceiver = make_perceiver(self.world, context)
+            rgb, depth = self.world.render(context)
+            state = perceiver.perceive(rgb, depth)
+            out.append({"layout": layout, "context": context, "perceiver": perceiver, "frame": (rgb, depth),
+                        "state": state})
+        return out
+
+    @functools.cached_property
+    def path_queries(self) -> list[Query]:
+        """The approach and transit queries of every perceived object's key poses (each
+        key pose solved `repeats` times for the ik section's times)."""
+        return [q for scene in self.scenes for q in self._key_poses(scene)]
+
+    def _solve(self, kind: str, *args: Any, **kwargs: Any):
+        result = None
+        for _ in range(self.repeats):
+            result, seconds = timed(lambda: self.scene.solve_ik(*args, **kwargs))
+            self.ik_times.setdefault(kind, []).append(seconds)
+        self.ik_outcomes.append(result.success)
+        return result
+
+    def _key_poses(self, scene: dict[str, Any]) -> list[Query]:
+        """As the executor builds them (executor.execution `grasp_option`, `place_solution`):
+        the first grasp of each object with the nearer arm; pre-place above the shelf for
+        objects on the table, above the table in front of the arm for those on the shelf."""
+        from pydrake.math import RigidTransform
+
+        from executor.grasping import GraspError, estimate_object, grasp_candidates, place_pose
+        from executor.motion import SceneState
+        from executor.tasks import ShelfPose
+
+        state = scene["state"]
+        pose = state.landmarks.get("shelf")
+        if pose is None:
+            return []
+        shelf = ShelfPose(*pose)
+        gp = self.params.grasp
+        sc = self.scene
+        estimates = [estimate_object(b, self.scenario, tuple(pose), params=gp) for b in state.beliefs]
+        queries = []
+        for estimate in estimates:
+            others = tuple(o.obstacle() for o in estimates if o is not estimate)
+            try:
+                grasp = grasp_candidates(estimate, gp)[0]
+            except GraspError:
+                continue
+            arm = min(self.world.arms, key=lambda a: float(np.hypot(*(np.asarray(estimate.p_W) - sc.shoulder(a)[:2]))))
+            rows = sc.arm_rows(arm)
+            with_target = SceneState(others + (estimate.obstacle(),))
+            held = SceneState(others, grasp.held(shrink=self.params.held_shrink))
+            pre = self._solve("pregrasp", arm, grasp.pregrasp(gp), shelf=shelf, q_seed=sc.home,
+                              opening=grasp.opening, state=with_target)
+            if not pre.success:
+                continue
+            at = self._solve("grasp", arm, grasp.X_WG, shelf=shelf, q_seed=pre.q, opening=grasp.opening,
+                             state=SceneState(others), restarts=0)
+            if not at.success:
+                continue
+            lift = self._solve("lift", arm, grasp.lifted(gp), shelf=shelf, q_seed=at.q, opening=grasp.across,
+                               state=held, restarts=0)
+            if not lift.success:
+                continue
+            home = sc.home[rows].copy()
+            home[7:] = 0.5 * grasp.opening
+            q_pre = pre.q[rows].copy()
+            q_pre[7:] = 0.5 * grasp.opening
+            queries.append(Query("approach", arm, shelf, with_target, sc.home.copy(), home, q_pre))
+            table = self.scenario.table
+            if estimate.support == "table":
+                target, z = (shelf.x, shelf.y), table.top_z + self.scenario.shelf.height
+            else:
+                target, z = (0.3, 0.8 * float(sc.shoulder(arm)[1])), table.top_z
+            X_place = place_pose(grasp, target, z, 0.0, gp)
+            X_pre = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, gp.approach_height])
+            preplace = self._solve("preplace", arm, X_pre, shelf=shelf, q_seed=lift.q, opening=grasp.across,
+                                   state=held, restarts=1, repair=False)
+            if not preplace.success:
+                continue
+            q_lift = lift.q[rows].copy()
+            q_lift[7:] = 0.5 * grasp.across
+            q_place = preplace.q[rows].copy()
+            q_place[7:] = 0.5 * grasp.across
+            queries.append(Query("transit", arm, shelf, held, lift.q.copy(), q_lift, q_place))
+        return queries
+
+    def validity(self, query: Query) -> Callable[[np.ndarray], bool]:
+        """Validity of the query's arm's 7 joints in its scene (fingers as at the start)."""
+        self.scene.set_shelf(query.shelf)
+        self.scene.set_state(query.state, query.arm)
+        valid = self.scene.arm_validity(query.arm, query.q_base)
+        fingers = query.start[7:]
+        return lambda q7: valid(np.concatenate([q7, fingers]))
+
+    def plan(self, query: Query) -> np.ndarray:
+        """The product's path for a query (9 rows per waypoint)."""
+        from executor.planning import plan_path
+
+        rows = self.scene.arm_rows(query.arm)
+        path7 = plan_path(query.start[:7], query.goal[:7], self.validity(query), self.scene.lower[rows[:7]],
+                          self.scene.upper[rows[:7]], seed=self.seed, params=self.params.motion.planner)
+        return np.column_stack([path7, np.tile(query.start[7:], (len(path7), 1))])
+
+    @functools.cached_property
+    def paths(self) -> list[tuple[Query, np.ndarray]]:
+        """Each query's path, planned once (for the timing section)."""
+        from executor.planning import PlanningError
+
+        out = []
+        for query in self.path_queries:
+            try:
+                out.append((query, self.plan(query)))
+            except PlanningError:
+                pass
+        return out
+
+    @functools.cached_property
+    def executions(self) -> list[Any]:
+        """`repeats` executions of T1 with its taught goal, each on a seeded layout with one
+        marker (and every object that T1 leaves alone): one pick-and-place each."""
+        from executor.execution import execute_task
+        from executor.layout import sample_layout
+        from executor.tasks import qualifies
+        from executor.teaching import teach_task
+
+        print(f"bench: teaching {PICK_TASK} (its demonstrations are recorded once, then cached) ...",
+              file=sys.stderr, flush=True)
+        goal = teach_task(PICK_TASK, scenario=self.scenario, seed=TEACH_SEED).goal
+        spec = self.scenario.task(PICK_TASK)
+        work = [o.name for o in self.scenario.objects if qualifies(o, spec)]
+        rest = [o.name for o in self.scenario.objects if not qualifies(o, spec)]
+        reports = []
+        for k in range(self.repeats):
+            seed = self.seed + k
+            objects = [work[k % len(work)], *rest]
+            context = self.world.create_context()
+            layout = sample_layout(self.scenario, np.random.default_rng(seed), task=PICK_TASK, satisfied_share=0.0,
+                                   objects=objects)
+            self.world.apply_layout(context, layout)
+            reports.append(execute_task(self.world, context, goal, PICK_TASK, seed=seed, params=self.params,
+                                        scene=self.scene))
+        return reports
+
+
+def bench_learning(bench: Bench) -> dict[str, float]:
     """Learning one task from 40 demonstrations (7 base percepts, hue 16-D), with and without
     a library, and a 20-ordering learning curve over 40 demonstrations."""
     from learning import ConceptLibrary, GoalLearner, analyse_demonstrations, learning_curve
     from learning.synthetic import make_demonstrations
 
+    repeats = bench.repeats
     library = ConceptLibrary()
     for task in ("T1", "T2"):
         GoalLearner().fit(make_demonstrations(task, seed=1)).ground(library)
@@ -53,25 +322,248 @@ def bench_learning(repeats: int) -> dict[str, float]:
     }
 
 
-SECTIONS = {"learning": bench_learning}
+def bench_perception(bench: Bench) -> dict[str, float]:
+    """One overhead frame (640 x 480 RGB-D) of each seeded layout: rendered (the layout
+    re-applied before each render, so that it is not a cached image) and perceived."""
+    render, perceive, cpu, beliefs = [], [], [], []
+    for scene in bench.scenes:
+        context, perceiver = scene["context"], scene["perceiver"]
+        rgb, depth = scene["frame"]
+        for _ in range(bench.repeats):
+            bench.world.apply_layout(context, scene["layout"])
+            render.append(timed(lambda: bench.world.render(context))[1])
+            cpu0 = time.process_time()
+            state, seconds = timed(lambda: perceiver.perceive(rgb, depth))
+            cpu.append(time.process_time() - cpu0)
+            perceive.append(seconds)
+        beliefs.append(len(state.beliefs))
+    return {
+        "frames": len(bench.scenes),
+        "render_frame_ms": 1e3 * _median(render),
+        "perceive_frame_ms": 1e3 * _median(perceive),
+        "perceive_frame_cpu_ms": 1e3 * _median(cpu),
+        "beliefs_per_frame": _median(beliefs),
+    }
+
+
+def bench_ik(bench: Bench) -> dict[str, float]:
+    """Key poses of the perceived objects (pre-grasp from home with random restarts; grasp
+    and lift from the previous pose; pre-place with one restart)."""
+    bench.path_queries  # solves the key poses
+    every = [t for times in bench.ik_times.values() for t in times]
+    out = {
+        "key_poses": len(bench.ik_outcomes),
+        "solved_rate": _rate(sum(bench.ik_outcomes), len(bench.ik_outcomes)),
+        "key_pose_ms": 1e3 * _median(every),
+    }
+    for kind in ("pregrasp", "grasp", "lift", "preplace"):
+        out[f"{kind}_ms"] = 1e3 * _median(bench.ik_times.get(kind, []))
+    return out
+
+
+def bench_path(bench: Bench) -> dict[str, float]:
+    """Each query planned `repeats` times; "search" queries are those whose straight edge
+    collides (RRTConnect + shortcuts)."""
+    from executor.planning import PlanningError
+
+    every, search, waypoints = [], [], []
+    solved = runs = straight = 0
+    for query in bench.path_queries:
+        for k in range(bench.repeats):
+            runs += 1
+            try:
+                path, seconds = timed(lambda: bench.plan(query))
+            except PlanningError:
+                continue
+            solved += 1
+            every.append(seconds)
+            if len(path) > 2:
+                search.append(seconds)
+            elif k == 0:
+                straight += 1
+            waypoints.append(len(path))
+    return {
+        "queries": len(bench.path_queries),
+        "straight_share": _rate(straight, len(bench.path_queries)),
+        "success_rate": _rate(solved, runs),
+        "query_ms": 1e3 * _median(every),
+        "search_query_ms": 1e3 * _median(search),
+        "search_query_max_ms": 1e3 * max(search, default=math.nan),
+        "waypoints": _median(waypoints),
+    }
+
+
+def bench_timing(bench: Bench) -> dict[str, float]:
+    """Ruckig's rest-to-rest timing of each planned path at the transit speed, sampled
+    every 5 ms (`time_path`), as `plan_motion` times a move."""
+    from executor.timing import time_path
+
+    seconds, per_edge, durations = [], [], []
+    for query, path in bench.paths:
+        limits = bench.scene.limits(query.arm, bench.params.motion.transit_speed)
+        for _ in range(bench.repeats):
+            timed_path, s = timed(lambda: time_path(path, limits, dt=bench.params.motion.sample_dt))
+            seconds.append(s)
+            per_edge.append(s / (len(path) - 1))
+        durations.append(timed_path.duration)
+    return {
+        "trajectories": len(bench.paths),
+        "trajectory_ms": 1e3 * _median(seconds),
+        "edge_ms": 1e3 * _median(per_edge),
+        "trajectory_duration_s": _median(durations),
+    }
+
+
+def bench_sim(bench: Bench) -> dict[str, float]:
+    """Simulated seconds per wall second spent simulating, in the pick-and-place runs."""
+    reports = bench.executions
+    return {
+        "time_step_s": float(bench.world.plant.time_step()),
+        "realtime_factor": _median([r.timing.realtime_factor for r in reports]),
+        "simulated_s": _median([r.timing.simulated_s for r in reports]),
+        "simulation_wall_s": _median([r.timing.simulation_wall_s for r in reports]),
+    }
+
+
+def bench_pick_and_place(bench: Bench) -> dict[str, float]:
+    """Executions of T1 on layouts with one marker: the wall time of the whole execution
+    (perceive, plan, simulate, verify) of those whose marker was placed, and the planning
+    time of each pick-and-place attempt."""
+    reports = bench.executions
+    done = [r for r in reports if r.objects and all(o.stage == "done" for o in r.objects)]
+    planning = [t for r in reports for o in r.objects for t in o.planning_s]
+    return {
+        "runs": len(reports),
+        "success_rate": _rate(len(done), len(reports)),
+        "wall_s": _median([r.timing.wall_s for r in done]),
+        "planning_s": _median(planning),
+    }
+
+
+def bench_planners(bench: Bench) -> dict[str, float]:
+    """The first `queries` path queries, each planned `repeats` times by the product's
+    planner (OMPL RRTConnect + shortcuts, after the straight edge; randomised) and once by
+    KTO (straight-line seed, SNOPT; deterministic, and up to seconds a query).
+
+    A run is solved when the planner returns a path, and succeeds when that path passes the
+    checker's dense check (collision-free with its 3 mm padding at joint steps of 1 cm).
+    Clearance: the least geometric distance of the moving arm (and a held object) on that
+    dense check, in mm, over every returned path. Times are per run, solved or not.
+    "search" figures are over the queries whose straight edge collides; path length (rad)
+    over the queries both planners succeeded on.
+    """
+    from executor.planning import PlanningError, densify, edge_is_free
+    from executor.trajopt import KtoParams, path_clearance, plan_kto
+
+    scene = bench.scene
+    queries = bench.path_queries[: bench.queries]
+    step = bench.params.motion.dense_step
+    kto = bench.kto if bench.kto is not None else KtoParams()
+    runs: list[dict[str, Any]] = []
+
+    def record(planner: str, k: int, query: Query, path: np.ndarray | None, seconds: float, search: bool) -> None:
+        run: dict[str, Any] = {"planner": planner, "query": k, "search": search, "seconds": seconds,
+                               "solved": path is not None, "ok": False}
+        if path is not None:
+            dense = densify(path, step=step)[0]
+            run["ok"] = bool(np.all(scene.arm_batch_validity(query.arm, query.q_base)(dense)))
+            run["clearance"] = path_clearance(scene, query.arm, query.q_base, path, step=step)
+            run["length"] = float(np.sum(np.linalg.norm(np.diff(path[:, :7], axis=0), axis=1)))
+        runs.append(run)
+
+    searches = 0
+    for k, query in enumerate(queries):
+        search = not edge_is_free(query.start[:7], query.goal[:7], bench.validity(query),
+                                  step=bench.params.motion.planner.edge_step / 2)
+        searches += search
+        for _ in range(bench.repeats):
+            t0 = time.perf_counter()
+            try:
+                path = bench.plan(query)
+            except PlanningError as err:
+                path = None
+                print(f"bench: OMPL failed on query {k}: {err}", file=sys.stderr)
+            record("ompl", k, query, path, time.perf_counter() - t0, search)
+        bench.validity(query)  # the query's scene state, for the optimiser
+        velocity = scene.limits(query.arm, bench.params.motion.transit_speed).velocity
+        result = plan_kto(scene, query.arm, query.q_base, query.start, query.goal, velocity=velocity, params=kto)
+        record("kto", k, query, result.path, result.solve_s, search)
+    both = set.intersection(*({r["query"] for r in runs if r["planner"] == p and r["ok"]} for p in ("ompl", "kto")))
+    out: dict[str, float] = {"queries": len(queries), "search_queries": searches, "queries_both_succeeded": len(both)}
+    for planner in ("ompl", "kto"):
+        mine = [r for r in runs if r["planner"] == planner]
+        search = [r for r in mine if r["search"]]
+        clearance = [r["clearance"] for r in mine if r["solved"]]
+        out[f"{planner}_solved_rate"] = _rate(sum(r["solved"] for r in mine), len(mine))
+        out[f"{planner}_success_rate"] = _rate(sum(r["ok"] for r in mine), len(mine))
+        out[f"{planner}_search_success_rate"] = _rate(sum(r["ok"] for r in search), len(search))
+        out[f"{planner}_median_ms"] = 1e3 * _median([r["seconds"] for r in mine])
+        out[f"{planner}_search_median_ms"] = 1e3 * _median([r["seconds"] for r in search])
+        out[f"{planner}_worst_ms"] = 1e3 * max((r["seconds"] for r in mine), default=math.nan)
+        out[f"{planner}_min_clearance_mm"] = 1e3 * min(clearance, default=math.nan)
+        out[f"{planner}_median_clearance_mm"] = 1e3 * _median(clearance)
+        out[f"{planner}_median_length_rad"] = _median([r["length"] for r in mine if r["ok"] and r["query"] in both])
+    return out
+
+
+SECTIONS: dict[str, Callable[[Bench], dict[str, float]]] = {
+    "learning": bench_learning,
+    "perception": bench_perception,
+    "ik": bench_ik,
+    "path": bench_path,
+    "timing": bench_timing,
+    "sim": bench_sim,
+    "pick_and_place": bench_pick_and_place,
+    "planners": bench_planners,
+}
+
+
+def format_table(results: dict[str, dict[str, float]]) -> str:
+    """The figures as a text table, one block per section; the planners side by side."""
+    lines = []
+    keys = [k for section in results.values() for k in section]
+    width = max((len(k) for k in keys), default=10)
+    for name, figures in results.items():
+        lines.append(f"\n{name} (medians)")
+        if name == "planners":
+            shared = {k: v for k, v in figures.items() if not k.startswith(("ompl_", "kto_"))}
+            for key, value in shared.items():
+                lines.append(f"  {key:<{width}}  {value:10.4g}")
+            lines.append(f"  {'':<{width}}  {'OMPL':>10}  {'KTO':>10}")
+            for key in [k[len("ompl_"):] for k in figures if k.startswith("ompl_")]:
+                ompl, kto = figures[f"ompl_{key}"], figures.get(f"kto_{key}", math.nan)
+                lines.append(f"  {key:<{width}}  {ompl:10.4g}  {kto:10.4g}")
+            continue
+        for key, value in figures.items():
+            lines.append(f"  {key:<{width}}  {value:10.4g}")
+    return "\n".join(lines)
+
+
+def _finite_or_none(value: float) -> float | None:
+    return float(f"{value:.5g}") if math.isfinite(value) else None
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m executor.bench", description=__doc__)
-    parser.add_argument("--only", choices=sorted(SECTIONS), action="append", help="run only these sections")
+    parser = argparse.ArgumentParser(prog="python -m executor.bench", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--only", choices=list(SECTIONS), action="append", help="run only these sections")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure (default 5)")
+    parser.add_argument("--queries", type=int, default=8, help="path queries in the planner comparison (default 8)")
     parser.add_argument("--out", type=Path, default=Path("bench.json"), help="where to write the figures")
     args = parser.parse_args(argv)
+    if args.repeats < 1 or args.queries < 1:
+        parser.error("--repeats and --queries must be at least 1")
+    bench = Bench(repeats=args.repeats, queries=args.queries)
     results: dict[str, dict[str, float]] = {}
     for name in args.only or list(SECTIONS):
         print(f"bench: {name} ...", file=sys.stderr, flush=True)
-        results[name] = SECTIONS[name](args.repeats)
-    width = max(len(k) for section in results.values() for k in section)
-    for name, figures in results.items():
-        print(f"\n{name} (medians)")
-        for key, value in figures.items():
-            print(f"  {key:<{width}}  {value:10.4g}")
-    write_json_atomic(args.out, results)
+        start = time.perf_counter()
+        results[name] = SECTIONS[name](bench)
+        print(f"bench: {name} took {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
+    print(format_table(results))
+    # A figure with nothing to measure (no successful run, say) is NaN here and null in JSON.
+    write_json_atomic(args.out, {name: {k: _finite_or_none(v) for k, v in figures.items()}
+                                 for name, figures in results.items()})
     print(f"\nwrote {args.out}")
     return 0
 
