@@ -161,6 +161,7 @@ class EvaluationReport:
             "disturbed": sum(len(r.disturbed) for r in self.reports),
             "bystanders": sum(r.bystanders for r in self.reports),
             "false_clearly": self.false_clearly,
+            "runs_failed": [{"seed": r.seed, "failure": r.failure} for r in self.reports if r.failure is not None],
             "verdict_counts": counts,
             "stage_counts": stages,
             "pick_and_places": len(planning),

@@ -173,21 +173,6 @@ class ExecutionFailure(Exception):
         super().__init__(f"{stage}: {reason}")
 
 
-class PerceptionFailure(RuntimeError):
-    """The first perception of an execution failed (the camera lost every frame it
-    captured): nothing was selected, nothing moved.
-
-    Attributes:
-        stage: "perceive".
-        reason: why, for people.
-    """
-
-    def __init__(self, reason: str) -> None:
-        self.stage = "perceive"
-        self.reason = reason
-        super().__init__(f"perceive: {reason}")
-
-
 def stage_of(error: PlanningError) -> str:
     """The report's stage for a planning error's stage ("ik:pregrasp" -> "ik", ...)."""
     head = error.stage.split(":", 1)[0]
@@ -1055,12 +1040,12 @@ def execute_task(
 
     Returns:
         The report: per selected object its stage, reason, attempts and both verdicts,
-        the disturbed objects and the timing.
+        the disturbed objects and the timing. When the camera lost every frame of the
+        first perception (the scenario's `faults.dropped_frame_rate`), nothing was selected
+        or moved and the report's `failure` says so.
 
     Raises:
         UnreachableGoalError: hE's location region lies beyond both arms (nothing is run).
-        PerceptionFailure: the camera lost every frame of the first perception (the
-            scenario's `faults.dropped_frame_rate`); nothing was selected or moved.
     """
     wall0 = time.perf_counter()
     if scene is None:
@@ -1073,7 +1058,13 @@ def execute_task(
     try:
         state = run.perceive()
     except ExecutionFailure as err:
-        raise PerceptionFailure(f"{err.reason}; nothing was selected or moved") from None
+        # Nothing seen, nothing selected or moved: a report that says so (not a success).
+        timing = ExecutionTiming(run.planning_s, run.simulated_s, run.simulation_wall_s, time.perf_counter() - wall0)
+        return ExecutionReport(
+            task=task, seed=seed, time_step=float(world.plant.time_step()), objects=(), skipped=(), disturbed=(),
+            bystanders=len(world.object_poses(context)), issues=tuple(run.issues), timing=timing,
+            failure=f"perceive: {err.reason}; nothing was selected or moved",
+        )
     truth = run.truth_names(state)
     start_poses = {n: X.translation().copy() for n, X in world.object_poses(context).items()}
     tracks = [

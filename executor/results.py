@@ -142,6 +142,8 @@ class ExecutionReport:
             ones are among them).
         issues: what perception reported.
         timing: where the time went.
+        failure: why the execution could not start at all (e.g. "perceive: the camera lost
+            every frame ..."), None when it ran.
     """
 
     task: str
@@ -153,11 +155,12 @@ class ExecutionReport:
     bystanders: int
     issues: tuple[str, ...]
     timing: ExecutionTiming
+    failure: str | None = None
 
     @property
     def succeeded(self) -> bool:
-        """Every selected object is done (an empty selection counts as success)."""
-        return all(o.succeeded for o in self.objects)
+        """It ran, and every selected object is done (an empty selection counts as success)."""
+        return self.failure is None and all(o.succeeded for o in self.objects)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -165,6 +168,7 @@ class ExecutionReport:
             "seed": self.seed,
             "time_step": self.time_step,
             "succeeded": self.succeeded,
+            "failure": self.failure,
             "objects": [o.to_json() for o in self.objects],
             "skipped": [s.to_json() for s in self.skipped],
             "disturbed": [d.to_json() for d in self.disturbed],

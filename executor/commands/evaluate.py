@@ -43,6 +43,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.commands.execute import load_goal
     from executor.evaluation import evaluate_task
     from executor.goal_reach import UnreachableGoalError
+    from executor.layout import LayoutError
     from executor.progress import progress_bar
     from executor.scenario import load_scenario
     from perception.files import write_json_atomic
@@ -74,10 +75,14 @@ def run(args: argparse.Namespace) -> int:
         raise
     except UnreachableGoalError as err:
         raise UserError(f"{args.goal or 'the taught goal'}: {err}") from None
+    except LayoutError as err:
+        raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     document = evaluation.to_json()
     document = {**{k: v for k, v in document.items() if k != "reports"}, "source": source,
                 "scenario": scenario.source_path or scenario.name, "reports": document["reports"]}
     path = write_json_atomic(Path(args.out) / "evaluation.json", document)
+    for run in document["runs_failed"]:
+        print(f"scene of seed {run['seed']} could not start: {run['failure']}")
     for key in ("objects", "success_rate_true", "disturbed_rate", "false_clearly", "planning_s_median",
                 "realtime_factor_median"):
         print(f"{key:24s} {document[key]}")

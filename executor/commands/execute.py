@@ -105,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.evaluation import run_scene
     from executor.goal_reach import UnreachableGoalError
+    from executor.layout import LayoutError
     from executor.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
@@ -116,6 +117,8 @@ def run(args: argparse.Namespace) -> int:
         )
     except UnreachableGoalError as err:
         raise UserError(f"{args.goal or 'the taught goal'}: {err}") from None
+    except LayoutError as err:
+        raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     report = scene.report
     for o in report.objects:
         where = "" if o.stage == "done" else f"  [{o.stage}] {o.reason}"
@@ -123,7 +126,9 @@ def run(args: argparse.Namespace) -> int:
         distance = "-" if o.signed_distance_m is None else f"{o.signed_distance_m * 100:+.1f} cm"
         print(f"{o.id:5s} {o.truth or '?':20s} learned {o.verdict_learned:8s} (r {margin})  "
               f"true {o.verdict_true:8s} (d {distance})  attempts {o.attempts}{where}")
-    if not report.objects:
+    if report.failure is not None:
+        print(f"could not start: {report.failure}")
+    elif not report.objects:
         print("nothing to do: no perceived object satisfies the criteria and not yet the expectations")
     for d in report.disturbed:
         print(f"disturbed: {d.name} moved {d.moved_m * 100:.1f} cm")

@@ -50,3 +50,17 @@ def test_bad_input_exits_with_2_and_says_why(tmp_path, t1_goal_file, capsys):
                  "--out", str(tmp_path)]) == 2
     assert "--time-step 0.5" in capsys.readouterr().err
     assert not any(tmp_path.glob("*.html"))
+
+
+def test_a_layout_the_scenario_cannot_draw_is_bad_input(tmp_path, t1_goal_file, capsys):
+    from executor.scenario import SCENARIOS_DIR
+
+    full = tmp_path / "full.scenario.yaml"
+    full.write_text(f"base: {SCENARIOS_DIR / 'test_small.scenario.yaml'}\nname: full\nfaults:\n  fill_target: true\n")
+    goal = t1_goal_file.with_name("goal_T2.json")
+    goal.write_text(t1_goal_file.read_text().replace('"task": "T1"', '"task": "T2"'))
+    assert main(["execute", "--task", "T2", "--scenario", str(full), "--goal", str(goal), "--no-replay",
+                 "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert f"grounded execute: error: {full}: " in err and "fill" in err
+    assert not (tmp_path / "out").exists()

@@ -5,7 +5,7 @@ nothing.
 |---|---|
 | none (the default) | frames, friction and layouts exactly as without the section |
 | pixel and depth noise | seeded frames; the execution still places the object (true verdict) |
-| lost frames | captured again; all lost: `PerceptionFailure` at the first perception, stage "verify" at the end; a demonstration with a lost frame is dropped with the reason |
+| lost frames | captured again; all lost: a report whose failure is "perceive" at the first perception, stage "verify" at the end; a demonstration with a lost frame is dropped with the reason |
 | slippery finger pads | every grasp slips: attempts = max_attempts, stage "grasp" saying so |
 | full target region | stage "place", no free placement, room_in_true_region False |
 | knocked-over object | lies on its side; skipped by a goal of upright objects (explained), picked from its footprint by a goal taught with it lying |
@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 
-from executor.execution import ExecutionParams, PerceptionFailure, execute_task
+from executor.execution import ExecutionParams, execute_task
 from executor.layout import Layout, LayoutError, room_in_region, sample_layout
 from executor.perception_eval import Camera, make_perceiver, match_beliefs
 from executor.recording import record_dataset
@@ -174,10 +174,10 @@ def test_a_lost_first_perception_fails_explained_and_moves_nothing(goals):
     context = world.create_context()
     world.apply_layout(context, _left_teabag_layout(scenario))
     before = {n: X.translation().copy() for n, X in world.object_poses(context).items()}
-    with pytest.raises(PerceptionFailure) as info:
-        execute_task(world, context, goals["T2"], "T2", seed=3, params=ExecutionParams(capture_attempts=2))
-    assert info.value.stage == "perceive"
-    assert "lost 2 frames in a row" in info.value.reason and "nothing was selected or moved" in info.value.reason
+    report = execute_task(world, context, goals["T2"], "T2", seed=3, params=ExecutionParams(capture_attempts=2))
+    assert not report.succeeded and report.objects == () and report.failure.startswith("perceive: ")
+    assert "lost 2 frames in a row" in report.failure and "nothing was selected or moved" in report.failure
+    assert report.to_json()["failure"] == report.failure
     after = world.object_poses(context)
     assert all(np.linalg.norm(after[n].translation() - p) < 2e-3 for n, p in before.items())
 
