@@ -56,7 +56,8 @@ class GraspParams:
 
     Attributes:
         clearance: gap (m) between each open finger and the object's side before closing.
-        narrow_clearance: the same for the narrow fallback grasp (crowded spots).
+        narrow_clearance: the same for the narrow fallback grasp (crowded spots, and the
+            book, 8.5 cm wide in a hand that opens 10 cm); perception errs by about 1 mm.
         release_clearance: the gap each finger opens to when letting go (m): enough to
             free the object, small enough to miss its neighbours.
         squeeze: how far (m) inside the estimated width each finger is commanded when
@@ -74,7 +75,7 @@ class GraspParams:
     """
 
     clearance: float = 0.015
-    narrow_clearance: float = 0.007
+    narrow_clearance: float = 0.005
     release_clearance: float = 0.005
     squeeze: float = 0.005
     pad_clearance: float = 0.006
