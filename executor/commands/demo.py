@@ -7,6 +7,9 @@ humanoid in a new random scene, and write everything a person needs to look at.
 
 import argparse
 
+# Recordings of T5 beyond the N asked for, used only when some are dropped.
+T5_SPARE = 3
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     from executor.commands import options
@@ -85,9 +88,12 @@ def run(args: argparse.Namespace) -> int:
               f"grounded {len(r.new_concepts)} concepts: " + ", ".join(sorted({c.name for c in r.new_concepts})))
     first = teachers.teachers[0].name
     with progress_bar(f"teaching T5 from {args.t5_demos} demonstrations by {first}") as update:
+        # A few spare recordings: a teacher may find no free spot in a crowded scene, and
+        # that demonstration is dropped; the goal is learned from the first N kept.
         results["T5"] = teach_task(
             "T5", scenario=scenario, seed=args.seed, library=library, teachers=teachers, teacher_names=[first],
-            per_teacher=args.t5_demos, recorder=recorder, progress=update,
+            per_teacher=args.t5_demos + T5_SPARE, max_demonstrations=args.t5_demos, recorder=recorder,
+            progress=update,
         )
     write_teaching(results["T5"], out)
     print(f"\n{results['T5'].learner.summary()}\n")
