@@ -201,8 +201,8 @@ def evaluate_task(
         seed: scene k is laid out and executed with seed + k.
         params: execution parameters.
         time_step: the plant's time step (s); None keeps the scenario's.
-        progress: called after each scene with its index and report (as scenes finish,
-            which with several workers need not be in order).
+        progress: called with each scene's index and report: as each scene ends when they
+            run in this process, for all of them at the end when they are spread out.
         workers: local processes to spread the scenes over.
         ray_address: an existing Ray cluster ("auto", "ray://host:10001", or "local");
             overrides `workers`.
