@@ -593,8 +593,10 @@ class _Execution:
                 [o.footprint() for o in others] + self.fixture_obstacles(goal_support, shelf),
                 clearance=pp.clearance, edge_margin=pp.edge_margin, turns=self.turns(estimate, goal_support, others),
             )
-        except PlanningError as err:
-            raise ExecutionFailure("place", f"no relay helps: {err.reason} on the {goal_support.name}") from None
+        except PlanningError:
+            # The caller's reason already counts the candidates; say only what it means here.
+            raise ExecutionFailure("place", f"no relay helps: the goal's region on the {goal_support.name} has no "
+                                   "free spot for the object, whichever arm carries it") from None
         grasping = {o.arm for o in options}
         receivers = [a for a in self.world.arms if a not in grasping]
         obstacles = tuple(o.obstacle() for o in others)
