@@ -69,11 +69,11 @@ class Footprint:
     def overlaps(self, other: "Footprint", *, clearance: float = 0.0) -> bool:
         """Whether the rectangles come closer than `clearance` (separating-axis test on
         the rectangles grown by clearance / 2 each)."""
-        # Bounding circles first: most pairs are far apart.
-        reach = 0.5 * (math.hypot(self.length, self.width) + math.hypot(other.length, other.width)) + clearance
+        a, b = self.grown(clearance / 2), other.grown(clearance / 2)
+        # Bounding circles of the grown rectangles first: most pairs are far apart.
+        reach = 0.5 * (math.hypot(a.length, a.width) + math.hypot(b.length, b.width))
         if math.hypot(self.x - other.x, self.y - other.y) > reach:
             return False
-        a, b = self.grown(clearance / 2), other.grown(clearance / 2)
         ca, cb = a.corners(), b.corners()
         for yaw in (a.yaw, a.yaw + math.pi / 2, b.yaw, b.yaw + math.pi / 2):
             axis = np.array([math.cos(yaw), math.sin(yaw)])
@@ -219,26 +219,35 @@ def choose_placement(
             counts once, by the reason its last turn was rejected for).
     """
     rejected = {"collides": 0, "overhangs": 0, "unreachable": 0}
-    # Bounding circles of the obstacles, to test only the near ones exactly.
-    centres = np.array([[o.x, o.y] for o in obstacles]).reshape(-1, 2)
-    radii = np.array([0.5 * math.hypot(o.length, o.width) for o in obstacles])
-    own = 0.5 * math.hypot(footprint.length, footprint.width)
-
-    def collides(placed: Footprint) -> bool:
-        near = np.hypot(centres[:, 0] - placed.x, centres[:, 1] - placed.y) <= radii + own + clearance
-        return any(obstacles[k].overlaps(placed, clearance=clearance) for k in np.flatnonzero(near))
-
-    for cand in candidates:
-        support = next((s for s in supports if s.top.contains_points(cand.p_W[None])[0]), None)
+    if not candidates:
+        raise PlanningError("place", "no free placement inside the goal's region (0 candidates)")
+    # The cheap geometry of every candidate at every turn at once; reachability (IK) is
+    # asked, in order, only where the footprint is supported and free.
+    P = np.array([c.p_W for c in candidates], dtype=np.float64).reshape(-1, 2)
+    yaws = footprint.yaw + np.asarray(turns, dtype=np.float64)
+    support_of = np.full(len(P), -1)
+    for k in range(len(supports) - 1, -1, -1):
+        support_of[supports[k].top.contains_points(P)] = k
+    half = np.array([footprint.length / 2, footprint.width / 2])
+    supported = np.zeros((len(P), len(yaws)), dtype=bool)
+    for k, sup in enumerate(supports):
+        rows = support_of == k
+        if rows.any():
+            supported[rows] = _inside(P[rows], yaws, half, sup.top, edge_margin)
+    free = np.ones_like(supported)
+    for obstacle in obstacles:
+        free &= ~_overlaps(P, yaws, half, obstacle, clearance)
+    for i, cand in enumerate(candidates):
         reason = "overhangs"
-        for turn in turns:
-            placed = footprint.moved(float(cand.p_W[0]), float(cand.p_W[1]), footprint.yaw + turn)
-            if support is None or not placed.inside(support.top, margin=edge_margin):
+        for j, turn in enumerate(turns):
+            if not supported[i, j]:
                 reason = "overhangs"
                 continue
-            if collides(placed):
+            if not free[i, j]:
                 reason = "collides"
                 continue
+            support = supports[support_of[i]]
+            placed = footprint.moved(float(cand.p_W[0]), float(cand.p_W[1]), footprint.yaw + turn)
             if reachable is not None and not reachable(placed, support):
                 reason = "unreachable"
                 continue
@@ -253,3 +262,41 @@ def choose_placement(
         + (f": {detail}" if detail else "")
         + ")",
     )
+
+
+def _axes(yaws: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Unit x and y axes (..., 2) of rectangles turned by `yaws`."""
+    c, s = np.cos(yaws), np.sin(yaws)
+    return np.stack([c, s], axis=-1), np.stack([-s, c], axis=-1)
+
+
+def _inside(P: FloatArray, yaws: FloatArray, half: FloatArray, top: Footprint, margin: float) -> npt.NDArray[np.bool_]:
+    """(n, t): whether the rectangle of half sides `half` centred at each of P (n, 2) and
+    turned to each of `yaws` (t,) lies within `top`, at least `margin` from its edges
+    (the same test as `Footprint.inside`, for all at once)."""
+    ex, ey = _axes(yaws)
+    signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64)
+    # Corners (n, t, 4, 2) in W, then in the top's frame.
+    offsets = signs[None, :, 0, None] * half[0] * ex[:, None, :] + signs[None, :, 1, None] * half[1] * ey[:, None, :]
+    corners = P[:, None, None, :] + offsets[None]
+    tx, ty = _axes(np.array(top.yaw))
+    d = corners - np.array([top.x, top.y])
+    u, v = d @ tx, d @ ty
+    return np.all((np.abs(u) <= top.length / 2 - margin) & (np.abs(v) <= top.width / 2 - margin), axis=-1)
+
+
+def _overlaps(P: FloatArray, yaws: FloatArray, half: FloatArray, other: Footprint, clearance: float) -> npt.NDArray[np.bool_]:
+    """(n, t): whether the rectangles (as in `_inside`) come closer than `clearance` to
+    `other`: the separating-axis test of `Footprint.overlaps`, for all at once."""
+    grow = clearance / 2
+    ha = half + grow
+    hb = np.array([other.length / 2 + grow, other.width / 2 + grow])
+    ax, ay = _axes(yaws)                       # (t, 2)
+    bx, by = _axes(np.array(other.yaw))        # (2,)
+    d = np.array([other.x, other.y]) - P       # (n, 2)
+    separated = np.zeros((len(P), len(yaws)), dtype=bool)
+    for n in (ax, ay, np.broadcast_to(bx, ax.shape), np.broadcast_to(by, ax.shape)):
+        ra = ha[0] * np.abs(np.sum(ax * n, axis=-1)) + ha[1] * np.abs(np.sum(ay * n, axis=-1))    # (t,)
+        rb = hb[0] * np.abs(n @ bx) + hb[1] * np.abs(n @ by)                                     # (t,)
+        separated |= np.abs(d @ n.T) > (ra + rb)[None, :]
+    return ~separated
