@@ -449,8 +449,19 @@ def _one_of(fail: Any, key: str, value: str, allowed: tuple[str, ...]) -> None:
 def _load_typed(text: str, where: str | os.PathLike, *, defaults: Scenario) -> Scenario:
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=copy.deepcopy(defaults))
+    except yaml.YAMLError as err:
+        # E.g. a tag (!name) where the schema has no variant to choose.
+        raise _yaml_error(err, where) from None
     except (RuntimeError, ValueError, TypeError) as err:
         raise ScenarioError("document", f"cannot load the scenario: {err}", path=where) from None
+
+
+def _yaml_error(err: yaml.YAMLError, where: str | os.PathLike) -> "ScenarioError":
+    """A YAML parser's or constructor's error as the product's, at its line and column."""
+    mark = getattr(err, "problem_mark", None)
+    at = f"line {mark.line + 1} column {mark.column + 1}" if mark else "document"
+    problem = getattr(err, "problem", None) or str(err)
+    return ScenarioError(at, f"malformed YAML ({problem})", path=where)
 
 
 def _resolve_files(scenario: Scenario, folder: Path) -> None:
@@ -510,6 +521,8 @@ def load_typed_file(schema: type, path: str | os.PathLike, *, what: str = "setti
     _check_document(text, where=file, schema=schema)
     try:
         return yaml_load_typed(schema=schema, data=text, defaults=schema())
+    except yaml.YAMLError as err:
+        raise _yaml_error(err, file) from None
     except (RuntimeError, ValueError, TypeError) as err:
         raise ScenarioError("document", f"cannot load the {what}: {err}", path=file) from None
 
@@ -518,10 +531,7 @@ def _check_document(text: str, *, where: str | os.PathLike, schema: type = Scena
     try:
         document = yaml.load(text, Loader=_TagKeepingLoader)
     except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        at = f"line {mark.line + 1} column {mark.column + 1}" if mark else "document"
-        problem = getattr(err, "problem", None) or str(err)
-        raise ScenarioError(at, f"malformed YAML ({problem})", path=where) from None
+        raise _yaml_error(err, where) from None
     if document is None:
         return {}
     if not isinstance(document, dict):

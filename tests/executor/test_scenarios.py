@@ -104,3 +104,11 @@ def test_a_model_that_does_not_match_the_scenario_is_refused():
     scenario = load_scenario(overrides="table: {size: [0.5, 0.9]}")
     with pytest.raises(ScenarioError, match="table.size"):
         build_world(scenario)
+
+
+def test_a_yaml_tag_where_no_variant_is_chosen_is_named(tmp_path):
+    # Found by the loader fuzzing: Drake's YAML reader raised its own error for "name: !0".
+    bad = tmp_path / "tag.scenario.yaml"
+    bad.write_text(DEFAULT_SCENARIO.read_text().replace("name: default", "name: !0", 1))
+    with pytest.raises(ScenarioError, match=r"tag.scenario.yaml: line 5 column 7: malformed YAML"):
+        load_scenario(bad)
