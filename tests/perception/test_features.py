@@ -104,7 +104,10 @@ def test_box_percepts_do_not_depend_on_pose(yaw, phase_x, phase_y):
     mask, origin = footprint_mask(pixel_centres_inside(corners, PIXEL, (phase_x, phase_y)), params.cell_m, PIXEL)
     shape = shape_features(mask, origin, params.cell_m, params)
     assert shape.corners == 4
-    assert abs(shape.width - ideal.width) < 0.0015 and abs(shape.height - ideal.height) < 0.0015
+    # A side sampled at pixel centres errs by less than a pixel, and the ellipse's axes are
+    # 2/sqrt(3) times the sides: that is the bound (a box turned half a degree: 1.55 mm).
+    bound = 2 / math.sqrt(3) * PIXEL
+    assert abs(shape.width - ideal.width) < bound and abs(shape.height - ideal.height) < bound
     assert 0.97 * ideal.area < shape.area < 1.08 * ideal.area
 
 
