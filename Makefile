@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# Exit code 1 means the demo ran and reported an object not done (see its verdict table):
+# the job finished, so make does not call it an error. Bad input (2) still fails.
 demo: $(STAMP)
-	$(VENV)/bin/grounded demo $(ARGS)
+	$(VENV)/bin/grounded demo $(ARGS) || [ $$? -eq 1 ]
 
 test: $(STAMP)
 	$(PY) -m pytest -q $(ARGS)
