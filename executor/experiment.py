@@ -59,7 +59,8 @@ class ExperimentConfig:
     Attributes:
         seed: seeds demonstrations, orderings and held-out scenes.
         orderings: random orderings averaged in each learning curve (the paper: 20).
-        heldout_scenes: fresh scenes per task for held-out accuracy (11 objects each).
+        heldout_scenes: fresh scenes per task for held-out accuracy (9 objects each: 25 scenes
+            judge 225 objects and their placements).
         teacher_names: which teachers demonstrate (default: all in the teachers file).
         per_teacher: demonstrations per teacher and task (default: the file's, 8).
         curve_teachers: how many individual teachers' curves to draw (the paper: 3).
@@ -69,7 +70,7 @@ class ExperimentConfig:
 
     seed: int = 0
     orderings: int = 20
-    heldout_scenes: int = 20
+    heldout_scenes: int = 25
     teacher_names: tuple[str, ...] | None = None
     per_teacher: int | None = None
     curve_teachers: int = 3
