@@ -12,6 +12,12 @@ exactly when, for every component k of B,
 (the support of box A along e_k^B). Informativeness is the share of the percept's
 observed values (every belief the library has seen) that the concept rejects: "anywhere
 on the table" or "any colour" accept nearly everything and score near 0.
+
+Above every hierarchy sits a general concept of the percept ("any width", "any colour"):
+the box, in the PCA frame of every value the library has observed, just wide enough to
+hold them all. It is not stored (the observed values define it) and is not a grounded
+task concept: it lets a later task whose objects span several grounded concepts ("objects
+of any kind") use "any" instead of a continuous model fitted to its first few values.
 """
 
 import dataclasses
@@ -42,6 +48,12 @@ LIBRARY_VERSION = 1
 # enough for the file.
 REFERENCE_CAP = 1000
 DEFAULT_UNINFORMATIVE = 0.2
+# General concepts: their ids, the task they are said to come from, and their headroom
+# beyond the farthest observed value (a value seen again with noise is still inside).
+GENERAL_PREFIX = "any:"
+GENERAL_TASK = "observed"
+GENERAL_HEADROOM = 1.1
+_GENERAL_NAMES = {"hue": "any colour", "location": "anywhere", "shelf_location": "anywhere near the shelf"}
 
 
 @dataclasses.dataclass(eq=False)
@@ -159,6 +171,8 @@ class ConceptLibrary:
         self._next_id = 1
         # Informativeness by concept id; cleared whenever the reference population changes.
         self._informativeness: dict[str, float | None] = {}
+        # General concepts by percept, built from the reference on first use.
+        self._general: dict[str, Concept | None] = {}
 
     def __len__(self) -> int:
         return len(self._concepts)
@@ -167,14 +181,51 @@ class ConceptLibrary:
         return iter(self._concepts.values())
 
     def __contains__(self, concept_id: object) -> bool:
-        return concept_id in self._concepts
+        return concept_id in self._concepts or self._general_by_id(concept_id) is not None
 
     def __getitem__(self, concept_id: str) -> Concept:
         try:
             return self._concepts[concept_id]
         except KeyError:
+            general = self._general_by_id(concept_id)
+            if general is not None:
+                return general
             known = ", ".join(self._concepts) or "none"
             raise KeyError(f"no concept {concept_id!r} in the library (concepts: {known})") from None
+
+    def general(self, percept: str) -> Concept | None:
+        """The general concept of `percept`: it accepts every value the library has observed
+        (None before any was). Its informativeness is 0 by construction, so it never
+        serves as an expectation while `min_informativeness` > 0."""
+        if percept not in self._general:
+            self._general[percept] = self._fit_general(percept)
+        return self._general[percept]
+
+    def _general_by_id(self, concept_id: object) -> Concept | None:
+        if not isinstance(concept_id, str) or not concept_id.startswith(GENERAL_PREFIX):
+            return None
+        percept = concept_id[len(GENERAL_PREFIX):]
+        return self.general(percept) if percept in self.percepts else None
+
+    def _fit_general(self, percept: str) -> Concept | None:
+        ref = self.reference.get(percept)
+        if ref is None or len(ref) == 0:
+            return None
+        eps = self.percepts[percept].eps
+        # Fit the frame, then widen every tau by the same factor until the farthest value is
+        # inside with headroom (c scales every tau alike; the floor keeps tau >= eps).
+        probe = PerceptModel.for_percept(eps).fit(ref)
+        c = probe.c * max(1.0, float(np.max(probe.margin(ref)))) * GENERAL_HEADROOM
+        model = PerceptModel.for_percept(eps, c=c).fit(ref)
+        return Concept(
+            id=GENERAL_PREFIX + percept,
+            base_percept=percept,
+            model=model,
+            task=GENERAL_TASK,
+            role="criterion",
+            n_demonstrations=len(ref),
+            auto_label=_GENERAL_NAMES.get(percept, f"any {percept.replace('_', ' ')}"),
+        )
 
     def candidates(self, percept: str) -> list[Concept]:
         """The concepts derived from base percept `percept`, from any task and role."""
@@ -242,6 +293,7 @@ class ConceptLibrary:
                 stacked = stacked[np.linspace(0, len(stacked) - 1, REFERENCE_CAP).round().astype(int)]
             self.reference[name] = stacked
         self._informativeness.clear()
+        self._general.clear()
 
     def informativeness(self, concept: Concept) -> float | None:
         """Share of the observed values of the base percept that the concept rejects

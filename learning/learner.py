@@ -14,6 +14,12 @@ first offered the grounded concepts derived from it (any earlier task, any role)
 
 The top-ranked p' in V replaces p_j in the hypothesis; when V is empty, the continuous
 model of p_j is the fallback and is grounded as a new concept after the task.
+
+Beyond the paper, each percept's general concept ("any width", "any colour": every value
+the library has observed) is a candidate too. Being the least specific, it wins only when
+no grounded concept holds the task's values, as for T5's objects of every kind, whose
+sizes and colours no single earlier concept spans; the paper would fit a continuous model
+to the first few values instead, which rejects the kinds not yet demonstrated.
 """
 
 import dataclasses
@@ -25,7 +31,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from learning.concepts import DEFAULT_UNINFORMATIVE, Concept, ConceptLibrary
+from learning.concepts import DEFAULT_UNINFORMATIVE, GENERAL_PREFIX, Concept, ConceptLibrary
 from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
 from learning.model import DEFAULT_C, PerceptModel
@@ -169,6 +175,8 @@ class GoalLearner:
             are matched too easily). As a criterion such a concept is kept: "objects
             anywhere" is a fine criterion. 0 keeps every concept, as the paper did.
         ambiguity_ratio: see `analyse_demonstration`.
+        general_concepts: also offer each percept's general concept (`ConceptLibrary.general`)
+            as a candidate; False learns as the paper did.
 
     Attributes (after `fit`):
         goal_: the learned TaskGoal.
@@ -190,6 +198,7 @@ class GoalLearner:
         expectation_support: float = 0.5,
         min_informativeness: float = DEFAULT_UNINFORMATIVE,
         ambiguity_ratio: float = 0.8,
+        general_concepts: bool = True,
     ) -> None:
         self.percepts = percepts
         self.library = library
@@ -199,6 +208,7 @@ class GoalLearner:
         self.expectation_support = expectation_support
         self.min_informativeness = min_informativeness
         self.ambiguity_ratio = ambiguity_ratio
+        self.general_concepts = general_concepts
 
     def clone(self, **changes: object) -> "GoalLearner":
         """An unfitted learner with this one's parameters, `changes` applied."""
@@ -222,6 +232,8 @@ class GoalLearner:
         positive("expectation_support", self.expectation_support, upper=1.0)
         positive("ambiguity_ratio", self.ambiguity_ratio, upper=1.0)
         positive("min_informativeness", self.min_informativeness, upper=1.0, allow_zero=True)
+        if not isinstance(self.general_concepts, bool):
+            raise ValueError(f"general_concepts={self.general_concepts!r} must be True or False")
         if not isinstance(self.percepts, PerceptSet):
             raise ValueError(f"percepts={self.percepts!r} must be a PerceptSet")
         if self.library is not None:
@@ -267,10 +279,18 @@ class GoalLearner:
         return self
 
     def _prepare(self) -> None:
-        """Per-fit state: each library concept's informativeness (computed once, since it
-        does not depend on the task's demonstrations)."""
+        """Per-fit state: each percept's candidates and each candidate's informativeness
+        (computed once, since neither depends on the task's demonstrations)."""
         library = self.library
-        self._informativeness = {} if library is None else {c.id: library.informativeness(c) for c in library}
+        self._candidates: dict[str, list[Concept]] = {}
+        self._informativeness: dict[str, float | None] = {}
+        if library is None:
+            return
+        for name in self.percepts:
+            found = library.candidates(name)
+            general = library.general(name) if self.general_concepts else None
+            self._candidates[name] = found + ([general] if general is not None else [])
+            self._informativeness.update({c.id: library.informativeness(c) for c in self._candidates[name]})
 
     def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
         """The goal and selections for the usable demonstrations in `table`."""
@@ -292,12 +312,12 @@ class GoalLearner:
         return goal, selections
 
     def _model_term(self, percept: str, role: str, X: npt.NDArray[np.float64]) -> tuple[GoalTerm, Selection]:
-        candidates = self.library.candidates(percept) if self.library is not None else []
+        candidates = self._candidates.get(percept, [])
         scores = self._score_candidates(candidates, X, role=role) if candidates else []
         chosen = next((s for s in scores if s.in_version_space), None)
         selection = Selection(percept, role, tuple(scores), None if chosen is None else chosen.concept_id, len(X))
         if chosen is not None:
-            concept = self.library[chosen.concept_id]
+            concept = next(c for c in candidates if c.id == chosen.concept_id)
             return GoalTerm(percept, role, concept.model, concept.id, concept.name), selection
         eps = self.percepts[percept].eps
         model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
@@ -363,9 +383,11 @@ class GoalLearner:
 
         def grounded(term: GoalTerm) -> GoalTerm:
             if term.concept_id is not None:
-                used = library[term.concept_id].used_by
-                if self.task_ not in used:
-                    used.append(self.task_)
+                # A general concept is rebuilt from the observed values: nothing to record.
+                if term.concept_id in library and not term.concept_id.startswith(GENERAL_PREFIX):
+                    used = library[term.concept_id].used_by
+                    if self.task_ not in used:
+                        used.append(self.task_)
                 return term
             concept = library.add(
                 term.percept,

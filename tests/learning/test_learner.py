@@ -107,8 +107,9 @@ def test_version_space_prior_prefers_the_more_specific_concept():
 
 
 def test_fallback_when_no_concept_explains_the_data(library):
-    # Green objects to Z1: no colour concept covers green, so colour falls back.
-    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_green_demos())
+    # Green objects to Z1: no colour concept covers green, so colour falls back (as in the
+    # paper, without the general concepts).
+    learner = GoalLearner(percepts=PERCEPTS, library=library, general_concepts=False).fit(_green_demos())
     sel = {(s.role, s.percept): s for s in learner.selections_}
     assert sel["criterion", "colour"].fallback and sel["criterion", "colour"].candidates[0].likelihood == 0.0
     assert not sel["expectation", "location"].fallback
@@ -118,6 +119,32 @@ def test_fallback_when_no_concept_explains_the_data(library):
     assert learner.goal_.term("criterion", "colour").concept_id == new[0].id
     assert "G" in library[learner.goal_.term("expectation", "location").concept_id].used_by
     library.remove(new[0].id)
+
+
+def test_general_concept_serves_when_no_grounded_concept_holds_the_values(library):
+    general = library.general("colour")
+    assert general.id == "any:colour" and general.id in library and library["any:colour"] is general
+    assert general not in list(library) and general.task == "observed"
+    # It holds every colour the library has seen (red, blue and green distractors included).
+    assert np.all(general.model.membership(library.reference["colour"]))
+    assert library.informativeness(general) == 0.0
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_green_demos())
+    sel = {(s.role, s.percept): s for s in learner.selections_}
+    assert sel["criterion", "colour"].chosen == "any:colour"
+    assert learner.goal_.term("criterion", "colour").label == "any colour"
+    # Grounding adds nothing for it: the observed values define it.
+    before = len(library)
+    assert learner.ground(library) == [] and len(library) == before
+    # As an expectation it rejects nothing, so it never explains what a demonstration changed.
+    X = library.reference["location"][:5]
+    scored = learner._score_candidates([library.general("location")], X, role="expectation")[0]
+    assert scored.likelihood == 1.0 and not scored.in_version_space
+    # Not stored: a library read back rebuilds the same general concept from its values.
+    # (Grounding observed the new demonstrations' values: the general concept was rebuilt.)
+    now = library.general("colour")
+    assert now is not general and now.n_demonstrations > general.n_demonstrations
+    again = ConceptLibrary.from_json(library.to_json(), percepts=PERCEPTS).general("colour")
+    assert np.allclose(again.model.tau_, now.model.tau_) and np.allclose(again.model.mean_, now.model.mean_)
 
 
 def _green_demos():
