@@ -52,12 +52,14 @@ from executor.grasping import (
 from executor.layout import room_in_region
 from executor.motion import MotionParams, Move, Obstacle, PlanningScene, SceneState, TimedMotion, joint_distance, plan_motion, straight_line_via
 from executor.placement import (
+    Fitting,
     Footprint,
     Placement,
     PlacementCandidate,
     Support,
     choose_placement,
     from_frame,
+    leave_room_first,
     placement_candidates,
 )
 from executor.goal_reach import check_goal_reachable
@@ -85,6 +87,9 @@ class PlacementParams:
             lands inside the learned region (perception and placement err by mm).
         preferred_margin: targets with r at most this are tried first (graded clearly).
         clearance: least gap (m) between the placed footprint and other objects' or fixtures'.
+        hand_clearance: least gap (m) between the open fingers, as they let go beside the
+            placed object, and other objects or fixtures (above the IK's minimum distance,
+            so that a spot that passes is one IK can reach without touching).
         edge_margin: how far inside its support's edges the footprint stays (m).
         max_reach_checks: unreachable candidates tried before giving up.
         reach_checks_before_relay: the same when only one arm reaches the object and the
@@ -97,12 +102,17 @@ class PlacementParams:
             search gives up.
         max_turns: how many yaws are tried at each candidate (see `turns`): the object as
             it lies, squared with its support's edges, alongside its neighbours, every 30°.
+        room_checks: how many free candidates are checked for leaving room for the objects
+            still to be placed (see `_Execution.leave_room`); 0 takes the first free one.
+        room_margin: in that check, the object placed is taken as this much larger on every
+            side (m): it lands, and is seen, a few millimetres off its target.
     """
 
     samples_per_model: int = 500
     max_margin: float = 0.97
     preferred_margin: float = 0.7
-    clearance: float = 0.006
+    clearance: float = 0.004
+    hand_clearance: float = 0.007
     edge_margin: float = 0.01
     max_reach_checks: int = 25
     reach_checks_before_relay: int = 6
@@ -110,6 +120,8 @@ class PlacementParams:
     relay_margin: float = 0.002
     relay_onward_checks: int = 3
     max_turns: int = 10
+    room_checks: int = 40
+    room_margin: float = 0.006
 
 
 @dataclasses.dataclass(frozen=True)
@@ -289,6 +301,8 @@ class _Execution:
         self.replay = replay
         self.rng = np.random.default_rng(seed)
         self.plan_counter = 0
+        # The selected objects not attempted yet: a placement should leave them room.
+        self.pending: tuple[_Track, ...] = ()
         self.issues: list[str] = []
         self.planning_s = 0.0
         self.simulated_s = 0.0
@@ -565,12 +579,16 @@ class _Execution:
         q_start: FloatArray,
         *,
         max_unreachable: int | None = None,
+        leave_room: bool = True,
     ) -> tuple[Placement, _ArmOption, float]:
-        """The placement (prototype first, then by activation) and the arm that reaches it
+        """The placement (prototype first, then by activation; with `leave_room`, those
+        that leave the objects still to do a free spot first) and the arm that reaches it
         with the shortest motion; give up after `max_unreachable` unreachable candidates
         (default `PlacementParams.max_reach_checks`)."""
         candidates = self.goal_candidates(shelf)
         support = self.target_support(shelf)
+        if leave_room:
+            candidates = self.leave_room(estimate, self.hand_of(options), candidates, support, others, shelf)
         return self.place_among(estimate, options, others, shelf, q_start, candidates, support,
                                 max_unreachable=max_unreachable)
 
@@ -591,7 +609,7 @@ class _Execution:
             choose_placement(
                 self.goal_candidates(shelf), estimate.footprint(), [goal_support],
                 [o.footprint() for o in others] + self.fixture_obstacles(goal_support, shelf),
-                clearance=pp.clearance, edge_margin=pp.edge_margin, turns=self.turns(estimate, goal_support, others),
+                turns=self.turns(estimate, goal_support, others), **self.fit(self.hand_of(options)),
             )
         except PlanningError:
             # The caller's reason already counts the candidates; say only what it means here.
@@ -631,7 +649,7 @@ class _Execution:
                         if onward_checks[0] > pp.relay_onward_checks:
                             raise _StopSearch()
                         try:
-                            self.choose_place(moved, [option], others, shelf, self.q_home)
+                            self.choose_place(moved, [option], others, shelf, self.q_home, leave_room=False)
                         except ExecutionFailure:
                             break
                         return True
@@ -648,6 +666,58 @@ class _Execution:
         raise ExecutionFailure(
             "place", "no arm reaches both the object and the goal's region, and no relay spot is free from which "
             "the other arm reaches the goal: " + "; ".join(errors))
+
+    def fit(self, hand: tuple[float, float, float, float, float] | None) -> dict[str, Any]:
+        """`choose_placement`'s geometric keywords: clearances, edge margin, the fingers."""
+        pp = self.params.placement
+        return {"clearance": pp.clearance, "edge_margin": pp.edge_margin, "hand": hand,
+                "hand_clearance": pp.hand_clearance}
+
+    def hand_of(self, options: Sequence[_ArmOption]) -> tuple[float, float, float, float, float] | None:
+        """The open fingers' rectangle in the object's frame for the grasps of `options`
+        (the widest when they differ)."""
+        hands = [o.grasp.hand_footprint(self.release_opening(o.grasp)) for o in options]
+        return max(hands, key=lambda h: h[3]) if hands else None
+
+    def presumed_hand(self, estimate: ObjectEstimate) -> tuple[float, float, float, float, float] | None:
+        """The fingers of the object's first grasp (for an object not planned yet)."""
+        try:
+            grasp = grasp_candidates(estimate, self.params.grasp)[0]
+        except GraspError:
+            return None
+        return grasp.hand_footprint(self.release_opening(grasp))
+
+    def leave_room(
+        self,
+        estimate: ObjectEstimate,
+        hand: tuple[float, float, float, float, float] | None,
+        candidates: list[PlacementCandidate],
+        support: Support,
+        others: list[ObjectEstimate],
+        shelf: ShelfPose,
+    ) -> list[PlacementCandidate]:
+        """`candidates` reordered so that those after which every object still to do has a
+        free spot in the goal's region come first (each in activation order).
+
+        See `leave_room_first`; the objects still to do are those of `pending`, each with
+        its first grasp's fingers.
+        """
+        pp = self.params.placement
+        pending = {t.belief.id for t in self.pending if t.belief is not None}
+        later = [o for o in others if o.belief_id in pending]
+        if not later or pp.room_checks <= 0:
+            return candidates
+        fixtures = self.fixture_obstacles(support, shelf)
+        return leave_room_first(
+            candidates,
+            Fitting(estimate.footprint(), self.turns(estimate, support, others), hand),
+            [Fitting(o.footprint(), self.turns(o, support, others), self.presumed_hand(o)) for o in later],
+            support,
+            [o.footprint() for o in others] + fixtures,
+            [o.footprint() for o in others if o.belief_id not in pending] + fixtures,
+            clearance=pp.clearance, hand_clearance=pp.hand_clearance, edge_margin=pp.edge_margin,
+            room_margin=pp.room_margin, checks=pp.room_checks,
+        )
 
     def goal_candidates(self, shelf: ShelfPose) -> list[PlacementCandidate]:
         """hE's placement candidates, prototype first, within the margin limit."""
@@ -744,9 +814,8 @@ class _Execution:
         try:
             placement = choose_placement(
                 candidates, estimate.footprint(), [support], obstacles, reachable=reachable,
-                clearance=pp.clearance, edge_margin=pp.edge_margin,
                 max_reach_checks=pp.max_reach_checks if max_unreachable is None else max_unreachable,
-                turns=self.turns(estimate, support, others),
+                turns=self.turns(estimate, support, others), **self.fit(self.hand_of(options)),
             )
         except PlanningError as err:
             raise ExecutionFailure("place", f"{err.reason} on the {support.name}") from None
@@ -1083,6 +1152,7 @@ def execute_task(
         if aborted is not None:
             outcome.fail(*aborted)
             continue
+        run.pending = tuple(work[k + 1:])
         try:
             _handle(run, track, tracks, state if k == 0 else None, outcome)
         except ExecutionFailure as err:

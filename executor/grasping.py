@@ -40,6 +40,10 @@ FloatArray = npt.NDArray[np.float64]
 PAD_HALF_HEIGHT = 0.0125
 # Widest opening of the parallel-jaw gripper (m): two fingers of 0 to 5 cm each.
 MAX_OPENING = 0.10
+# The fingers (models/humanoid/humanoid.sdf): 2.2 cm deep along x_G; each one's outer face
+# 1.6 cm beyond its inner face, which is at half the opening from G.
+FINGER_DEPTH = 0.022
+FINGER_OUTER = 0.016
 # A footprint this round (minor / major axis) whose simplified outline has at least this
 # many corners is a disc; a rectangle's outline has four.
 DISC_RATIO = 0.9
@@ -214,6 +218,15 @@ class Grasp:
         it does not touch the support it is lifted from or lowered onto."""
         size = tuple(max(s - 2 * shrink, 0.004) for s in self.object_size)
         return HeldObject(size, self.X_GO)  # type: ignore[arg-type]
+
+    def hand_footprint(self, opening: float) -> tuple[float, float, float, float, float]:
+        """The fingers' outline on the table plane, opened to `opening`, in the object's
+        box frame: (x, y, length, width, yaw) of the rectangle that holds both fingers.
+        Placing beside a neighbour, the fingers need room on two sides only."""
+        X_OG = self.X_GO.inverse()
+        p = X_OG.translation()
+        yaw = float(np.arctan2(X_OG.rotation().matrix()[1, 0], X_OG.rotation().matrix()[0, 0]))
+        return (float(p[0]), float(p[1]), FINGER_DEPTH, opening + 2 * FINGER_OUTER, yaw)
 
     def pregrasp(self, params: GraspParams) -> RigidTransform:
         return RigidTransform(self.X_WG.rotation(), self.X_WG.translation() + [0.0, 0.0, params.approach_height])

@@ -5,8 +5,9 @@ decreasing activation: each location model (robot frame, or the shelf's frame ma
 through the perceived shelf pose) is sampled uniformly in its own PCA box, every sample is
 scored by all of hE's location terms, non-members are dropped, and the rest are ranked
 by mean activation. `choose_placement` walks that list and rejects poses whose footprint
-collides with other objects or fixtures, overhangs its support (table or shelf top), or
-that the robot cannot reach, counting each reason so a failure can say why.
+(or the fingers' beside it, when the hand is given) collides with other objects or
+fixtures, overhangs its support (table or shelf top), or that the robot cannot reach,
+counting each reason so a failure can say why.
 """
 
 import dataclasses
@@ -195,6 +196,8 @@ def choose_placement(
     edge_margin: float = 0.01,
     max_reach_checks: int = 40,
     turns: Sequence[float] = (0.0,),
+    hand: tuple[float, float, float, float, float] | None = None,
+    hand_clearance: float = 0.0,
 ) -> Placement:
     """The first candidate whose footprint is supported, free and reachable.
 
@@ -213,6 +216,10 @@ def choose_placement(
         max_reach_checks: give up after this many unreachable candidates.
         turns: yaw offsets (rad) tried at each candidate, in order (e.g. (0, pi/2) to
             turn a long object that does not fit as it lies).
+        hand: the open fingers' rectangle (x, y, length, width, yaw) in the object's
+            footprint frame (`Grasp.hand_footprint`): it must keep `hand_clearance` from the
+            obstacles too. Without it, `clearance` alone must leave the fingers room.
+        hand_clearance: least gap (m) between the fingers and the obstacles.
 
     Raises:
         PlanningError: no candidate passed, with the count of each reason (a candidate
@@ -237,6 +244,15 @@ def choose_placement(
     free = np.ones_like(supported)
     for obstacle in obstacles:
         free &= ~_overlaps(P, yaws, half, obstacle, clearance)
+    if hand is not None:
+        hx, hy, h_length, h_width, h_yaw = hand
+        h_half = np.array([h_length / 2, h_width / 2])
+        for j, yaw in enumerate(yaws):
+            # The fingers' centre at each candidate, turned with the object.
+            c, s = math.cos(yaw), math.sin(yaw)
+            centres = P + np.array([c * hx - s * hy, s * hx + c * hy])
+            for obstacle in obstacles:
+                free[:, j] &= ~_overlaps(centres, np.array([yaw + h_yaw]), h_half, obstacle, hand_clearance)[:, 0]
     for i, cand in enumerate(candidates):
         reason = "overhangs"
         for j, turn in enumerate(turns):
@@ -300,3 +316,82 @@ def _overlaps(P: FloatArray, yaws: FloatArray, half: FloatArray, other: Footprin
         rb = hb[0] * np.abs(n @ bx) + hb[1] * np.abs(n @ by)                                     # (t,)
         separated |= np.abs(d @ n.T) > (ra + rb)[None, :]
     return ~separated
+
+
+@dataclasses.dataclass(frozen=True)
+class Fitting:
+    """An object to fit somewhere: its footprint (the centre is ignored), the yaw offsets
+    to try, and its open fingers (`choose_placement`'s `hand`)."""
+
+    footprint: Footprint
+    turns: Sequence[float]
+    hand: tuple[float, float, float, float, float] | None = None
+
+
+def leave_room_first(
+    candidates: Sequence[PlacementCandidate],
+    current: Fitting,
+    later: Sequence[Fitting],
+    support: Support,
+    obstacles: Sequence[Footprint],
+    staying: Sequence[Footprint],
+    *,
+    clearance: float,
+    hand_clearance: float,
+    edge_margin: float,
+    room_margin: float,
+    checks: int,
+) -> list[PlacementCandidate]:
+    """`candidates` with the first one that leaves room for the `later` objects moved
+    to the front (the rest in their order); unchanged when none among the first `checks`
+    free ones does.
+
+    Prototype first is greedy: the first object put at the centre of a small region can
+    split the room left into gaps too narrow for the next. Here the later objects are put
+    down in thought after it, in order, each at its own first free candidate as it will
+    be, with geometry only (no IK).
+
+    Args:
+        candidates: the goal's targets, best first.
+        current: the object to place now.
+        later: the objects to place after it, in order.
+        support: the surface they go on.
+        obstacles: what the current object must keep clear of now (every other object,
+            the fixtures).
+        staying: what stays where it is (`obstacles` without the later objects, which
+            will have moved).
+        clearance, hand_clearance, edge_margin: as in `choose_placement`.
+        room_margin: the current object is taken as this much larger on every side when
+            the later ones are fitted (it lands a few millimetres off its target).
+        checks: how many free candidates of the current object are tried.
+    """
+    if not later or checks <= 0:
+        return list(candidates)
+    geometry = {"clearance": clearance, "hand_clearance": hand_clearance, "edge_margin": edge_margin}
+
+    def first_free(item: Fitting, among: Sequence[PlacementCandidate], around: list[Footprint]) -> Placement | None:
+        try:
+            return choose_placement(among, item.footprint, [support], around, turns=item.turns, hand=item.hand,
+                                    **geometry)
+        except PlanningError:
+            return None
+
+    rest = list(range(len(candidates)))
+    for _ in range(checks):
+        # The current object's next free candidate, as `choose_placement` would take it.
+        placed = first_free(current, [candidates[i] for i in rest], list(obstacles))
+        if placed is None:
+            break
+        at = next(i for i in rest if candidates[i] is placed.candidate)
+        rest = rest[rest.index(at) + 1:]
+        around = list(staying) + [placed.footprint.grown(room_margin)]
+        for item in later:
+            spot = first_free(item, candidates, around)
+            if spot is None:
+                break
+            around.append(spot.footprint)
+        else:
+            return [candidates[at]] + [c for i, c in enumerate(candidates) if i != at]
+        if not rest:
+            break
+    return list(candidates)

@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 
 from executor.placement import (
+    Fitting,
     Footprint,
     PlacementCandidate,
     Support,
     choose_placement,
     from_frame,
+    leave_room_first,
     placement_candidates,
     to_frame,
 )
@@ -111,3 +113,58 @@ def test_corners_within_the_clearance_overlap():
     a = Footprint(0.0, 0.0, 0.1, 0.1, math.pi / 4)
     b = Footprint(0.1 * math.sqrt(2) + 0.004, 0.0, 0.1, 0.1, math.pi / 4)
     assert a.overlaps(b, clearance=0.006) and not a.overlaps(b, clearance=0.002)
+
+
+# A support around the origin, for the hand-made geometry below.
+FLOOR = Support("table", Footprint(0.0, 0.0, 1.0, 1.0), 0.75)
+
+
+def _line(xs, y=0.0):
+    return [PlacementCandidate(np.array([x, y]), 1.0 - 0.01 * k, 0.0) for k, x in enumerate(xs)]
+
+
+def test_the_fingers_need_room_beside_the_object_only_across_the_grasp():
+    # A tea bag 7.5 x 6.5 cm, grasped across its width: the fingers, 2.2 cm deep, stick out
+    # 2.6 cm on either side along y. A neighbour 1.5 cm away along x leaves them room; one
+    # 1.5 cm away along y does not.
+    bag = Footprint(0.0, 0.0, 0.075, 0.065, 0.0)
+    hand = (0.0, 0.0, 0.022, 0.065 + 0.01 + 0.032, 0.0)
+    beside_x = Footprint(0.075 + 0.015, 0.0, 0.075, 0.065)
+    beside_y = Footprint(0.0, 0.065 + 0.015, 0.075, 0.065)
+    spot = _line([0.0])
+    geometry = {"clearance": 0.004, "hand_clearance": 0.007}
+    assert choose_placement(spot, bag, [FLOOR], [beside_x], hand=hand, **geometry).footprint.x == 0.0
+    with pytest.raises(PlanningError, match="1 collides"):
+        choose_placement(spot, bag, [FLOOR], [beside_y], hand=hand, **geometry)
+    # Without the hand, the object's clearance alone passes it; turned a quarter, the
+    # fingers reach along x instead, past the neighbour along y.
+    assert choose_placement(spot, bag, [FLOOR], [beside_y], **geometry).footprint.x == 0.0
+    turned = choose_placement(spot, bag, [FLOOR], [beside_y], hand=hand, turns=(0.0, math.pi / 2), **geometry)
+    assert turned.footprint.yaw == pytest.approx(math.pi / 2)
+    # The fingers of an off-centre grasp go where the grasp is, turned with the object.
+    off = (0.03, 0.0, 0.022, 0.107, 0.0)
+    wall = Footprint(-0.03, 0.065, 0.02, 0.02)  # beside one end of a 20 cm tray
+    tray = Footprint(0.0, 0.0, 0.20, 0.065, 0.0)
+    assert choose_placement(spot, tray, [FLOOR], [wall], hand=off, **geometry).footprint.x == 0.0
+    with pytest.raises(PlanningError):
+        choose_placement(spot, tray, [FLOOR], [wall], hand=off, turns=(math.pi,), **geometry)
+
+
+def test_leave_room_first_skips_a_spot_that_would_split_the_room_for_the_next_object():
+    # A 30 cm strip between two walls, candidates along it from its middle (the prototype)
+    # outward: a 10 cm box at the middle leaves 10 cm gaps, too narrow for the next 12 cm
+    # box. 4 cm off the middle it leaves one gap of 12.8 cm (the box and its clearances).
+    walls = [Footprint(-0.2, 0.0, 0.1, 0.2), Footprint(0.2, 0.0, 0.1, 0.2)]
+    xs = [0.0] + [s * 0.01 * k for k in range(1, 10) for s in (1, -1)]
+    cands = _line(xs)
+    small, big = Fitting(Footprint(0.0, 0.3, 0.10, 0.05), (0.0,)), Fitting(Footprint(0.0, -0.3, 0.12, 0.05), (0.0,))
+    geometry = {"clearance": 0.004, "hand_clearance": 0.007, "edge_margin": 0.0, "room_margin": 0.002}
+    ordered = leave_room_first(cands, small, [big], FLOOR, walls, walls, checks=20, **geometry)
+    first = ordered[0].p_W[0]
+    assert first == pytest.approx(0.04)
+    # The others keep their order behind it.
+    assert [c.p_W[0] for c in ordered[1:]] == [x for x in xs if x != first]
+    # Within only the first 3 free candidates, none leaves room: the order is unchanged.
+    assert leave_room_first(cands, small, [big], FLOOR, walls, walls, checks=3, **geometry) == cands
+    # Nothing to do after it: the prototype first, as always.
+    assert leave_room_first(cands, small, [], FLOOR, walls, walls, checks=20, **geometry) == cands
