@@ -419,7 +419,13 @@ class GoalLearner:
             lines.append(f"  {title}:")
             for sel in (s for s in self.selections_ if s.role == role):
                 if sel.chosen is None:
-                    beaten = f"; no concept fit all data (best {sel.candidates[0].name} at {sel.candidates[0].likelihood:.0%})" if sel.candidates else ""
+                    beaten = ""
+                    if sel.candidates:
+                        best = sel.candidates[0]
+                        holding = [c.name for c in sel.candidates if c.likelihood >= self.consistency_tolerance - 1e-12]
+                        beaten = (f"; the concepts that hold its values ({', '.join(holding)}) reject almost nothing, "
+                                  "so none can be what a demonstration changed" if holding else
+                                  f"; no concept fit all data (best {best.name} at {best.likelihood:.0%})")
                     lines.append(f"    - {sel.percept:15s} continuous model of {sel.n_values} values{beaten}")
                     continue
                 best = sel.candidates[0]
