@@ -606,10 +606,11 @@ class _Execution:
         pp = self.params.placement
         goal_support = self.target_support(shelf)
         try:
+            around = [o.footprint() for o in others] + self.fixture_obstacles(goal_support, shelf)
             choose_placement(
-                self.goal_candidates(shelf), estimate.footprint(), [goal_support],
-                [o.footprint() for o in others] + self.fixture_obstacles(goal_support, shelf),
-                turns=self.turns(estimate, goal_support, others), **self.fit(self.hand_of(options)),
+                self.goal_candidates(shelf), estimate.footprint(), [goal_support], around,
+                turns=self.turns(estimate, goal_support, others),
+                **self.fit(self.hand_of(options), around, goal_support, shelf),
             )
         except PlanningError:
             # The caller's reason already counts the candidates; say only what it means here.
@@ -667,11 +668,18 @@ class _Execution:
             "place", "no arm reaches both the object and the goal's region, and no relay spot is free from which "
             "the other arm reaches the goal: " + "; ".join(errors))
 
-    def fit(self, hand: tuple[float, float, float, float, float] | None) -> dict[str, Any]:
-        """`choose_placement`'s geometric keywords: clearances, edge margin, the fingers."""
+    def fit(self, hand: tuple[float, float, float, float, float] | None, obstacles: Sequence[Footprint],
+            support: Support, shelf: ShelfPose) -> dict[str, Any]:
+        """`choose_placement`'s geometric keywords: clearances, edge margin, the fingers and
+        what they must clear (`obstacles` but the flat fixtures of `support`)."""
         pp = self.params.placement
+        flat = self.flat_fixtures(support, shelf)
         return {"clearance": pp.clearance, "edge_margin": pp.edge_margin, "hand": hand,
-                "hand_clearance": pp.hand_clearance}
+                "hand_clearance": pp.hand_clearance, "hand_obstacles": [o for o in obstacles if o not in flat]}
+
+    def flat_fixtures(self, support: Support, shelf: ShelfPose) -> list[Footprint]:
+        """The fixtures on `support` that the fingers pass above: the shelf's marker."""
+        return [] if support.name == "table" else [_marker_footprint(self.scenario, shelf)]
 
     def hand_of(self, options: Sequence[_ArmOption]) -> tuple[float, float, float, float, float] | None:
         """The open fingers' rectangle in the object's frame for the grasps of `options`
@@ -716,7 +724,7 @@ class _Execution:
             [o.footprint() for o in others] + fixtures,
             [o.footprint() for o in others if o.belief_id not in pending] + fixtures,
             clearance=pp.clearance, hand_clearance=pp.hand_clearance, edge_margin=pp.edge_margin,
-            room_margin=pp.room_margin, checks=pp.room_checks,
+            room_margin=pp.room_margin, checks=pp.room_checks, flat=self.flat_fixtures(support, shelf),
         )
 
     def goal_candidates(self, shelf: ShelfPose) -> list[PlacementCandidate]:
@@ -815,7 +823,8 @@ class _Execution:
             placement = choose_placement(
                 candidates, estimate.footprint(), [support], obstacles, reachable=reachable,
                 max_reach_checks=pp.max_reach_checks if max_unreachable is None else max_unreachable,
-                turns=self.turns(estimate, support, others), **self.fit(self.hand_of(options)),
+                turns=self.turns(estimate, support, others),
+                **self.fit(self.hand_of(options), obstacles, support, shelf),
             )
         except PlanningError as err:
             raise ExecutionFailure("place", f"{err.reason} on the {support.name}") from None

@@ -198,6 +198,7 @@ def choose_placement(
     turns: Sequence[float] = (0.0,),
     hand: tuple[float, float, float, float, float] | None = None,
     hand_clearance: float = 0.0,
+    hand_obstacles: Sequence[Footprint] | None = None,
 ) -> Placement:
     """The first candidate whose footprint is supported, free and reachable.
 
@@ -220,6 +221,8 @@ def choose_placement(
             footprint frame (`Grasp.hand_footprint`): it must keep `hand_clearance` from the
             obstacles too. Without it, `clearance` alone must leave the fingers room.
         hand_clearance: least gap (m) between the fingers and the obstacles.
+        hand_obstacles: what the fingers must keep clear of (default: `obstacles`); not a
+            flat fixture such as the shelf's marker, which they pass above.
 
     Raises:
         PlanningError: no candidate passed, with the count of each reason (a candidate
@@ -251,7 +254,7 @@ def choose_placement(
             # The fingers' centre at each candidate, turned with the object.
             c, s = math.cos(yaw), math.sin(yaw)
             centres = P + np.array([c * hx - s * hy, s * hx + c * hy])
-            for obstacle in obstacles:
+            for obstacle in obstacles if hand_obstacles is None else hand_obstacles:
                 free[:, j] &= ~_overlaps(centres, np.array([yaw + h_yaw]), h_half, obstacle, hand_clearance)[:, 0]
     for i, cand in enumerate(candidates):
         reason = "overhangs"
@@ -341,6 +344,7 @@ def leave_room_first(
     edge_margin: float,
     room_margin: float,
     checks: int,
+    flat: Sequence[Footprint] = (),
 ) -> list[PlacementCandidate]:
     """`candidates` with the first one that leaves room for the `later` objects moved
     to the front (the rest in their order); unchanged when none among the first `checks`
@@ -364,6 +368,8 @@ def leave_room_first(
         room_margin: the current object is taken as this much larger on every side when
             the later ones are fitted (it lands a few millimetres off its target).
         checks: how many free candidates of the current object are tried.
+        flat: the obstacles the fingers pass above (`choose_placement`'s `hand_obstacles`
+            are the others).
     """
     if not later or checks <= 0:
         return list(candidates)
@@ -372,7 +378,7 @@ def leave_room_first(
     def first_free(item: Fitting, among: Sequence[PlacementCandidate], around: list[Footprint]) -> Placement | None:
         try:
             return choose_placement(among, item.footprint, [support], around, turns=item.turns, hand=item.hand,
-                                    **geometry)
+                                    hand_obstacles=[o for o in around if o not in flat], **geometry)
         except PlanningError:
             return None
 

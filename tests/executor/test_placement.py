@@ -136,6 +136,8 @@ def test_the_fingers_need_room_beside_the_object_only_across_the_grasp():
     assert choose_placement(spot, bag, [FLOOR], [beside_x], hand=hand, **geometry).footprint.x == 0.0
     with pytest.raises(PlanningError, match="1 collides"):
         choose_placement(spot, bag, [FLOOR], [beside_y], hand=hand, **geometry)
+    # A flat fixture there (the shelf's marker) is no obstacle to the fingers, which pass above.
+    assert choose_placement(spot, bag, [FLOOR], [beside_y], hand=hand, hand_obstacles=[], **geometry).footprint.x == 0.0
     # Without the hand, the object's clearance alone passes it; turned a quarter, the
     # fingers reach along x instead, past the neighbour along y.
     assert choose_placement(spot, bag, [FLOOR], [beside_y], **geometry).footprint.x == 0.0
