@@ -226,7 +226,8 @@ def choose_placement(
 
     Raises:
         PlanningError: no candidate passed, with the count of each reason (a candidate
-            counts once, by the reason its last turn was rejected for).
+            counts once, by the furthest test one of its turns reached: unreachable when a
+            turn was free but out of reach, else collides when a turn was on its support).
     """
     rejected = {"collides": 0, "overhangs": 0, "unreachable": 0}
     if not candidates:
@@ -256,23 +257,28 @@ def choose_placement(
             centres = P + np.array([c * hx - s * hy, s * hx + c * hy])
             for obstacle in obstacles if hand_obstacles is None else hand_obstacles:
                 free[:, j] &= ~_overlaps(centres, np.array([yaw + h_yaw]), h_half, obstacle, hand_clearance)[:, 0]
+    # A candidate counts once, by the furthest test any of its turns reached.
+    # The search gives up after `max_reach_checks` candidates whose last turn was out of reach.
+    stages = ("overhangs", "collides", "unreachable")
+    gave_up = 0
     for i, cand in enumerate(candidates):
-        reason = "overhangs"
+        reached = last = 0
         for j, turn in enumerate(turns):
             if not supported[i, j]:
-                reason = "overhangs"
+                last = 0
                 continue
             if not free[i, j]:
-                reason = "collides"
+                reached, last = max(reached, 1), 1
                 continue
             support = supports[support_of[i]]
             placed = footprint.moved(float(cand.p_W[0]), float(cand.p_W[1]), footprint.yaw + turn)
             if reachable is not None and not reachable(placed, support):
-                reason = "unreachable"
+                reached = last = 2
                 continue
             return Placement(placed, support, cand, rejected)
-        rejected[reason] += 1
-        if rejected["unreachable"] >= max_reach_checks:
+        rejected[stages[reached]] += 1
+        gave_up += last == 2
+        if gave_up >= max_reach_checks:
             break
     detail = ", ".join(f"{n} {reason}" for reason, n in rejected.items() if n)
     raise PlanningError(

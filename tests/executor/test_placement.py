@@ -170,3 +170,13 @@ def test_leave_room_first_skips_a_spot_that_would_split_the_room_for_the_next_ob
     assert leave_room_first(cands, small, [big], FLOOR, walls, walls, checks=3, **geometry) == cands
     # Nothing to do after it: the prototype first, as always.
     assert leave_room_first(cands, small, [], FLOOR, walls, walls, checks=20, **geometry) == cands
+
+
+def test_a_candidate_counts_by_the_furthest_test_any_of_its_turns_reached():
+    # Free as it lies but out of reach; turned a quarter it would collide: "unreachable",
+    # since that is what stopped the one free pose.
+    bag = Footprint(0.0, 0.0, 0.075, 0.065, 0.0)
+    neighbour = Footprint(0.0, 0.08, 0.075, 0.065)
+    with pytest.raises(PlanningError, match=r"1 candidates: 1 unreachable\)"):
+        choose_placement(_line([0.0]), bag, [FLOOR], [neighbour], reachable=lambda fp, s: False,
+                         turns=(0.0, math.pi / 2), clearance=0.004)
