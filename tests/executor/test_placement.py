@@ -176,7 +176,14 @@ def test_a_candidate_counts_by_the_furthest_test_any_of_its_turns_reached():
     # Free as it lies but out of reach; turned a quarter it would collide: "unreachable",
     # since that is what stopped the one free pose.
     bag = Footprint(0.0, 0.0, 0.075, 0.065, 0.0)
-    neighbour = Footprint(0.0, 0.08, 0.075, 0.065)
+    neighbour = Footprint(0.0, 0.072, 0.075, 0.065)  # 7 mm off as it lies, 2 mm turned
+    asked = []
+
+    def reach(fp, support):
+        asked.append(fp.yaw)
+        return False
+
     with pytest.raises(PlanningError, match=r"1 candidates: 1 unreachable\)"):
-        choose_placement(_line([0.0]), bag, [FLOOR], [neighbour], reachable=lambda fp, s: False,
-                         turns=(0.0, math.pi / 2), clearance=0.004)
+        choose_placement(_line([0.0]), bag, [FLOOR], [neighbour], reachable=reach, turns=(0.0, math.pi / 2),
+                         clearance=0.004)
+    assert asked == [0.0]  # the turned pose never got as far as the reach test
