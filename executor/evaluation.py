@@ -14,7 +14,10 @@ same on N scenes (seeds seed, seed + 1, ...) and summarises them (`grounded eval
 - planning_s_median: median planning time of one pick-and-place (IK, placement, paths,
   timing and checks; a relay and a retry are pick-and-places of their own);
 - realtime_factor_median: median over scenes of simulated time per wall second spent
-  simulating, at the plant's time step.
+  simulating, at the plant's time step;
+- room: how many of the selected objects fit, put down in thought at each scene's start, in
+  the learned and in the true region (`executor.room`): what bounds success_rate_true when
+  the robot moves nothing the task is not about.
 """
 
 import dataclasses
@@ -139,6 +142,14 @@ class EvaluationReport:
     def succeeded(self) -> bool:
         return all(r.succeeded for r in self.reports)
 
+    @property
+    def room(self) -> dict[str, int]:
+        """The scenes' `Room`s summed: how many selected objects fit in thought in the
+        learned and the true region, beside how many there were."""
+        rooms = [r.room for r in self.reports if r.room is not None]
+        return {"objects": sum(m.objects for m in rooms), "learned_region": sum(m.learned_region for m in rooms),
+                "true_region": sum(m.true_region for m in rooms)}
+
     def to_json(self) -> dict[str, Any]:
         objects = self.objects
         counts = {
@@ -164,6 +175,7 @@ class EvaluationReport:
             "runs_failed": [{"seed": r.seed, "failure": r.failure} for r in self.reports if r.failure is not None],
             "verdict_counts": counts,
             "stage_counts": stages,
+            "room": self.room,
             "pick_and_places": len(planning),
             "planning_s_median": round(statistics.median(planning), 4) if planning else None,
             "planning_s_max": round(max(planning), 4) if planning else None,

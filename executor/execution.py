@@ -64,8 +64,9 @@ from executor.placement import (
 )
 from executor.goal_reach import check_goal_reachable
 from executor.planning import PlanningError, edge_is_free
-from executor.tasks import ShelfPose, marker_polygon, target_signed_distance
+from executor.tasks import ShelfPose, marker_polygon, target_signed_distance, true_region
 from executor.timing import to_piecewise_polynomial
+from executor.room import Room, fit_in_turn, true_region_candidates
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, ObjectResult, Skipped
 from executor.verdicts import SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
 from executor.world import World
@@ -727,6 +728,32 @@ class _Execution:
             room_margin=pp.room_margin, checks=pp.room_checks, flat=self.flat_fixtures(support, shelf),
         )
 
+    def room(self, work: Sequence[_Track], state: WorldState) -> Room | None:
+        """How many of the work fit, put down in thought in the learned and in the true
+        region (`executor.room`); None when the shelf was not seen."""
+        try:
+            shelf = self.shelf_of(state)
+        except ExecutionFailure:
+            return None
+        shelf_tuple = (shelf.x, shelf.y, shelf.yaw)
+        estimates = {}
+        for belief in state.beliefs:
+            try:
+                estimates[belief.id] = estimate_object(belief, self.scenario, shelf_tuple, params=self.params.grasp)
+            except GraspError:
+                continue
+        ids = [t.belief.id for t in work if t.belief.id in estimates]
+        try:
+            learned = fit_in_turn(self, ids, estimates, self.goal_candidates(shelf), self.target_support(shelf), shelf)
+        except ExecutionFailure:
+            learned = 0  # hE has no location: no room anywhere
+        # The true region is the simulator's, around the shelf where it truly stands.
+        area = true_region(self.task_spec, self.scenario, self.world.shelf_pose(self.context))
+        support = self.supports(shelf)["shelf" if self.task_spec.target == "shelf_top" else "table"]
+        spots = true_region_candidates(area, depth=self.params.thresholds.clearly_distance)
+        return Room(objects=len(work), learned_region=learned,
+                    true_region=fit_in_turn(self, ids, estimates, spots, support, shelf))
+
     def goal_candidates(self, shelf: ShelfPose) -> list[PlacementCandidate]:
         """hE's placement candidates, prototype first, within the margin limit."""
         pp = self.params.placement
@@ -1154,6 +1181,7 @@ def execute_task(
     if replay is not None:
         replay.draw_goal(goal, state.landmarks.get("shelf"), world.scenario, run.task_spec, world.shelf_pose(context))
     work, skipped = _select(goal, tracks, run.shoulders)
+    room = run.room(work, state)
     outcomes: dict[str, _Outcome] = {}
     aborted = None
     for k, track in enumerate(work):
@@ -1179,7 +1207,7 @@ def execute_task(
     return ExecutionReport(
         task=task, seed=seed, time_step=float(world.plant.time_step()), objects=tuple(results),
         skipped=tuple(skipped), disturbed=tuple(disturbed), bystanders=bystanders, issues=tuple(run.issues),
-        timing=timing,
+        timing=timing, room=room,
     )
 
 

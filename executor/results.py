@@ -6,6 +6,8 @@ import dataclasses
 import math
 from typing import Any
 
+from executor.room import Room
+
 # The stages an object can end in, and what each means.
 STAGES = {
     "done": "moved and verified: both verdicts are clearly or barely",
@@ -144,6 +146,8 @@ class ExecutionReport:
         timing: where the time went.
         failure: why the execution could not start at all (e.g. "perceive: the camera lost
             every frame ..."), None when it ran.
+        room: how many of the selected objects fit, put down in thought at the start, in
+            the learned and in the true region (`executor.room`); None when it did not run.
     """
 
     task: str
@@ -156,6 +160,7 @@ class ExecutionReport:
     issues: tuple[str, ...]
     timing: ExecutionTiming
     failure: str | None = None
+    room: Room | None = None
 
     @property
     def succeeded(self) -> bool:
@@ -175,5 +180,6 @@ class ExecutionReport:
             "bystanders": self.bystanders,
             "issues": list(self.issues),
             "timing": self.timing.to_json(),
+            "room": None if self.room is None else self.room.to_json(),
             "stages": STAGES,
         }

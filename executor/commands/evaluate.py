@@ -89,5 +89,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"{'verdicts (true)':24s} {document['verdict_counts']['true']}")
     print(f"{'verdicts (learned)':24s} {document['verdict_counts']['learned']}")
     print(f"{'stages':24s} {document['stage_counts']}")
+    room = document["room"]
+    print(f"{'room (in thought)':24s} {room['learned_region']} of {room['objects']} fit the learned region, "
+          f"{room['true_region']} the true one")
     print(path)
     return EXIT_OK if evaluation.succeeded else EXIT_PARTIAL

@@ -98,6 +98,8 @@ def test_the_object_ends_inside_its_target_and_both_verdicts_agree(run, scenario
     skipped = {s.truth: s.reason for s in report.skipped}
     assert "hC fails" in skipped["teabag_red"] and "hC fails" in skipped["marker_blue"]
     assert report.timing.simulated_s > 5 and report.timing.planning_s > 0
+    # An open table: the one tea bag fits, in thought, in the learned and the true region.
+    assert (report.room.objects, report.room.learned_region, report.room.true_region) == (1, 1, 1)
     print(report.to_json()["objects"], report.timing)
 
 
@@ -108,6 +110,7 @@ def test_report_json_names_every_field_the_commands_promise(run):
     assert {"planning_s", "simulated_s", "wall_s"} <= set(document["timing"])
     fields = {"id", "verdict_learned", "verdict_true", "margin", "signed_distance_m", "stage", "reason", "attempts"}
     assert fields <= set(document["objects"][0])
+    assert document["room"] == {"objects": 1, "learned_region": 1, "true_region": 1}
 
 
 def _commands(html: str) -> list[dict]:

@@ -260,6 +260,8 @@ def test_a_full_target_region_fails_at_place_with_no_room():
     assert result.truth == work and result.stage == "place", result
     assert "no free placement inside the goal's region" in result.reason, result.reason
     assert result.room_in_true_region is False and result.attempts == 0
+    # Put down in thought, it fits neither the learned region nor the true one.
+    assert (report.room.objects, report.room.learned_region, report.room.true_region) == (1, 0, 0)
     assert report.disturbed == ()
 
 

@@ -1,0 +1,33 @@
+"""The true region's spots for putting the work down in thought (`executor.room`); the
+whole count is checked end to end in test_execution.py (an open table: all fit) and
+test_faults.py (a full region: none fit)."""
+
+import numpy as np
+
+from executor.room import Room, true_region_candidates
+from executor.tasks import Region, polygon_signed_distance, rectangle
+
+
+def test_true_region_spots_are_deep_enough_and_deepest_first():
+    # A 20 x 12 cm rectangle with a 4 x 4 cm hole 5 cm right of its centre.
+    hole = rectangle([0.05, 0.0], [0.04, 0.04])
+    area = Region("r", (rectangle([0.0, 0.0], [0.20, 0.12]),), (hole,))
+    spots = true_region_candidates(area, depth=0.02, step=0.005)
+    points = np.array([s.p_W for s in spots])
+    depth = np.asarray(area.signed_distance(points))
+    assert np.all(depth >= 0.02 - 1e-12)
+    assert np.all(np.diff([s.activation for s in spots]) <= 0)
+    assert np.allclose([s.activation for s in spots], depth)
+    # Nothing within 2 cm of the hole (so none in the 3 cm gap right of it, at its height);
+    # the deepest spots are left of it, 6 cm from the long sides and at least that from it.
+    assert np.all(-polygon_signed_distance(hole, points) >= 0.02 - 1e-12)
+    assert not np.any((points[:, 0] > 0.07) & (np.abs(points[:, 1]) < 0.02))
+    assert abs(spots[0].activation - 0.06) < 1e-9 and -0.045 < spots[0].p_W[0] < -0.025
+    # 2 cm inside: 16 x 8 cm; 2 cm off the hole takes about 56 cm2 of it (the hole grown by
+    # 2 cm, round-cornered, clipped at the band's end): about 72 cm2, 4 spots a cm2.
+    assert abs(len(spots) - 72 * 4) < 0.1 * 72 * 4, len(spots)
+
+
+def test_room_reads_as_json():
+    assert Room(objects=3, learned_region=2, true_region=3).to_json() == {
+        "objects": 3, "learned_region": 2, "true_region": 3}
