@@ -98,7 +98,10 @@ class PlacementParams:
         similar_reach: when one arm reaches a candidate, another is tried too only if its
             shoulder is at most this much farther from it (m); the shorter motion decides.
         relay_margin: a relay spot is chosen only when the onward placement fits with the
-            object's footprint grown by this (m) on every side.
+            object's footprint grown by this (m) on every side. 0 by default: the onward
+            placement is planned afresh from where the relayed object is seen, and a grown
+            footprint refused relays to a goal with just the room for the object (in 20
+            scenes each, 4 of T4's 60 objects and 1 of T2's 18).
         relay_onward_checks: relay spots whose onward placement is checked before the
             search gives up.
         max_turns: how many yaws are tried at each candidate (see `turns`): the object as
@@ -118,7 +121,7 @@ class PlacementParams:
     max_reach_checks: int = 25
     reach_checks_before_relay: int = 6
     similar_reach: float = 0.1
-    relay_margin: float = 0.002
+    relay_margin: float = 0.0
     relay_onward_checks: int = 3
     max_turns: int = 10
     room_checks: int = 40
@@ -633,9 +636,8 @@ class _Execution:
             candidates = [PlacementCandidate(grid[k].copy(), 0.0, 0.0) for k in order]
 
             def onward(placed: Footprint, sup: Support) -> bool:
-                # From the relay spot, the other arm must reach a grasp and a goal placement.
-                # Set down, it will be seen a few millimetres and degrees off: check the onward
-                # placement with a footprint grown by that much.
+                # From the relay spot, the other arm must reach a grasp and a goal placement
+                # (with the footprint grown by `relay_margin`, when it is set).
                 grow = 2 * pp.relay_margin
                 moved = dataclasses.replace(estimate, p_W=(placed.x, placed.y), yaw=placed.yaw, support=sup.name,
                                             support_z=sup.z, length=estimate.length + grow,
