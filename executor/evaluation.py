@@ -17,7 +17,9 @@ same on N scenes (seeds seed, seed + 1, ...) and summarises them (`grounded eval
   simulating, at the plant's time step;
 - room: how many of the selected objects fit, put down in thought at each scene's start, in
   the learned and in the true region (`executor.room`): what bounds success_rate_true when
-  the robot moves nothing the task is not about.
+  the robot moves nothing the task is not about;
+- success_rate_true_with_room: the same share over the scenes_with_room, those whose work
+  all fit the true region in thought: what the executor does when the scene allows it.
 """
 
 import dataclasses
@@ -122,8 +124,7 @@ class EvaluationReport:
 
     @property
     def success_rate_true(self) -> float:
-        objects = self.objects
-        return sum(o.verdict_true in SUCCESSES for o in objects) / len(objects) if objects else 1.0
+        return _success_rate(self.objects)
 
     @property
     def disturbed_rate(self) -> float:
@@ -141,6 +142,11 @@ class EvaluationReport:
     @property
     def succeeded(self) -> bool:
         return all(r.succeeded for r in self.reports)
+
+    @property
+    def with_room(self) -> list[ExecutionReport]:
+        """The scenes whose work all fit the true region in thought (`Room`)."""
+        return [r for r in self.reports if r.room is not None and r.room.true_region == r.room.objects]
 
     @property
     def room(self) -> dict[str, int]:
@@ -176,6 +182,8 @@ class EvaluationReport:
             "verdict_counts": counts,
             "stage_counts": stages,
             "room": self.room,
+            "scenes_with_room": len(self.with_room),
+            "success_rate_true_with_room": round(_success_rate([o for r in self.with_room for o in r.objects]), 4),
             "pick_and_places": len(planning),
             "planning_s_median": round(statistics.median(planning), 4) if planning else None,
             "planning_s_max": round(max(planning), 4) if planning else None,
@@ -184,6 +192,11 @@ class EvaluationReport:
             "wall_s": round(sum(r.timing.wall_s for r in self.reports), 2),
             "reports": [r.to_json() for r in self.reports],
         }
+
+
+def _success_rate(objects: list[Any]) -> float:
+    """The share of `objects` whose true verdict is clearly or barely (1 for none)."""
+    return sum(o.verdict_true in SUCCESSES for o in objects) / len(objects) if objects else 1.0
 
 
 def evaluate_task(

@@ -92,5 +92,7 @@ def run(args: argparse.Namespace) -> int:
     room = document["room"]
     print(f"{'room (in thought)':24s} {room['learned_region']} of {room['objects']} fit the learned region, "
           f"{room['true_region']} the true one")
+    print(f"{'with room (true region)':24s} {document['scenes_with_room']} scenes, success_rate_true "
+          f"{document['success_rate_true_with_room']}")
     print(path)
     return EXIT_OK if evaluation.succeeded else EXIT_PARTIAL

@@ -1,9 +1,11 @@
-"""The true region's spots for putting the work down in thought (`executor.room`); the
-whole count is checked end to end in test_execution.py (an open table: all fit) and
-test_faults.py (a full region: none fit)."""
+"""The true region's spots for putting the work down in thought (`executor.room`), and how
+an evaluation sums the room; the count itself is checked end to end in test_execution.py
+(an open table: all fit) and test_faults.py (a full region: none fit)."""
 
 import numpy as np
 
+from executor.evaluation import EvaluationReport
+from executor.results import ExecutionReport, ExecutionTiming, ObjectResult
 from executor.room import Room, true_region_candidates
 from executor.tasks import Region, polygon_signed_distance, rectangle
 
@@ -31,3 +33,27 @@ def test_true_region_spots_are_deep_enough_and_deepest_first():
 def test_room_reads_as_json():
     assert Room(objects=3, learned_region=2, true_region=3).to_json() == {
         "objects": 3, "learned_region": 2, "true_region": 3}
+
+
+def _result(name: str, verdict: str) -> ObjectResult:
+    stage = "done" if verdict == "clearly" else "place"
+    return ObjectResult(id=name, truth=name, stage=stage, reason="", attempts=1, relays=0, verdict_learned=verdict,
+                        verdict_true=verdict, margin=None, signed_distance_m=None)
+
+
+def _scene(seed: int, verdicts: list[str], room: Room | None) -> ExecutionReport:
+    objects = tuple(_result(f"o{seed}{k}", v) for k, v in enumerate(verdicts))
+    return ExecutionReport(task="T1", seed=seed, time_step=0.005, objects=objects, skipped=(), disturbed=(),
+                           bystanders=5, issues=(), timing=ExecutionTiming(1.0, 10.0, 5.0, 8.0), room=room)
+
+
+def test_an_evaluation_sums_the_room_and_rates_the_scenes_with_room_apart():
+    evaluation = EvaluationReport("T1", 0, 0.005, (
+        _scene(0, ["clearly", "failed"], Room(objects=2, learned_region=2, true_region=2)),
+        _scene(1, ["failed", "failed"], Room(objects=2, learned_region=0, true_region=1)),
+        _scene(2, ["clearly"], None),  # the shelf unseen: no room was measured
+    ))
+    document = evaluation.to_json()
+    assert document["room"] == {"objects": 4, "learned_region": 2, "true_region": 3}
+    assert document["success_rate_true"] == 0.4
+    assert document["scenes_with_room"] == 1 and document["success_rate_true_with_room"] == 0.5
