@@ -147,7 +147,8 @@ class ExecutionReport:
         failure: why the execution could not start at all (e.g. "perceive: the camera lost
             every frame ..."), None when it ran.
         room: how many of the selected objects fit, put down in thought at the start, in
-            the learned and in the true region (`executor.room`); None when it did not run.
+            the learned and in the true region (`executor.room`); None when it did not run
+            or the shelf was not seen.
     """
 
     task: str
