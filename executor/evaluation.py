@@ -4,7 +4,13 @@
 (with Meshcat when a replay is wanted), lay out a random scene for the task from the seed,
 carry out the goal, and write `replay.html` and `report.json`. `evaluate_task` runs the
 same on N scenes (seeds seed, seed + 1, ...) and summarises them (`grounded evaluate`,
-`evaluation.json`):
+`evaluation.json`).
+
+A scene is the first of its seed's random layouts whose true region holds all the task's
+work (`scene_layout`): a layout whose target is too full for the work, whatever is done
+short of moving what the task is not about, measures the layout and not the executor. The
+layouts set aside are counted (`redrawn`); `full_scenes=True` keeps the first layout.
+The figures:
 
 - success_rate_true: share of the selected objects whose true verdict is clearly or barely;
 - disturbed_rate: share of the bystanders (objects the robot did not set out to move) that
@@ -31,11 +37,12 @@ from typing import Any
 
 import numpy as np
 
-from executor.execution import ExecutionParams, execute_task
-from executor.layout import sample_layout
+from executor.execution import ExecutionParams, PlacementRules, execute_task
+from executor.layout import Layout, LayoutError, sample_layout
 from executor.motion import PlanningScene
 from executor.parallel import cached, run_jobs
 from executor.results import ExecutionReport
+from executor.room import scene_room
 from executor.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.verdicts import ALMOST, CLEARLY, FAILED, SUCCESSES, VERDICTS
 from executor.world import build_world
@@ -46,6 +53,37 @@ from perception.files import write_json_atomic, write_text_atomic
 # scene faster than real time with hydroelastic contact (2 ms runs at about 0.4x), and the
 # friction grasps hold at it (tests/executor/test_world_control.py lifts at 5 ms).
 DEFAULT_TIME_STEP = 0.005
+
+
+# Layouts a seed draws in search of one with room for the task's work before giving up.
+SCENE_DRAWS = 50
+
+
+def scene_layout(
+    scenario: Scenario, task: str, seed: int, *, params: ExecutionParams = ExecutionParams(), full_scenes: bool = False
+) -> tuple[Layout, int]:
+    """The layout of the scene of `seed` for `task`, and how many drawn before it were set
+    aside: the first of the seed's random layouts whose true region holds all the task's
+    work, put down in thought with the executor's rules from the ground truth
+    (`executor.room.scene_room`). With `full_scenes`, or when the scenario's faults fill
+    the target on purpose, the first layout.
+
+    Raises:
+        LayoutError: no layout with room in `SCENE_DRAWS` draws.
+    """
+    rng = np.random.default_rng(seed)
+    rules = PlacementRules(scenario, params)
+    for redrawn in range(SCENE_DRAWS):
+        layout = sample_layout(scenario, rng, task=task)
+        if full_scenes or scenario.faults.fill_target:
+            return layout, 0
+        room = scene_room(rules, layout, task)
+        if room.true_region == room.objects:
+            return layout, redrawn
+    raise LayoutError(
+        f"none of {SCENE_DRAWS} layouts for {task} (seed {seed}) has room in its target region for all its work; "
+        "place fewer objects, enlarge the target, or pass --full-scenes to execute such a scene anyway"
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +106,7 @@ def run_scene(
     time_step: float | None = DEFAULT_TIME_STEP,
     replay: bool = True,
     extra: dict[str, Any] | None = None,
+    full_scenes: bool = False,
 ) -> SceneRun:
     """Execute a goal in a new random scene and write its replay and report.
 
@@ -81,6 +120,8 @@ def run_scene(
         time_step: the plant's time step (s); None keeps the scenario's.
         replay: record the execution in Meshcat and write replay.html.
         extra: keys added to report.json (e.g. where the goal came from).
+        full_scenes: execute the seed's first layout even when its target has no room
+            for all the work (`scene_layout`).
     """
     from pydrake.geometry import Meshcat
 
@@ -89,9 +130,11 @@ def run_scene(
     meshcat = Meshcat() if replay else None
     world = build_world(scenario, meshcat=meshcat, time_step=time_step)
     context = world.create_context()
-    world.apply_layout(context, sample_layout(scenario, np.random.default_rng(seed), task=task))
+    layout, redrawn = scene_layout(scenario, task, seed, params=params, full_scenes=full_scenes)
+    world.apply_layout(context, layout)
     recorder = ReplayRecorder(meshcat) if meshcat is not None else None
     report = execute_task(world, context, goal, task, seed=seed, params=params, replay=recorder)
+    report = dataclasses.replace(report, redrawn=redrawn)
     replay_path = report_path = None
     if out is not None:
         folder = Path(out)
@@ -182,6 +225,7 @@ class EvaluationReport:
             "verdict_counts": counts,
             "stage_counts": stages,
             "room": self.room,
+            "redrawn": sum(r.redrawn for r in self.reports),
             "scenes_with_room": len(self.with_room),
             "success_rate_true_with_room": round(_success_rate([o for r in self.with_room for o in r.objects]), 4),
             "pick_and_places": len(planning),
@@ -212,6 +256,7 @@ def evaluate_task(
     workers: int = 1,
     ray_address: str | None = None,
     finished: Callable[[int, int], None] | None = None,
+    full_scenes: bool = False,
 ) -> EvaluationReport:
     """Execute a goal on `scenes` seeded random scenes (no replay) and gather the figures.
 
@@ -233,12 +278,14 @@ def evaluate_task(
             overrides `workers`.
         finished: with several workers or Ray, called as finished(done, total) as scenes end
             (their reports come back together at the end).
+        full_scenes: execute each seed's first layout even when its target has no room for
+            all the work (`scene_layout`).
     """
     if scenes < 1:
         raise ValueError(f"scenes={scenes!r} must be >= 1")
     text = scenario_to_yaml(scenario)
     goal_doc = goal.to_json()
-    jobs = [(text, goal_doc, task, seed + k, params, time_step) for k in range(scenes)]
+    jobs = [(text, goal_doc, task, seed + k, params, time_step, full_scenes) for k in range(scenes)]
     if workers == 1 and ray_address is None:
         # In this process, scene by scene, so that progress is reported as each ends.
         reports = []
@@ -257,7 +304,7 @@ def evaluate_task(
 
 def _scene_job(
     scenario_yaml: str, goal_doc: dict[str, Any], task: str, seed: int, params: ExecutionParams,
-    time_step: float | None,
+    time_step: float | None, full_scenes: bool,
 ) -> ExecutionReport:
     """One evaluated scene; the world and planning scene are built once per process."""
     world = cached(("world", scenario_yaml, time_step),
@@ -265,9 +312,11 @@ def _scene_job(
     plan_scene = cached(("planning-scene", scenario_yaml, params.motion),
                         lambda: PlanningScene(world.scenario, params=params.motion, seed=seed))
     context = world.create_context()
-    world.apply_layout(context, sample_layout(world.scenario, np.random.default_rng(seed), task=task))
-    return execute_task(world, context, TaskGoal.from_json(goal_doc), task, seed=seed, params=params,
-                        scene=plan_scene)
+    layout, redrawn = scene_layout(world.scenario, task, seed, params=params, full_scenes=full_scenes)
+    world.apply_layout(context, layout)
+    report = execute_task(world, context, TaskGoal.from_json(goal_doc), task, seed=seed, params=params,
+                          scene=plan_scene)
+    return dataclasses.replace(report, redrawn=redrawn)
 
 
 # What depends on the machine's speed, not on the seeds: left out when comparing runs.

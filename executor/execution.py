@@ -276,7 +276,76 @@ def _appearance_cost(a: FloatArray, b: FloatArray) -> float:
     return float(np.abs(a[:2] - b[:2]).sum() / 0.01 + np.abs(a[2:] - b[2:]).sum() / 0.4)
 
 
-class _Execution:
+class PlacementRules:
+    """The geometry of putting objects down, from the scenario and the execution's
+    parameters alone: the supports and their fixtures, the turns tried, the clearances and
+    the fingers' room. An execution follows these rules, and so does the check of a
+    scene's room before it is executed (`executor.room.scene_room`)."""
+
+    def __init__(self, scenario: Any, params: ExecutionParams) -> None:
+        self.scenario = scenario
+        self.params = params
+
+    def supports(self, shelf: ShelfPose) -> dict[str, Support]:
+        """The surfaces objects rest on: the perceived shelf top and the table."""
+        table = self.scenario.table
+        return {
+            "shelf": Support("shelf", Footprint(shelf.x, shelf.y, *self.scenario.shelf.size, shelf.yaw),
+                             table.top_z + self.scenario.shelf.height),
+            "table": Support("table", Footprint(table.center_xy[0], table.center_xy[1], *table.size), table.top_z),
+        }
+
+    def fixture_obstacles(self, support: Support, shelf: ShelfPose) -> list[Footprint]:
+        """What a footprint on `support` must keep clear of besides the objects: the
+        shelf's base on the table, the marker on the shelf (which perception needs to see)."""
+        if support.name == "table":
+            return [Footprint(shelf.x, shelf.y, *self.scenario.shelf.size, shelf.yaw)]
+        return [_marker_footprint(self.scenario, shelf)]
+
+    def flat_fixtures(self, support: Support, shelf: ShelfPose) -> list[Footprint]:
+        """The fixtures on `support` that the fingers pass above: the shelf's marker."""
+        return [] if support.name == "table" else [_marker_footprint(self.scenario, shelf)]
+
+    def fit(self, hand: tuple[float, float, float, float, float] | None, obstacles: Sequence[Footprint],
+            support: Support, shelf: ShelfPose) -> dict[str, Any]:
+        """`choose_placement`'s geometric keywords: clearances, edge margin, the fingers and
+        what they must clear (`obstacles` but the flat fixtures of `support`)."""
+        pp = self.params.placement
+        flat = self.flat_fixtures(support, shelf)
+        return {"clearance": pp.clearance, "edge_margin": pp.edge_margin, "hand": hand,
+                "hand_clearance": pp.hand_clearance, "hand_obstacles": [o for o in obstacles if o not in flat]}
+
+    def presumed_hand(self, estimate: ObjectEstimate) -> tuple[float, float, float, float, float] | None:
+        """The fingers of the object's first grasp (for an object not planned yet)."""
+        try:
+            grasp = grasp_candidates(estimate, self.params.grasp)[0]
+        except GraspError:
+            return None
+        return grasp.hand_footprint(self.release_opening(grasp))
+
+    def release_opening(self, grasp: Grasp) -> float:
+        return min(grasp.opening, grasp.across + 2 * self.params.grasp.release_clearance)
+
+    def turns(self, estimate: ObjectEstimate, support: Support, others: Sequence[ObjectEstimate] = ()) -> list[float]:
+        """Yaw offsets tried at each candidate: the object as it lies, then squared with
+        its support's edges (either way), then alongside the objects on that support
+        (either way), then every 30 degrees. A long object in a crowded region may fit
+        only one way: lined up with the edge or with its neighbour."""
+        top = support.top
+        beside = [o.yaw for o in others if o.support == support.name]
+        yaws = [estimate.yaw, top.yaw, top.yaw + math.pi / 2]
+        yaws += [y + k * math.pi / 2 for y in beside for k in (0, 1)]
+        yaws += [top.yaw + k * math.pi / 6 for k in range(1, 6) if k != 3]
+        turns: list[float] = []
+        for yaw in yaws:
+            turn = round(_half_turn(yaw - estimate.yaw), 3)
+            # The footprint is symmetric: turns half a turn apart, or nearly equal, are one.
+            if all(abs(_half_turn(turn - t)) > 0.05 for t in turns):
+                turns.append(turn)
+        return turns[: self.params.placement.max_turns]
+
+
+class _Execution(PlacementRules):
     """The state of one execution (internal): world, simulator, perception, tracks."""
 
     def __init__(
@@ -293,14 +362,13 @@ class _Execution:
     ) -> None:
         from executor.perception_eval import Camera, make_perceiver
 
+        super().__init__(world.scenario, params)
         self.world = world
-        self.scenario = world.scenario
         self.context = context
         self.goal = goal
         self.task = task
         self.task_spec = world.scenario.task(task)
         self.seed = seed
-        self.params = params
         self.scene = scene
         self.replay = replay
         self.rng = np.random.default_rng(seed)
@@ -558,22 +626,6 @@ class _Execution:
         polyline[:, 7:] = 0.5 * (opening if command is None else command)
         return tuple(polyline[1:-1])
 
-    def supports(self, shelf: ShelfPose) -> dict[str, Support]:
-        """The surfaces objects rest on: the perceived shelf top and the table."""
-        table = self.scenario.table
-        return {
-            "shelf": Support("shelf", Footprint(shelf.x, shelf.y, *self.scenario.shelf.size, shelf.yaw),
-                             table.top_z + self.scenario.shelf.height),
-            "table": Support("table", Footprint(table.center_xy[0], table.center_xy[1], *table.size), table.top_z),
-        }
-
-    def fixture_obstacles(self, support: Support, shelf: ShelfPose) -> list[Footprint]:
-        """What a footprint on `support` must keep clear of besides the objects: the
-        shelf's base on the table, the marker on the shelf (which perception needs to see)."""
-        if support.name == "table":
-            return [Footprint(shelf.x, shelf.y, *self.scenario.shelf.size, shelf.yaw)]
-        return [_marker_footprint(self.scenario, shelf)]
-
     def choose_place(
         self,
         estimate: ObjectEstimate,
@@ -671,32 +723,11 @@ class _Execution:
             "place", "no arm reaches both the object and the goal's region, and no relay spot is free from which "
             "the other arm reaches the goal: " + "; ".join(errors))
 
-    def fit(self, hand: tuple[float, float, float, float, float] | None, obstacles: Sequence[Footprint],
-            support: Support, shelf: ShelfPose) -> dict[str, Any]:
-        """`choose_placement`'s geometric keywords: clearances, edge margin, the fingers and
-        what they must clear (`obstacles` but the flat fixtures of `support`)."""
-        pp = self.params.placement
-        flat = self.flat_fixtures(support, shelf)
-        return {"clearance": pp.clearance, "edge_margin": pp.edge_margin, "hand": hand,
-                "hand_clearance": pp.hand_clearance, "hand_obstacles": [o for o in obstacles if o not in flat]}
-
-    def flat_fixtures(self, support: Support, shelf: ShelfPose) -> list[Footprint]:
-        """The fixtures on `support` that the fingers pass above: the shelf's marker."""
-        return [] if support.name == "table" else [_marker_footprint(self.scenario, shelf)]
-
     def hand_of(self, options: Sequence[_ArmOption]) -> tuple[float, float, float, float, float] | None:
         """The open fingers' rectangle in the object's frame for the grasps of `options`
         (the widest when they differ)."""
         hands = [o.grasp.hand_footprint(self.release_opening(o.grasp)) for o in options]
         return max(hands, key=lambda h: h[3]) if hands else None
-
-    def presumed_hand(self, estimate: ObjectEstimate) -> tuple[float, float, float, float, float] | None:
-        """The fingers of the object's first grasp (for an object not planned yet)."""
-        try:
-            grasp = grasp_candidates(estimate, self.params.grasp)[0]
-        except GraspError:
-            return None
-        return grasp.hand_footprint(self.release_opening(grasp))
 
     def leave_room(
         self,
@@ -771,24 +802,6 @@ class _Execution:
         # object lands a few millimetres off its target, and should still be clearly in.
         inside = [c for c in candidates if c.margin <= pp.preferred_margin]
         return inside + [c for c in candidates if pp.preferred_margin < c.margin <= pp.max_margin]
-
-    def turns(self, estimate: ObjectEstimate, support: Support, others: Sequence[ObjectEstimate] = ()) -> list[float]:
-        """Yaw offsets tried at each candidate: the object as it lies, then squared with
-        its support's edges (either way), then alongside the objects on that support
-        (either way), then every 30 degrees. A long object in a crowded region may fit
-        only one way: lined up with the edge or with its neighbour."""
-        top = support.top
-        beside = [o.yaw for o in others if o.support == support.name]
-        yaws = [estimate.yaw, top.yaw, top.yaw + math.pi / 2]
-        yaws += [y + k * math.pi / 2 for y in beside for k in (0, 1)]
-        yaws += [top.yaw + k * math.pi / 6 for k in range(1, 6) if k != 3]
-        turns: list[float] = []
-        for yaw in yaws:
-            turn = round(_half_turn(yaw - estimate.yaw), 3)
-            # The footprint is symmetric: turns half a turn apart, or nearly equal, are one.
-            if all(abs(_half_turn(turn - t)) > 0.05 for t in turns):
-                turns.append(turn)
-        return turns[: self.params.placement.max_turns]
 
     def place_among(
         self,
@@ -908,9 +921,6 @@ class _Execution:
         if up is None:
             return "blocked"
         return _PlaceSolution(at.q, pre.q, retreat.q, lower, up)
-
-    def release_opening(self, grasp: Grasp) -> float:
-        return min(grasp.opening, grasp.across + 2 * self.params.grasp.release_clearance)
 
     def target_support(self, shelf: ShelfPose) -> Support:
         """The support hE expects: the shelf top when the prototype of hE's location models

@@ -149,6 +149,8 @@ class ExecutionReport:
         room: how many of the selected objects fit, put down in thought at the start, in
             the learned and in the true region (`executor.room`); None when it did not run
             or the shelf was not seen.
+        redrawn: how many layouts the seed drew before this scene's and set aside, their
+            true region having no room for all their work (`executor.evaluation.scene_layout`).
     """
 
     task: str
@@ -162,6 +164,7 @@ class ExecutionReport:
     timing: ExecutionTiming
     failure: str | None = None
     room: Room | None = None
+    redrawn: int = 0
 
     @property
     def succeeded(self) -> bool:
@@ -182,5 +185,6 @@ class ExecutionReport:
             "issues": list(self.issues),
             "timing": self.timing.to_json(),
             "room": None if self.room is None else self.room.to_json(),
+            "redrawn": self.redrawn,
             "stages": STAGES,
         }

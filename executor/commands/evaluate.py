@@ -12,7 +12,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="execute a goal on N random scenes and measure success, disturbance and timing",
         description=(
             "Execute the goal (from --goal, or taught now by the simulated teachers) on N random scenes "
-            "of the task, scene k laid out and executed with seed S + k, and write the figures: the share "
+            "of the task, scene k laid out and executed with seed S + k (its first layout whose target has room "
+            "for all the task's work, unless --full-scenes), and write the figures: the share "
             "of selected objects placed inside the task's true region (clearly or barely), the share of "
             "other objects disturbed, learned verdicts of clearly that the truth calls almost or failed, "
             "the verdict counts, the median planning time of a pick-and-place and the median real-time "
@@ -67,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
             evaluation = evaluate_task(
                 scenario, goal, args.task, scenes=args.scenes, seed=args.seed, time_step=args.time_step,
                 progress=progress, workers=args.workers, ray_address=args.ray,
-                finished=lambda done, total: update(done, total, "scenes"),
+                finished=lambda done, total: update(done, total, "scenes"), full_scenes=args.full_scenes,
             )
     except RuntimeError as err:
         if "--ray needs Ray" in str(err):
@@ -94,5 +95,7 @@ def run(args: argparse.Namespace) -> int:
           f"{room['true_region']} the true one")
     print(f"{'with room (true region)':24s} {document['scenes_with_room']} scenes, success_rate_true "
           f"{document['success_rate_true_with_room']}")
+    if document["redrawn"]:
+        print(f"{'layouts set aside':24s} {document['redrawn']}, their target too full for their work")
     print(path)
     return EXIT_OK if evaluation.succeeded else EXIT_PARTIAL

@@ -36,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def add_goal_options(parser: argparse.ArgumentParser) -> None:
-    """--goal, --library and --time-step, shared with `grounded evaluate`."""
+    """--goal, --library, --time-step and --full-scenes, shared with `grounded evaluate`."""
     from executor.commands import options
     from executor.evaluation import DEFAULT_TIME_STEP
 
@@ -48,6 +48,11 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--time-step", type=float, default=DEFAULT_TIME_STEP, metavar="S",
         help=f"the physics time step in seconds (default {DEFAULT_TIME_STEP}; the scenario's is 0.002)",
+    )
+    parser.add_argument(
+        "--full-scenes", action="store_true",
+        help="lay out the seed's first random scene even when the task's target has no room for all its work "
+             "(default: such a layout is set aside and the seed draws the next one)",
     )
 
 
@@ -113,13 +118,15 @@ def run(args: argparse.Namespace) -> int:
     try:
         scene = run_scene(
             scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,
-            replay=not args.no_replay, extra={"source": source},
+            replay=not args.no_replay, extra={"source": source}, full_scenes=args.full_scenes,
         )
     except UnreachableGoalError as err:
         raise UserError(f"{args.goal or 'the taught goal'}: {err}") from None
     except LayoutError as err:
         raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     report = scene.report
+    if report.redrawn:
+        print(f"{report.redrawn} layouts of seed {args.seed} set aside first: the target had no room for all their work")
     for o in report.objects:
         where = "" if o.stage == "done" else f"  [{o.stage}] {o.reason}"
         margin = "-" if o.margin is None else f"{o.margin:.2f}"

@@ -1,12 +1,18 @@
-"""The true region's spots for putting the work down in thought (`executor.room`), and how
-an evaluation sums the room; the count itself is checked end to end in test_execution.py
-(an open table: all fit) and test_faults.py (a full region: none fit)."""
+"""The true region's spots for putting the work down in thought (`executor.room`), how an
+evaluation sums the room, and the ground-truth check that sets aside layouts without room
+before they are executed; the count itself is checked end to end in test_execution.py (an
+open table: all fit) and test_faults.py (a full region: none fit)."""
 
 import numpy as np
+import pytest
 
-from executor.evaluation import EvaluationReport
+from executor import evaluation
+from executor.evaluation import EvaluationReport, scene_layout
+from executor.execution import ExecutionParams, PlacementRules
+from executor.layout import LayoutError, sample_layout
 from executor.results import ExecutionReport, ExecutionTiming, ObjectResult
-from executor.room import Room, true_region_candidates
+from executor.room import Room, scene_room, true_region_candidates
+from executor.scenario import load_scenario
 from executor.tasks import Region, polygon_signed_distance, rectangle
 
 
@@ -57,3 +63,58 @@ def test_an_evaluation_sums_the_room_and_rates_the_scenes_with_room_apart():
     assert document["room"] == {"objects": 4, "learned_region": 2, "true_region": 3}
     assert document["success_rate_true"] == 0.4
     assert document["scenes_with_room"] == 1 and document["success_rate_true_with_room"] == 0.5
+
+
+# --- Scenes with room for their work.
+
+
+@pytest.fixture(scope="module")
+def world_t3():
+    """The default world, its rules, and the first seed whose first T3 layout has a shelf
+    too full for the green tea bag still on the table (seed 5 with today's layouts)."""
+    scenario = load_scenario()
+    rules = PlacementRules(scenario, ExecutionParams())
+    for seed in range(40):
+        room = scene_room(rules, sample_layout(scenario, np.random.default_rng(seed), task="T3"), "T3")
+        if room.true_region < room.objects:
+            return scenario, rules, seed
+    raise AssertionError("no T3 layout of seeds 0-39 lacks room: the layouts no longer crowd the shelf")
+
+
+def test_the_ground_truth_room_counts_the_true_work(world_t3):
+    scenario, rules, full_seed = world_t3
+    # T3's work is the green tea bag the layout leaves on the table (the other is on the shelf).
+    room = scene_room(rules, sample_layout(scenario, np.random.default_rng(full_seed), task="T3"), "T3")
+    assert (room.objects, room.learned_region, room.true_region) == (1, 0, 0)
+    # On an empty shelf every layout's work fits; the fill_target fault packs it full.
+    filled = load_scenario(overrides="faults: {fill_target: true}")
+    room = scene_room(PlacementRules(filled, ExecutionParams()),
+                      sample_layout(filled, np.random.default_rng(0), task="T3"), "T3")
+    assert room.objects == 1 and room.true_region == 0
+
+
+def test_a_layout_without_room_is_set_aside_and_the_seed_draws_the_next(world_t3):
+    scenario, rules, full_seed = world_t3
+    layout, redrawn = scene_layout(scenario, "T3", full_seed)
+    assert redrawn >= 1
+    room = scene_room(rules, layout, "T3")
+    assert room.objects >= 1 and room.true_region == room.objects
+    # The same seed draws the same scene; --full-scenes keeps the first layout.
+    again, redrawn_again = scene_layout(scenario, "T3", full_seed)
+    assert redrawn_again == redrawn and again.to_json() == layout.to_json()
+    first, none = scene_layout(scenario, "T3", full_seed, full_scenes=True)
+    assert none == 0
+    assert first.to_json() == sample_layout(scenario, np.random.default_rng(full_seed), task="T3").to_json()
+    # A scene with room is its seed's first layout, as before the check.
+    kept, zero = scene_layout(scenario, "T3", 0)
+    assert zero == 0 and kept.to_json() == sample_layout(scenario, np.random.default_rng(0), task="T3").to_json()
+
+
+def test_no_layout_with_room_is_bad_input_that_names_the_way_out(world_t3, monkeypatch):
+    scenario, _, full_seed = world_t3
+    monkeypatch.setattr(evaluation, "SCENE_DRAWS", 1)
+    with pytest.raises(LayoutError, match=r"none of 1 layouts for T3 .* has room .* --full-scenes"):
+        scene_layout(scenario, "T3", full_seed)
+    # A target filled on purpose is executed as it is drawn.
+    filled = load_scenario(overrides="faults: {fill_target: true}")
+    assert scene_layout(filled, "T3", full_seed)[1] == 0
