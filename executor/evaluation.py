@@ -140,7 +140,8 @@ def run_scene(
         folder = Path(out)
         if recorder is not None:
             replay_path = write_text_atomic(folder / "replay.html", recorder.finish())
-        document = {**report.to_json(), "scenario": scenario.source_path or scenario.name, **(extra or {})}
+        document = {**report.to_json(), "scenario": scenario.source_path or scenario.name, "full_scenes": full_scenes,
+                    **(extra or {})}
         report_path = write_json_atomic(folder / "report.json", document)
     return SceneRun(report, replay_path, report_path)
 

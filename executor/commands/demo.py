@@ -136,15 +136,14 @@ def _scene_with_work(recorder, goal, *, first_seed: int, tries: int = 10) -> tup
     goal selects (hC holds, hE does not yet); and how many scenes were passed over. A goal
     learned from two demonstrations knows only their kinds and colours, so a random scene
     may hold nothing for it to do."""
-    import numpy as np
-
-    from executor.layout import sample_layout
+    from executor.evaluation import scene_layout
     from executor.perception_eval import make_perceiver
 
     world = recorder.world
     for k in range(tries):
         context = world.create_context()
-        world.apply_layout(context, sample_layout(world.scenario, np.random.default_rng(first_seed + k), task="T5"))
+        # The scene `run_scene` lays out for the seed.
+        world.apply_layout(context, scene_layout(world.scenario, "T5", first_seed + k)[0])
         state = recorder.observe(context, make_perceiver(world, context, calibration=recorder.calibration))
         if any(goal.evaluate_criteria(b).satisfied and not goal.evaluate_expectations(b).satisfied for b in state.beliefs):
             return first_seed + k, k

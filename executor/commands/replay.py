@@ -78,11 +78,10 @@ def _serve(folder, port: int) -> int:
 def _live(document: dict, goal_path) -> int:
     import time
 
-    import numpy as np
     from pydrake.geometry import Meshcat
 
+    from executor.evaluation import scene_layout
     from executor.execution import execute_task
-    from executor.layout import sample_layout
     from executor.scenario import load_scenario
     from executor.world import build_world
     from learning.goal import TaskGoal
@@ -93,7 +92,8 @@ def _live(document: dict, goal_path) -> int:
     meshcat = Meshcat()
     world = build_world(scenario, meshcat=meshcat, time_step=document.get("time_step"))
     context = world.create_context()
-    world.apply_layout(context, sample_layout(scenario, np.random.default_rng(seed), task=task))
+    layout, _ = scene_layout(scenario, task, seed, full_scenes=bool(document.get("full_scenes", False)))
+    world.apply_layout(context, layout)
     print(f"watch at {meshcat.web_url()} ; re-running {task} with seed {seed} ...")
     time.sleep(2.0)  # time to open the page before the robot moves
     report = execute_task(world, context, goal, task, seed=seed)
