@@ -29,6 +29,7 @@ perception fails (the object's stage "perceive", or "verify" at the end).
 """
 
 import dataclasses
+import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -110,6 +111,12 @@ class PlacementParams:
             still to be placed (see `_Execution.leave_room`); 0 takes the first free one.
         room_margin: in that check, the object placed is taken as this much larger on every
             side (m): it lands, and is seen, a few millimetres off its target.
+        arrange_objects: how many objects (the one being placed, then those still to do)
+            are arranged together in the goal's region, each where an arm that can take it
+            reaches (see `_Execution.arrange`); 1 places each on its own. Each one more
+            multiplies the orders tried.
+        arrange_reach_checks: in that arrangement, free spots whose reach is checked for
+            each object before the order is given up.
     """
 
     samples_per_model: int = 500
@@ -126,6 +133,8 @@ class PlacementParams:
     max_turns: int = 10
     room_checks: int = 40
     room_margin: float = 0.006
+    arrange_objects: int = 2
+    arrange_reach_checks: int = 5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -261,6 +270,16 @@ class _ArmOption:
     descend: tuple[FloatArray, ...]
     lift: tuple[FloatArray, ...]
     place: dict[tuple[float, float, float], _PlaceSolution] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Carrier:
+    """An arm that reaches a grasp of an object, for arranging placements (internal): the
+    grasp pose by IK only, its configuration the seed for the place pose's."""
+
+    arm: str
+    grasp: Grasp
+    q_lift: FloatArray
 
 
 def _appearance(belief: Belief) -> FloatArray:
@@ -643,10 +662,123 @@ class _Execution(PlacementRules):
         (default `PlacementParams.max_reach_checks`)."""
         candidates = self.goal_candidates(shelf)
         support = self.target_support(shelf)
+        first = None
         if leave_room:
+            first = self.arrange(estimate, options, others, shelf, candidates, support)
             candidates = self.leave_room(estimate, self.hand_of(options), candidates, support, others, shelf)
         return self.place_among(estimate, options, others, shelf, q_start, candidates, support,
-                                max_unreachable=max_unreachable)
+                                max_unreachable=max_unreachable, first=first)
+
+    def arrange(
+        self,
+        estimate: ObjectEstimate,
+        options: list[_ArmOption],
+        others: list[ObjectEstimate],
+        shelf: ShelfPose,
+        candidates: list[PlacementCandidate],
+        support: Support,
+    ) -> Placement | None:
+        """Where to put the object so that the next objects still to do fit after it, each
+        at a spot that an arm able to take it reaches: the object's spot in the first order
+        of them that fits them all, put down in thought one after another at the first free
+        spot an arm reaches (its place pose by IK, a cheap screen); None when nothing is
+        still to do, when the next objects are carried by the same arms as this one (then
+        room alone decides, `leave_room`), or when no order fits them all.
+
+        Room alone is not enough where the arms reach different parts of the region: the
+        first object put down on the half of the shelf that only the arm holding the next
+        one reaches leaves the next no spot, though the other way round both fit.
+        """
+        pp = self.params.placement
+        pending = {t.belief.id for t in self.pending if t.belief is not None}
+        later = [o for o in others if o.belief_id in pending][: max(pp.arrange_objects - 1, 0)]
+        if not later:
+            return None
+        everything = [estimate] + others
+        carriers = {estimate.belief_id: [_Carrier(o.arm, o.grasp, o.q_lift) for o in options]}
+        for item in later:
+            carriers[item.belief_id] = self.carriers(item, [o for o in everything if o is not item], shelf)
+        # Objects carried by the same arms reach the same spots: room alone (`leave_room`)
+        # decides among them; one that no arm takes holds no spot.
+        arms = {o.arm for o in options}
+        items = [estimate] + [o for o in later if carriers[o.belief_id]
+                              and {c.arm for c in carriers[o.belief_id]} != arms]
+        if len(items) < 2:
+            return None
+        fixtures = self.fixture_obstacles(support, shelf)
+
+        def put(item: ObjectEstimate, moved: dict[str, ObjectEstimate]) -> Placement:
+            # The first free spot an arm that takes `item` reaches, the objects of `moved`
+            # where they were put down in thought, the others where they are.
+            around = [moved.get(o.belief_id, o) for o in everything if o.belief_id != item.belief_id]
+            obstacles = [o.footprint() for o in around] + fixtures
+            arms = carriers[item.belief_id]
+            return choose_placement(
+                candidates, item.footprint(), [support], obstacles,
+                reachable=lambda placed, sup: self.reaches_place(arms, item, placed, sup, around, shelf),
+                max_reach_checks=pp.arrange_reach_checks, turns=self.turns(item, support, around),
+                **self.fit(self.hand_of(arms), obstacles, support, shelf))
+
+        try:
+            # A next object whose arms reach no free spot even before anything moves (it
+            # needs a relay, or the region is full) fails every order: the usual search
+            # decides. The object being placed is tried alone by the first order.
+            for item in items[1:]:
+                put(item, {})
+        except PlanningError:
+            return None
+        for order in itertools.permutations(items):
+            moved: dict[str, ObjectEstimate] = {}
+            spots: dict[str, Placement] = {}
+            try:
+                for item in order:
+                    spots[item.belief_id] = spot = put(item, moved)
+                    moved[item.belief_id] = dataclasses.replace(
+                        item, p_W=(spot.footprint.x, spot.footprint.y), yaw=spot.footprint.yaw,
+                        support=support.name, support_z=support.z)
+            except PlanningError:
+                if not moved:
+                    return None  # the object being placed fits nowhere its arms reach
+                continue
+            return spots[estimate.belief_id]
+        return None
+
+    def carriers(self, estimate: ObjectEstimate, around: Sequence[ObjectEstimate], shelf: ShelfPose) -> list[_Carrier]:
+        """The arms that reach the object's first grasp from home, among `around` (the
+        grasp pose by IK only: a cheap screen)."""
+        try:
+            grasp = grasp_candidates(estimate, self.params.grasp)[0]
+        except GraspError:
+            return []
+        free = SceneState(tuple(o.obstacle() for o in around))
+        out = []
+        for arm in self.world.arms:
+            at = self.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=self.q_home, opening=grasp.opening,
+                                     state=free, restarts=0, repair=False)
+            if at.success:
+                out.append(_Carrier(arm, grasp, at.q))
+        return out
+
+    def reaches_place(
+        self,
+        options: Sequence[_Carrier],
+        estimate: ObjectEstimate,
+        placed: Footprint,
+        support: Support,
+        around: Sequence[ObjectEstimate],
+        shelf: ShelfPose,
+    ) -> bool:
+        """Whether an arm of `options` has a collision-free configuration that sets the
+        object down at `placed` among `around` (the place pose only: a cheap screen)."""
+        obstacles = tuple(o.obstacle() for o in around)
+        for option in options:
+            X_place = place_pose(option.grasp, [placed.x, placed.y], support.z, placed.yaw - estimate.yaw,
+                                 self.params.grasp)
+            held = SceneState(obstacles, option.grasp.held(shrink=self.params.held_shrink))
+            if self.scene.solve_ik(option.arm, X_place, shelf=shelf, q_seed=option.q_lift, opening=option.grasp.across,
+                                   state=held, restarts=0, repair=False).success:
+                return True
+        return False
 
     def choose_relay(
         self,
@@ -723,7 +855,7 @@ class _Execution(PlacementRules):
             "place", "no arm reaches both the object and the goal's region, and no relay spot is free from which "
             "the other arm reaches the goal: " + "; ".join(errors))
 
-    def hand_of(self, options: Sequence[_ArmOption]) -> tuple[float, float, float, float, float] | None:
+    def hand_of(self, options: Sequence[_ArmOption | _Carrier]) -> tuple[float, float, float, float, float] | None:
         """The open fingers' rectangle in the object's frame for the grasps of `options`
         (the widest when they differ)."""
         hands = [o.grasp.hand_footprint(self.release_opening(o.grasp)) for o in options]
@@ -815,9 +947,11 @@ class _Execution(PlacementRules):
         *,
         also: Callable[[Footprint, Support], bool] | None = None,
         max_unreachable: int | None = None,
+        first: Placement | None = None,
     ) -> tuple[Placement, _ArmOption, float]:
         """The first candidate on `support` that is free and that an arm option reaches (and
-        that passes `also`), with the arm of the shortest motion."""
+        that passes `also`), with the arm of the shortest motion; `first` (a spot and turn
+        from `arrange`) before all of them."""
         pp = self.params.placement
         obstacles = [o.footprint() for o in others] + self.fixture_obstacles(support, shelf)
         reached: dict[tuple[float, float, float], _ArmOption] = {}
@@ -861,15 +995,24 @@ class _Execution(PlacementRules):
             reached[_key(placed)] = best[1]
             return True
 
-        try:
-            placement = choose_placement(
-                candidates, estimate.footprint(), [support], obstacles, reachable=reachable,
-                max_reach_checks=pp.max_reach_checks if max_unreachable is None else max_unreachable,
-                turns=self.turns(estimate, support, others),
-                **self.fit(self.hand_of(options), obstacles, support, shelf),
-            )
-        except PlanningError as err:
-            raise ExecutionFailure("place", f"{err.reason} on the {support.name}") from None
+        geometry = self.fit(self.hand_of(options), obstacles, support, shelf)
+        placement = None
+        if first is not None:
+            try:
+                placement = choose_placement([first.candidate], estimate.footprint(), [support], obstacles,
+                                             reachable=reachable, max_reach_checks=1,
+                                             turns=[first.footprint.yaw - estimate.yaw], **geometry)
+            except PlanningError:
+                placement = None  # planned fully, the arranged spot fails: the usual order
+        if placement is None:
+            try:
+                placement = choose_placement(
+                    candidates, estimate.footprint(), [support], obstacles, reachable=reachable,
+                    max_reach_checks=pp.max_reach_checks if max_unreachable is None else max_unreachable,
+                    turns=self.turns(estimate, support, others), **geometry,
+                )
+            except PlanningError as err:
+                raise ExecutionFailure("place", f"{err.reason} on the {support.name}") from None
         option = reached[_key(placement.footprint)]
         return placement, option, placement.footprint.yaw - estimate.yaw
 
