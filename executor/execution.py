@@ -62,6 +62,7 @@ from executor.placement import (
     from_frame,
     leave_room_first,
     placement_candidates,
+    satisfies_placement,
 )
 from executor.goal_reach import check_goal_reachable
 from executor.planning import PlanningError, edge_is_free
@@ -105,6 +106,9 @@ class PlacementParams:
             scenes each, 4 of T4's 60 objects and 1 of T2's 18).
         relay_onward_checks: relay spots whose onward placement is checked before the
             search gives up.
+        relay_grid: spacing (m) of the grid of relay spots over each support. At 1.5 cm a
+            tea bag that only the left arm takes found no spot from which the right arm
+            takes it on (T2, seed 12); at 1 cm it does.
         max_turns: how many yaws are tried at each candidate (see `turns`): the object as
             it lies, squared with its support's edges, alongside its neighbours, every 30°.
         room_checks: how many free candidates are checked for leaving room for the objects
@@ -130,6 +134,7 @@ class PlacementParams:
     similar_reach: float = 0.1
     relay_margin: float = 0.0
     relay_onward_checks: int = 3
+    relay_grid: float = 0.01
     max_turns: int = 10
     room_checks: int = 40
     room_margin: float = 0.006
@@ -812,10 +817,13 @@ class _Execution(PlacementRules):
         for support in self.supports(shelf).values():
             # A grid over the support, nearest the mid-plane first, then nearest the shoulders.
             top = support.top
-            u = np.arange(-0.5 * top.length, 0.5 * top.length + 1e-9, 0.015)
-            v = np.arange(-0.5 * top.width, 0.5 * top.width + 1e-9, 0.015)
+            u = np.arange(-0.5 * top.length, 0.5 * top.length + 1e-9, pp.relay_grid)
+            v = np.arange(-0.5 * top.width, 0.5 * top.width + 1e-9, pp.relay_grid)
             grid = from_frame(top.pose, np.array([[a, b] for a in u for b in v]))
             grid = grid[np.abs(grid[:, 1]) < 0.2]
+            # Not where hE already holds (on another surface, say): set down there, the
+            # object would count as done and not be taken on.
+            grid = grid[~satisfies_placement(self.goal.expectations, grid, (shelf.x, shelf.y, shelf.yaw))]
             order = np.lexsort((grid[:, 0], np.round(np.abs(grid[:, 1]), 2)))
             candidates = [PlacementCandidate(grid[k].copy(), 0.0, 0.0) for k in order]
 

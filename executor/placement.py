@@ -130,6 +130,16 @@ def _score(terms: Sequence[GoalTerm], p_W: FloatArray, shelf_pose: Pose2 | None)
     return mean, margin.max(axis=0)
 
 
+def satisfies_placement(expectations: Sequence[GoalTerm], p_W: npt.ArrayLike, shelf_pose: Pose2 | None) -> npt.NDArray[np.bool_]:
+    """Which points (n, 2) in W satisfy every location term of hE (all False without one):
+    where an object set down would satisfy hE as far as placing decides."""
+    terms = _location_terms(expectations)
+    P = np.atleast_2d(np.asarray(p_W, dtype=np.float64))
+    if not terms or (shelf_pose is None and any(t.percept != "location" for t in terms)):
+        return np.zeros(len(P), dtype=bool)
+    return _score(terms, P, shelf_pose)[1] <= 1.0
+
+
 def placement_candidates(
     expectations: Sequence[GoalTerm],
     shelf_pose: Pose2 | None,

@@ -14,6 +14,7 @@ from executor.placement import (
     from_frame,
     leave_room_first,
     placement_candidates,
+    satisfies_placement,
     to_frame,
 )
 from executor.planning import PlanningError
@@ -49,6 +50,24 @@ def test_shelf_frame_expectations_are_placed_through_the_shelf_pose():
     assert all(SHELF.top.contains_points(c.p_W[None])[0] for c in cands[:50])
     with pytest.raises(PlanningError, match="shelf was not seen"):
         placement_candidates([SHELF_TOP], None, rng=np.random.default_rng(1))
+
+
+def test_where_a_placement_satisfies_every_location_term_of_he():
+    mean = RIGHT.model.mean_
+    shelf_mean = from_frame(SHELF_POSE, SHELF_TOP.model.mean_[None])[0]
+    far = [0.9, 0.9]
+    assert satisfies_placement([RIGHT], [mean, far], None).tolist() == [True, False]
+    # Every term must hold, a shelf-frame term needs the shelf's pose, and without a location
+    # term no point counts.
+    assert SHELF_TOP.model.membership(to_frame(SHELF_POSE, mean[None])[0]) == 0  # off the shelf
+    assert satisfies_placement([RIGHT, SHELF_TOP], [mean], SHELF_POSE).tolist() == [False]
+    assert satisfies_placement([SHELF_TOP], [shelf_mean], SHELF_POSE).tolist() == [True]
+    assert satisfies_placement([SHELF_TOP], [shelf_mean], None).tolist() == [False]
+    assert satisfies_placement([], [mean], None).tolist() == [False]
+    # Just inside the edge of the 2.5 sigma box (margin 1) in; a little beyond, out.
+    beyond = mean + 1.01 * RIGHT.model.tau_[0] * RIGHT.model.components_[0]
+    inside = mean + 0.999 * RIGHT.model.tau_[0] * RIGHT.model.components_[0]
+    assert satisfies_placement([RIGHT], [inside, beyond], None).tolist() == [True, False]
 
 
 def test_choose_rejects_collisions_overhangs_and_unreachable_poses_in_order():
