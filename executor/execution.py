@@ -51,7 +51,18 @@ from executor.grasping import (
     place_pose,
 )
 from executor.layout import room_in_region
-from executor.motion import MotionParams, Move, Obstacle, PlanningScene, SceneState, TimedMotion, joint_distance, plan_motion, straight_line_via
+from executor.motion import (
+    MotionParams,
+    Move,
+    Obstacle,
+    PlanningScene,
+    SceneState,
+    TimedMotion,
+    first_contact,
+    joint_distance,
+    plan_motion,
+    straight_line_via,
+)
 from executor.placement import (
     Fitting,
     Footprint,
@@ -240,8 +251,11 @@ class PickPlacePlan:
 
 
 @dataclasses.dataclass
-class _Track:
-    """One perceived object followed through the execution (internal, mutable)."""
+class Track:
+    """One perceived object followed through the execution (mutable).
+
+    After a failed grasp the object may lie anywhere the hand carried it: `carried_xy`
+    holds the start and end of that way until the object is seen again."""
 
     id: str
     appearance: FloatArray
@@ -249,6 +263,17 @@ class _Track:
     belief: Belief | None
     truth: str | None
     moved: bool = False
+    carried_xy: tuple[FloatArray, FloatArray] | None = None
+
+    def distance(self, p_xy: FloatArray) -> float:
+        """How far `p_xy` lies from where the object is expected (or from the way it was carried)."""
+        d = float(np.hypot(*(p_xy - self.expected_xy)))
+        if self.carried_xy is not None:
+            a, b = self.carried_xy
+            ab = b - a
+            s = float(np.clip((p_xy - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
+            d = min(d, float(np.hypot(*(p_xy - a - s * ab))))
+        return d
 
 
 @dataclasses.dataclass
@@ -298,6 +323,29 @@ def _appearance_cost(a: FloatArray, b: FloatArray) -> float:
         return 0.0
     # Sizes in cm, the hue histogram's L1 distance in units of 0.4 (a different colour is ~2).
     return float(np.abs(a[:2] - b[:2]).sum() / 0.01 + np.abs(a[2:] - b[2:]).sum() / 0.4)
+
+
+def match_tracks(tracks: Sequence[Track], state: WorldState, *, gate: float = 0.06) -> None:
+    """Assign the state's beliefs to the tracks (by expected place and appearance, each
+    within `gate` m of where its track expects it); a track left without one has lost sight."""
+    beliefs = list(state.beliefs)
+    for track in tracks:
+        track.belief = None
+    if not beliefs or not tracks:
+        return
+    cost = np.full((len(tracks), len(beliefs)), 1e6)
+    for i, track in enumerate(tracks):
+        for j, belief in enumerate(beliefs):
+            d = track.distance(np.asarray(belief.values["location"], dtype=np.float64))
+            a = _appearance_cost(track.appearance, _appearance(belief))
+            if d <= gate and a <= 4.0:
+                cost[i, j] = d / 0.02 + a
+    rows, cols = linear_sum_assignment(cost)
+    for i, j in zip(rows, cols):
+        if cost[i, j] < 1e6:
+            tracks[i].belief = beliefs[j]
+            tracks[i].expected_xy = np.asarray(beliefs[j].values["location"], dtype=np.float64).copy()
+            tracks[i].carried_xy = None
 
 
 class PlacementRules:
@@ -398,7 +446,7 @@ class _Execution(PlacementRules):
         self.rng = np.random.default_rng(seed)
         self.plan_counter = 0
         # The selected objects not attempted yet: a placement should leave them room.
-        self.pending: tuple[_Track, ...] = ()
+        self.pending: tuple[Track, ...] = ()
         self.issues: list[str] = []
         self.planning_s = 0.0
         self.simulated_s = 0.0
@@ -459,26 +507,6 @@ class _Execution(PlacementRules):
 
     # --- Tracking objects between perceptions.
 
-    def match(self, tracks: Sequence[_Track], state: WorldState, *, gate: float = 0.06) -> None:
-        """Assign the state's beliefs to the tracks (by expected place and appearance)."""
-        beliefs = list(state.beliefs)
-        for track in tracks:
-            track.belief = None
-        if not beliefs or not tracks:
-            return
-        cost = np.full((len(tracks), len(beliefs)), 1e6)
-        for i, track in enumerate(tracks):
-            for j, belief in enumerate(beliefs):
-                d = float(np.hypot(*(belief.values["location"] - track.expected_xy)))
-                a = _appearance_cost(track.appearance, _appearance(belief))
-                if d <= gate and a <= 4.0:
-                    cost[i, j] = d / 0.02 + a
-        rows, cols = linear_sum_assignment(cost)
-        for i, j in zip(rows, cols):
-            if cost[i, j] < 1e6:
-                tracks[i].belief = beliefs[j]
-                tracks[i].expected_xy = np.asarray(beliefs[j].values["location"], dtype=np.float64).copy()
-
     def truth_names(self, state: WorldState) -> dict[str, str]:
         """Belief id -> the simulator's name of the object (nearest, within 3 cm): grading only."""
         poses = {n: X.translation()[:2] for n, X in self.world.object_poses(self.context).items()}
@@ -492,7 +520,7 @@ class _Execution(PlacementRules):
 
     # --- Planning one pick-and-place.
 
-    def plan(self, target: _Track, state: WorldState, *, allow_relay: bool = True) -> PickPlacePlan:
+    def plan(self, target: Track, state: WorldState, *, allow_relay: bool = True) -> PickPlacePlan:
         """Choose grasp, arm and placement and plan the timed motion; when no arm reaches
         both the object and the goal's region, a relay: a place in between from which the
         other arm can take it to the goal. A grasp whose motion cannot be planned gives way
@@ -611,12 +639,12 @@ class _Execution(PlacementRules):
         if not lift.success:
             return None, f"{arm} lift: {lift.reason}"
         descend = self.line(arm, pre.q, at.q, grasp.pregrasp(gp), grasp.X_WG, grasp.opening, without_target, shelf)
-        if descend is None:
-            return None, f"{arm} descend: the straight line down to the grasp collides"
+        if isinstance(descend, str):
+            return None, f"{arm} descend: the straight line down to the grasp collides ({descend})"
         up = self.line(arm, at.q, lift.q, grasp.X_WG, grasp.lifted(gp), grasp.across, held, shelf,
                        command=grasp.closed)
-        if up is None:
-            return None, f"{arm} lift: the straight line up from the grasp collides"
+        if isinstance(up, str):
+            return None, f"{arm} lift: the straight line up from the grasp collides ({up})"
         return _ArmOption(arm, index, grasp, pre.q, at.q, lift.q, descend, up), ""
 
     def line(
@@ -631,14 +659,14 @@ class _Execution(PlacementRules):
         shelf: ShelfPose,
         *,
         command: float | None = None,
-    ) -> tuple[FloatArray, ...] | None:
+    ) -> tuple[FloatArray, ...] | str:
         """Via points (the arm's 9 rows, fingers at `command`, default `opening`) keeping the
-        gripper on the straight line Xa -> Xb, or None when the line collides (checked
-        with the fingers at `opening`)."""
+        gripper on the straight line Xa -> Xb, or why there are none: what the line meets
+        (checked with the fingers at `opening`)."""
         try:
             via = straight_line_via(self.scene, arm, qa, qb, Xa, Xb, shelf=shelf, opening=opening, state=state)
-        except PlanningError:
-            return None
+        except PlanningError as err:
+            return err.reason
         rows = self.scene.arm_rows(arm)
         polyline = np.array([q[rows] for q in [qa, *via, qb]])
         polyline[:, 7:] = 0.5 * opening
@@ -646,7 +674,7 @@ class _Execution(PlacementRules):
         valid = self.scene.arm_validity(arm, qa)
         step = self.params.motion.planner.edge_step / 2
         if not all(edge_is_free(a, b, valid, step=step) for a, b in zip(polyline[:-1], polyline[1:])):
-            return None
+            return first_contact(self.scene, arm, qa, polyline, valid)
         polyline[:, 7:] = 0.5 * (opening if command is None else command)
         return tuple(polyline[1:-1])
 
@@ -901,7 +929,7 @@ class _Execution(PlacementRules):
             room_margin=pp.room_margin, checks=pp.room_checks, flat=self.flat_fixtures(support, shelf),
         )
 
-    def room(self, work: Sequence[_Track], state: WorldState) -> Room | None:
+    def room(self, work: Sequence[Track], state: WorldState) -> Room | None:
         """How many of the work fit, put down in thought in the learned and in the true
         region (`executor.room`); None when the shelf was not seen."""
         try:
@@ -1066,10 +1094,10 @@ class _Execution(PlacementRules):
         if not retreat.success:
             return "blocked"
         lower = self.line(arm, pre.q, at.q, X_pre, X_place, grasp.across, held, shelf, command=grasp.closed)
-        if lower is None:
+        if isinstance(lower, str):
             return "blocked"
         up = self.line(arm, at.q, retreat.q, X_place, X_pre, release, free, shelf)
-        if up is None:
+        if isinstance(up, str):
             return "blocked"
         return _PlaceSolution(at.q, pre.q, retreat.q, lower, up)
 
@@ -1338,7 +1366,7 @@ def execute_task(
     truth = run.truth_names(state)
     start_poses = {n: X.translation().copy() for n, X in world.object_poses(context).items()}
     tracks = [
-        _Track(b.id, _appearance(b), np.asarray(b.values["location"], dtype=np.float64).copy(), b, truth.get(b.id))
+        Track(b.id, _appearance(b), np.asarray(b.values["location"], dtype=np.float64).copy(), b, truth.get(b.id))
         for b in state.beliefs
     ]
     if replay is not None:
@@ -1393,8 +1421,8 @@ class _Outcome:
 
 
 def _select(
-    goal: TaskGoal, tracks: list[_Track], shoulders: dict[str, FloatArray]
-) -> tuple[list[_Track], list[Skipped]]:
+    goal: TaskGoal, tracks: list[Track], shoulders: dict[str, FloatArray]
+) -> tuple[list[Track], list[Skipped]]:
     """The work: beliefs satisfying hC and not yet hE, nearest to a shoulder first."""
     work, skipped = [], []
     for track in tracks:
@@ -1412,7 +1440,7 @@ def _select(
     return work, skipped
 
 
-def _handle(run: _Execution, track: _Track, tracks: list[_Track], state: WorldState | None, outcome: _Outcome) -> None:
+def _handle(run: _Execution, track: Track, tracks: list[Track], state: WorldState | None, outcome: _Outcome) -> None:
     """Pick and place one object: relays when one arm cannot carry it all the way, new
     grasps after a slip or drop, until it is placed or `max_attempts` grasps failed.
 
@@ -1424,7 +1452,7 @@ def _handle(run: _Execution, track: _Track, tracks: list[_Track], state: WorldSt
     while True:
         if state is None:
             state = run.perceive()
-            run.match(tracks, state)
+            match_tracks(tracks, state)
         if track.belief is None:
             raise ExecutionFailure("perceive", "perception lost sight of the object")
         if outcome.attempts > 0 and run.goal.evaluate_expectations(track.belief).satisfied:
@@ -1450,6 +1478,8 @@ def _handle(run: _Execution, track: _Track, tracks: list[_Track], state: WorldSt
             # Set down on the way: the other arm takes it from here.
             outcome.relays += 1
             continue
+        # Slipped or dropped: it lies where it was, where it was going, or on the way.
+        track.carried_xy = (track.expected_xy.copy(), np.array(plan.target[:2]))
         failures += 1
         if failures >= params.max_attempts:
             raise ExecutionFailure("grasp", f"every one of {failures} grasps failed; the last: {failure}")
@@ -1457,8 +1487,8 @@ def _handle(run: _Execution, track: _Track, tracks: list[_Track], state: WorldSt
 
 def _verify(
     run: _Execution,
-    work: list[_Track],
-    tracks: list[_Track],
+    work: list[Track],
+    tracks: list[Track],
     outcomes: dict[str, _Outcome],
     start_poses: dict[str, FloatArray],
 ) -> tuple[list[ObjectResult], list[Disturbance], int]:
@@ -1469,7 +1499,7 @@ def _verify(
     unseen = None
     try:
         state = run.perceive()
-        run.match(tracks, state, gate=0.08)
+        match_tracks(tracks, state, gate=0.08)
     except ExecutionFailure as err:
         unseen = err.reason
         for track in tracks:

@@ -610,7 +610,7 @@ def _plan_and_time(
     )
     if not move.plan and not polyline_free:
         raise PlanningError(f"path:{stage}", f"the straight move collides with the scene: "
-                            f"{_first_contact(scene, arm, q_base, polyline, valid)}")
+                            f"{first_contact(scene, arm, q_base, polyline, valid)}")
     searches = 0
     while True:
         if polyline_free:
@@ -639,7 +639,7 @@ def _plan_and_time(
         polyline_free = False
 
 
-def _first_contact(
+def first_contact(
     scene: PlanningScene, arm: str, q_base: FloatArray, polyline: FloatArray, valid: Callable[[FloatArray], bool]
 ) -> str:
     """What the first colliding configuration along a polyline touches."""
