@@ -17,7 +17,7 @@ accuracy of every learned goal on fresh random scenes perceived through the came
 import dataclasses
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +34,7 @@ from executor.teachers import TeacherSet, load_teachers
 from executor.teaching import teach_task
 from learning.concepts import ConceptLibrary
 from learning.goal import TaskGoal
-from learning.learner import GoalLearner
+from learning.learner import GoalLearner, Selection
 from learning.metrics import coverage, learning_curve, learning_curves_by_teacher
 from perception.files import write_json_atomic, write_text_atomic
 from perception.state import Dataset
@@ -136,9 +136,7 @@ def run_experiment(
         if task in TRANSFER_TASKS:
             grounded = GoalLearner(library=library).fit(demos, task=task)
             row["grounded"] = coverage(grounded.goal_, grounded.analyses_, learner=grounded)
-            row["grounded_concepts"] = {
-                f"{s.role}:{s.percept}": (library[s.chosen].name if s.chosen else None) for s in grounded.selections_
-            }
+            row["grounded_concepts"] = _concept_names(grounded.selections_, library)
             goals[task]["grounded"] = grounded.goal_
         table1[task] = row
 
@@ -152,9 +150,7 @@ def run_experiment(
             )
             rows[task] = {
                 "grounded": coverage(fitted.goal_, fitted.analyses_, learner=fitted),
-                "grounded_concepts": {
-                    f"{s.role}:{s.percept}": (library[s.chosen].name if s.chosen else None) for s in fitted.selections_
-                },
+                "grounded_concepts": _concept_names(fitted.selections_, library),
             }
             goals[task][f"grounded_tolerance_{tolerance:g}"] = fitted.goal_
         sensitivity[f"{tolerance:g}"] = rows
@@ -214,6 +210,7 @@ def run_experiment(
             "seed": config.seed,
             "version_space_tolerance": GoalLearner().consistency_tolerance,
             "min_informativeness": GoalLearner().min_informativeness,
+            "extension_support": GoalLearner().extension_support,
             "orderings": config.orderings,
             "heldout_scenes": config.heldout_scenes,
             "teachers": list(config.teacher_names or [t.name for t in teachers.teachers]),
@@ -251,6 +248,16 @@ def run_experiment(
     learning_curve_figure(results, out / "fig5_learning_curve.png", teachers=config.curve_teachers)
     concept_figure(library, {t: datasets[t] for t in SOURCE_TASKS}, scenario, out / "fig4_concepts.png")
     return results
+
+
+def _concept_names(selections: Sequence[Selection], library: ConceptLibrary) -> dict[str, str | None]:
+    """role:percept -> the concept used ("..., extended" when it grew; None: continuous)."""
+    names: dict[str, str | None] = {}
+    for s in selections:
+        key = f"{s.role}:{s.percept}"
+        names[key] = (library[s.chosen].name if s.chosen else
+                      f"{library[s.extended].name}, extended" if s.extended else None)
+    return names
 
 
 def heldout_accuracy(

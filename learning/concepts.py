@@ -300,11 +300,16 @@ class ConceptLibrary:
         (1 = very specific, 0 = accepts everything); None before anything was observed."""
         if concept.id in self._informativeness and self._concepts.get(concept.id) is concept:
             return self._informativeness[concept.id]
-        ref = self.reference.get(concept.base_percept)
-        score = None if ref is None or len(ref) == 0 else float(1.0 - np.mean(concept.model.membership(ref)))
+        score = self.rejected_share(concept.base_percept, concept.model)
         if self._concepts.get(concept.id) is concept:
             self._informativeness[concept.id] = score
         return score
+
+    def rejected_share(self, percept: str, model: PerceptModel) -> float | None:
+        """Share of the observed values of `percept` that `model` rejects (the
+        informativeness of a region that is not, or not yet, a concept)."""
+        ref = self.reference.get(percept)
+        return None if ref is None or len(ref) == 0 else float(1.0 - np.mean(model.membership(ref)))
 
     def uninformative(self, threshold: float = DEFAULT_UNINFORMATIVE) -> list[Concept]:
         """Concepts whose informativeness is below `threshold` ("anywhere", "any colour")."""

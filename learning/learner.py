@@ -15,6 +15,17 @@ first offered the grounded concepts derived from it (any earlier task, any role)
 The top-ranked p' in V replaces p_j in the hypothesis; when V is empty, the continuous
 model of p_j is the fallback and is grounded as a new concept after the task.
 
+Beyond the paper, when V is empty but a concept holds most of the task's values (at
+least `extension_support` of them), that concept is extended to hold them all: the
+smallest box in its own PCA frame around its region and the new values (the minimal
+generalisation of version-space learning, `PerceptModel.extended`). Of several such
+concepts the extension with the smallest region wins, as the prior prefers; for an
+expectation it must stay informative. T2's "left side of the table", learned from where
+its tea bags started, ends 6 cm short of the shelf; T5's teachers set objects down
+nearer, and with the extension one such spot grows the concept instead of replacing it
+with a continuous model of the first few spots. The extension is grounded as a new
+concept, a generalisation of the one it grew from.
+
 Beyond the paper, each percept's general concept ("any width", "any colour": every value
 the library has observed) is a candidate too. Being the least specific, it wins only when
 no grounded concept holds the task's values, as for T5's objects of every kind, whose
@@ -73,8 +84,10 @@ class Selection:
         role: "criterion" or "expectation".
         candidates: the library's candidates, best first (version space first, by
             posterior; then the rest by likelihood).
-        chosen: the concept used, or None when the continuous model was the fallback.
+        chosen: the concept used, or None when none was consistent.
         n_values: how many demonstration values the choice was made on.
+        extended: when no concept was consistent, the one extended to hold the values
+            (None: the continuous model was the fallback).
     """
 
     percept: str
@@ -82,10 +95,12 @@ class Selection:
     candidates: tuple[CandidateScore, ...]
     chosen: str | None
     n_values: int
+    extended: str | None = None
 
     @property
     def fallback(self) -> bool:
-        return self.chosen is None
+        """Whether the continuous model of the percept was used."""
+        return self.chosen is None and self.extended is None
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -177,6 +192,9 @@ class GoalLearner:
         ambiguity_ratio: see `analyse_demonstration`.
         general_concepts: also offer each percept's general concept (`ConceptLibrary.general`)
             as a candidate; False learns as the paper did.
+        extension_support: when no concept is consistent, extend one that holds at least
+            this share of the values (see the module docstring); None never extends, as
+            the paper did.
 
     Attributes (after `fit`):
         goal_: the learned TaskGoal.
@@ -199,6 +217,7 @@ class GoalLearner:
         min_informativeness: float = DEFAULT_UNINFORMATIVE,
         ambiguity_ratio: float = 0.8,
         general_concepts: bool = True,
+        extension_support: float | None = 0.5,
     ) -> None:
         self.percepts = percepts
         self.library = library
@@ -209,6 +228,7 @@ class GoalLearner:
         self.min_informativeness = min_informativeness
         self.ambiguity_ratio = ambiguity_ratio
         self.general_concepts = general_concepts
+        self.extension_support = extension_support
 
     def clone(self, **changes: object) -> "GoalLearner":
         """An unfitted learner with this one's parameters, `changes` applied."""
@@ -232,6 +252,8 @@ class GoalLearner:
         positive("expectation_support", self.expectation_support, upper=1.0)
         positive("ambiguity_ratio", self.ambiguity_ratio, upper=1.0)
         positive("min_informativeness", self.min_informativeness, upper=1.0, allow_zero=True)
+        if self.extension_support is not None:
+            positive("extension_support", self.extension_support, upper=1.0)
         if not isinstance(self.general_concepts, bool):
             raise ValueError(f"general_concepts={self.general_concepts!r} must be True or False")
         if not isinstance(self.percepts, PerceptSet):
@@ -320,8 +342,41 @@ class GoalLearner:
             concept = next(c for c in candidates if c.id == chosen.concept_id)
             return GoalTerm(percept, role, concept.model, concept.id, concept.name), selection
         eps = self.percepts[percept].eps
+        extension = self._extension(candidates, scores, X, role=role, pad=eps)
+        if extension is not None:
+            concept, model = extension
+            return GoalTerm(percept, role, model), dataclasses.replace(selection, extended=concept.id)
         model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
         return GoalTerm(percept, role, model), selection
+
+    def _extension(
+        self,
+        candidates: Sequence[Concept],
+        scores: Sequence[CandidateScore],
+        X: npt.NDArray[np.float64],
+        *,
+        role: str,
+        pad: float,
+    ) -> tuple[Concept, PerceptModel] | None:
+        """The concept to extend and its extension to the values X, or None."""
+        if self.extension_support is None or self.library is None:
+            return None
+        by_id = {c.id: c for c in candidates}
+        best: tuple[Concept, PerceptModel] | None = None
+        for score in scores:
+            concept = by_id[score.concept_id]
+            if score.likelihood < self.extension_support - 1e-12 or concept.id.startswith(GENERAL_PREFIX):
+                continue
+            model = concept.model.extended(X, pad=pad)
+            if role == EXPECTATION:
+                # An extension that holds nearly everything cannot be what a
+                # demonstration changed, whatever it grew from.
+                rejected = self.library.rejected_share(concept.base_percept, model)
+                if rejected is not None and rejected < self.min_informativeness:
+                    continue
+            if best is None or model.log_volume() < best[1].log_volume():
+                best = (concept, model)
+        return best
 
     def _score_candidates(
         self, candidates: Sequence[Concept], X: npt.NDArray[np.float64], *, role: str = CRITERION
@@ -418,6 +473,13 @@ class GoalLearner:
         for role, title in ((CRITERION, "criteria hC (which objects)"), (EXPECTATION, "expectations hE (what must hold at the end)")):
             lines.append(f"  {title}:")
             for sel in (s for s in self.selections_ if s.role == role):
+                if sel.extended is not None:
+                    grown = next(c for c in sel.candidates if c.concept_id == sel.extended)
+                    lines.append(
+                        f"    - {sel.percept:15s} concept {grown.concept_id} {grown.name!r} extended to hold all "
+                        f"{sel.n_values} values (it held {grown.likelihood:.0%}; no concept held them all)"
+                    )
+                    continue
                 if sel.chosen is None:
                     beaten = ""
                     if sel.candidates:

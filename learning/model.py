@@ -168,6 +168,34 @@ class PerceptModel:
             return 1, float(np.mean(1.0 - z))
         return 0, 0.0
 
+    def extended(self, X: npt.ArrayLike, *, pad: float) -> "PerceptModel":
+        """The smallest region, a box in this model's own PCA frame, that holds this model's
+        region and the values X, each at least `pad` inside its edges (the minimal
+        generalisation of a concept to new examples, as Find-S makes it).
+
+        The components stay; the prototype moves to the new box's centre and tau_i to its
+        half-widths (sigma_i = tau_i / c). The eigenvalues are kept: they describe the
+        data the frame was fitted on, and n_samples_ counts X as well.
+        """
+        self._check_fitted()
+        if not (isinstance(pad, numbers.Real) and math.isfinite(pad) and pad >= 0):
+            raise ValueError(f"pad={pad!r} must be a finite number >= 0")
+        Q, _ = self._as_queries(X)
+        if len(Q) == 0 or not np.all(np.isfinite(Q)):
+            raise ValueError("X must hold at least one value, all finite")
+        P = (Q - self.mean_) @ self.components_.T
+        lo = np.minimum(-self.tau_, P.min(axis=0) - pad)
+        hi = np.maximum(self.tau_, P.max(axis=0) + pad)
+        model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor)
+        model.mean_ = self.mean_ + (lo + hi) / 2 @ self.components_
+        model.components_ = self.components_.copy()
+        model.eigenvalues_ = self.eigenvalues_.copy()
+        model.tau_ = (hi - lo) / 2
+        model.sigma_ = model.tau_ / self.c
+        model.n_samples_ = self.n_samples_ + len(Q)
+        model.n_features_in_ = self.n_features_in_
+        return model
+
     def log_volume(self) -> float:
         """log of prod_i (2 tau_i): the model region's volume (a box in PCA space)."""
         self._check_fitted()

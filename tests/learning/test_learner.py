@@ -12,6 +12,7 @@ from learning import (
     learning_curve,
     learning_curves_by_teacher,
 )
+from learning.concepts import region_contains
 from learning.model import PerceptModel
 from learning.synthetic import make_demonstrations
 from perception.percepts import PerceptSet, PerceptSpec
@@ -200,6 +201,7 @@ def test_rejected_demonstrations_are_kept_with_reasons():
         ({"c": -1}, "c=-1"),
         ({"consistency_tolerance": 1.5}, r"consistency_tolerance=1.5 must be a finite number in \(0, 1.0\]"),
         ({"expectation_support": 0}, "expectation_support=0"),
+        ({"extension_support": 1.5}, r"extension_support=1.5 must be a finite number in \(0, 1.0\]"),
         ({"library": "lib.json"}, "library='lib.json' must be a ConceptLibrary"),
     ],
 )
@@ -247,3 +249,59 @@ def test_uninformative_concepts_are_no_expectation_but_remain_criteria():
     assert paper._score_candidates([anywhere], X, role="expectation")[0].in_version_space
     with pytest.raises(TypeError, match="no parameters"):
         learner.clone(tolerance=0.5)
+
+
+def _red_to(ends, seed: int) -> list[Demonstration]:
+    """Red objects moved to the given end spots, with three distractors each."""
+    demos = _demos("A", len(ends), seed)
+    out = []
+    for d, spot in zip(demos, ends):
+        beliefs = list(d.end.beliefs)
+        beliefs[0] = beliefs[0].replace(values={**beliefs[0].values, "location": np.asarray(spot, dtype=float)})
+        out.append(Demonstration(d.start, WorldState(tuple(beliefs)), teacher="t3", task="D", id=d.id))
+    return out
+
+
+def test_a_concept_that_holds_most_values_is_extended_to_hold_them_all(library):
+    z1 = next(c for c in library if (c.task, c.role, c.base_percept) == ("A", "expectation", "location"))
+    lo, hi = z1.model.mean_ - z1.model.tau_, z1.model.mean_ + z1.model.tau_  # Z1's model is ~axis-aligned
+    inside = [z1.model.mean_, z1.model.mean_ + [0.01, 0.01]]
+    beyond = [hi[0] + 0.03, z1.model.mean_[1]]  # 3 cm past Z1's far edge
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(inside + [beyond], seed=3))
+    sel = {(s.role, s.percept): s for s in learner.selections_}["expectation", "location"]
+    assert sel.chosen is None and sel.extended == z1.id and not sel.fallback
+    term = learner.goal_.term("expectation", "location")
+    assert term.concept_id is None
+    assert np.all(term.model.membership(np.array(inside + [beyond])) == 1)
+    assert region_contains(term.model, z1.model, tol=1e-9)
+    # Only the far side grew (by the 3 cm and the percept's noise threshold, 2 cm).
+    assert term.model.log_volume() > z1.model.log_volume()
+    grown_hi = np.max(np.abs(term.model.components_ @ [1.0, 0.0])) * term.model.tau_[0]
+    assert float(term.model.mean_ @ [1.0, 0.0]) + grown_hi == pytest.approx(beyond[0] + 0.02, abs=2e-3)
+    assert float(term.model.mean_ @ [1.0, 0.0]) - grown_hi == pytest.approx(lo[0], abs=2e-3)
+    assert f"concept {z1.id} {z1.name!r} extended to hold all 3 values (it held 67%" in learner.summary()
+    # Grounded, the extension is a new concept that generalises the one it grew from.
+    scratch = ConceptLibrary.from_json(library.to_json(), percepts=PERCEPTS)
+    new = learner.ground(scratch)
+    assert [(c.base_percept, c.role, c.task) for c in new] == [("location", "expectation", "D")]
+    assert new[0].id in [p.id for p in scratch.parents(scratch[z1.id])]
+    # The paper's learner, or a concept that holds too few of the values, falls back.
+    paper = GoalLearner(percepts=PERCEPTS, library=library, extension_support=None).fit(_red_to(inside + [beyond], 3))
+    assert {(s.role, s.percept): s for s in paper.selections_}["expectation", "location"].fallback
+    few = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(inside[:1] + [beyond] * 2, seed=3))
+    assert {(s.role, s.percept): s for s in few.selections_}["expectation", "location"].fallback
+
+
+def test_an_extension_that_holds_nearly_everything_is_no_expectation(library):
+    z1 = next(c for c in library if (c.task, c.role, c.base_percept) == ("A", "expectation", "location"))
+    # Two spots in Z1 and one at the start band's far corner: the box would span the band.
+    ends = [z1.model.mean_, z1.model.mean_, [0.10, -0.40]]
+    share = library.rejected_share("location", z1.model.extended(np.array(ends), pad=0.02))
+    assert share < 0.2  # it would reject only 12 % of the values observed
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(ends, seed=4))
+    assert {(s.role, s.percept): s for s in learner.selections_}["expectation", "location"].fallback
+    # Without the informativeness threshold (nor "anywhere", which it would let in) the same
+    # extension is used.
+    lax = GoalLearner(percepts=PERCEPTS, library=library, min_informativeness=0.0, general_concepts=False)
+    lax.fit(_red_to(ends, seed=4))
+    assert {(s.role, s.percept): s for s in lax.selections_}["expectation", "location"].extended == z1.id

@@ -177,3 +177,51 @@ def test_json_round_trip_is_identity(X):
     for name in ("mean_", "components_", "eigenvalues_", "sigma_", "tau_"):
         assert np.array_equal(getattr(model, name), getattr(again, name))
     assert again.n_samples_ == model.n_samples_ and again.c == model.c
+
+
+def test_extension_hand_computed():
+    # The four points of the 2-D case: components (0, 1) then (1, 0), tau = (3.536, 1.768).
+    model = PerceptModel().fit(np.array([[1.0, 0.0], [-1.0, 0.0], [0.0, 2.0], [0.0, -2.0]]))
+    t1, t2 = 2.5 * np.sqrt(2.0), 2.5 * np.sqrt(0.5)
+    # (0.5, 5) lies beyond tau_1 along e_1 = (0, 1); (0.2, 0) is already inside.
+    grown = model.extended([[0.5, 5.0], [0.2, 0.0]], pad=0.1)
+    # Along e_1 the box now runs from -t1 to 5.1; along e_2 it stays at +-t2.
+    assert grown.tau_ == pytest.approx([(5.1 + t1) / 2, t2])
+    assert grown.mean_ == pytest.approx([0.0, (5.1 - t1) / 2])
+    assert grown.sigma_ == pytest.approx(grown.tau_ / DEFAULT_C)
+    assert np.array_equal(grown.components_, model.components_) and grown.n_samples_ == 6
+    assert grown.membership([[0.5, 5.0], [0.2, 0.0]]).tolist() == [1, 1]
+    assert grown.membership([0.0, -t1 + 1e-6]) == 1 and grown.membership([0.0, 5.2]) == 0
+    assert model.tau_ == pytest.approx([t1, t2])  # the original is untouched
+    # Values already inside, pad included, change nothing.
+    same = model.extended([[0.0, 0.0]], pad=0.1)
+    assert same.tau_ == pytest.approx(model.tau_) and same.mean_ == pytest.approx(model.mean_)
+    with pytest.raises(ValueError, match="pad=-1"):
+        model.extended([[0.0, 0.0]], pad=-1)
+    with pytest.raises(ValueError, match="at least one value"):
+        model.extended(np.zeros((0, 2)), pad=0.1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    X=arrays(np.float64, st.tuples(st.integers(1, 10), st.just(2)), elements=st.floats(-1, 1)),
+    new=arrays(np.float64, st.tuples(st.integers(1, 6), st.just(2)), elements=st.floats(-3, 3)),
+    pad=st.floats(0.0, 0.2),
+)
+def test_extension_holds_the_region_and_the_values_and_is_minimal(X, new, pad):
+    from learning.concepts import region_contains
+
+    model = PerceptModel(sigma_floor=0.05).fit(X)
+    grown = model.extended(new, pad=pad)
+    assert region_contains(grown, model, tol=1e-9)
+    P = grown.project(new)
+    assert np.all(np.abs(P) <= grown.tau_ - pad + 1e-9)
+    # Minimal: each side of the box touches the old box or a value with its pad.
+    old = model.project(grown.mean_)  # the new centre in the old frame
+    Q = model.project(new)
+    for i in range(2):
+        lo, hi = old[i] - grown.tau_[i], old[i] + grown.tau_[i]
+        assert lo == pytest.approx(min(-model.tau_[i], Q[:, i].min() - pad), abs=1e-9)
+        assert hi == pytest.approx(max(model.tau_[i], Q[:, i].max() + pad), abs=1e-9)
+    again = PerceptModel.from_json(json.loads(json.dumps(grown.to_json())))
+    assert np.allclose(again.tau_, grown.tau_) and np.array_equal(again.membership(new), grown.membership(new))
