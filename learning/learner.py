@@ -30,7 +30,9 @@ Beyond the paper, each percept's general concept ("any width", "any colour": eve
 the library has observed) is a candidate too. Being the least specific, it wins only when
 no grounded concept holds the task's values, as for T5's objects of every kind, whose
 sizes and colours no single earlier concept spans; the paper would fit a continuous model
-to the first few values instead, which rejects the kinds not yet demonstrated.
+to the first few values instead, which rejects the kinds not yet demonstrated. A grounded
+concept that rejects almost nothing observed gives way to it as a criterion too (see
+`min_informativeness`).
 """
 
 import dataclasses
@@ -187,8 +189,12 @@ class GoalLearner:
             of the values the library has observed ("anywhere on the table") stays out of
             the version space: objects satisfy it before they are moved, so it cannot be
             what a demonstration changed (the paper's stated future work on concepts that
-            are matched too easily). As a criterion such a concept is kept: "objects
-            anywhere" is a fine criterion. 0 keeps every concept, as the paper did.
+            are matched too easily). As a criterion "objects anywhere" is fine, but such a
+            concept says it less plainly than its percept's general concept ("anywhere"),
+            and where it does reject, it rejects what the earlier task happened not to show
+            (T1's markers came in "green or red or blue": T5's orange pill bottle is no
+            less an object); it gives way to the general concept, or, without general
+            concepts, is kept. 0 keeps every concept, as the paper did.
         ambiguity_ratio: see `analyse_demonstration`.
         general_concepts: also offer each percept's general concept (`ConceptLibrary.general`)
             as a candidate; False learns as the paper did.
@@ -386,9 +392,13 @@ class GoalLearner:
         log_prior = -log_volume - _logsumexp(-log_volume)
         known = getattr(self, "_informativeness", {})
         informativeness = [known.get(c.id) for c in candidates]
-        informative = np.array(
-            [role == CRITERION or i is None or i >= self.min_informativeness for i in informativeness]
-        )
+        # As a criterion, an uninformative concept gives way to the general one (see
+        # `min_informativeness`), which is itself always a criterion candidate.
+        informative = np.array([
+            i is None or i >= self.min_informativeness
+            or (role == CRITERION and (not self.general_concepts or c.id.startswith(GENERAL_PREFIX)))
+            for c, i in zip(candidates, informativeness)
+        ])
         in_v = (likelihood >= self.consistency_tolerance - 1e-12) & informative
         posterior = np.zeros(len(candidates))
         if in_v.any():

@@ -229,7 +229,7 @@ def test_the_synthetic_paper_tasks_transfer():
     assert all(len(c.n) == 8 for c in curves.values())
 
 
-def test_uninformative_concepts_are_no_expectation_but_remain_criteria():
+def test_uninformative_concepts_are_no_expectation_and_as_criteria_give_way_to_the_general_one():
     lib = ConceptLibrary(PERCEPTS)
     rng = np.random.default_rng(0)
     everywhere = rng.uniform([0.0, -0.5], [0.7, 0.5], (400, 2))
@@ -243,7 +243,14 @@ def test_uninformative_concepts_are_no_expectation_but_remain_criteria():
     as_expectation = learner._score_candidates([anywhere], X, role="expectation")[0]
     assert as_expectation.likelihood == 1.0 and not as_expectation.in_version_space
     assert as_expectation.informativeness == pytest.approx(lib.informativeness(anywhere))
-    assert learner._score_candidates([anywhere], X, role="criterion")[0].in_version_space
+    general = lib.general("location")
+    as_criterion = learner._score_candidates([anywhere, general], X, role="criterion")
+    assert [(c.concept_id, c.in_version_space) for c in as_criterion] == [("any:location", True), (anywhere.id, False)]
+    assert as_criterion[0].posterior == pytest.approx(1.0)
+    # Without general concepts it stays a criterion, as in the paper.
+    plain = learner.clone(general_concepts=False)
+    plain._prepare()
+    assert plain._score_candidates([anywhere], X, role="criterion")[0].in_version_space
     paper = learner.clone(min_informativeness=0.0)
     paper._prepare()
     assert paper._score_candidates([anywhere], X, role="expectation")[0].in_version_space
