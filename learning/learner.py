@@ -373,6 +373,11 @@ class GoalLearner:
             concept = by_id[score.concept_id]
             if score.likelihood < self.extension_support - 1e-12 or concept.id.startswith(GENERAL_PREFIX):
                 continue
+            # What would give way to the general concept, or stay out of the version space,
+            # is not grown either.
+            info = score.informativeness
+            if info is not None and info < self.min_informativeness and (role == EXPECTATION or self.general_concepts):
+                continue
             model = concept.model.extended(X, pad=pad)
             if role == EXPECTATION:
                 # An extension that holds nearly everything cannot be what a

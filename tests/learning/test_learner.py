@@ -251,6 +251,12 @@ def test_uninformative_concepts_are_no_expectation_and_as_criteria_give_way_to_t
     plain = learner.clone(general_concepts=False)
     plain._prepare()
     assert plain._score_candidates([anywhere], X, role="criterion")[0].in_version_space
+    # Nor is it grown to hold a value beyond it, unless it is kept.
+    beyond = np.vstack([X, [[0.9, 0.9]]])
+    for fitted, grown in ((learner, False), (plain, True)):
+        scores = fitted._score_candidates([anywhere], beyond, role="criterion")
+        assert scores[0].likelihood == pytest.approx(2 / 3)
+        assert (fitted._extension([anywhere], scores, beyond, role="criterion", pad=0.02) is not None) == grown
     paper = learner.clone(min_informativeness=0.0)
     paper._prepare()
     assert paper._score_candidates([anywhere], X, role="expectation")[0].in_version_space
