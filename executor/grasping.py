@@ -76,6 +76,9 @@ class GraspParams:
             placement, covering the estimate's error.
         max_offset: how far (m) a long object may be grasped from its centre along its
             major axis, when a centred grasp does not fit.
+        pad_inset: in such a grasp, how far (m) the finger pads stay inside the object's
+            ends (a tea bag, 7.5 cm long, may be taken 1.85 cm off its centre: away from the
+            shelf beside it, say).
     """
 
     clearance: float = 0.015
@@ -89,6 +92,7 @@ class GraspParams:
     default_height: float = 0.02
     extent_margin: float = 0.0015
     max_offset: float = 0.035
+    pad_inset: float = 0.008
 
 
 @dataclasses.dataclass(frozen=True)
@@ -248,7 +252,7 @@ def grasp_candidates(estimate: ObjectEstimate, params: GraspParams = GraspParams
     """
     z_G = estimate.support_z + grasp_height(estimate, params)
     # The finger pads are 2.2 cm deep along x_G: an off-centre grasp keeps them on the object.
-    reach = max(0.0, min(params.max_offset, 0.5 * estimate.grip_length - 0.03))
+    reach = max(0.0, min(params.max_offset, 0.5 * estimate.grip_length - 0.5 * FINGER_DEPTH - params.pad_inset))
     offsets = (0.0, -reach, reach) if reach > 0.01 else (0.0,)
     options = []
     # Across the minor axis (x_G along the major axis), wide then narrow, centred then off
