@@ -15,6 +15,8 @@ The figures:
 - success_rate_true: share of the selected objects whose true verdict is clearly or barely;
 - disturbed_rate: share of the bystanders (objects the robot did not set out to move) that
   moved more than 1 cm;
+- moved_aside: objects the task is not about that the robot moved on purpose, out of a
+  selected object's way (`ExecutionParams.make_room`); they are not bystanders;
 - false_clearly: objects graded clearly against the learned goal while the true verdict is
   almost or failed (the learned goal accepting what the task does not);
 - planning_s_median: median planning time of one pick-and-place (IK, placement, paths,
@@ -141,7 +143,7 @@ def run_scene(
         if recorder is not None:
             replay_path = write_text_atomic(folder / "replay.html", recorder.finish())
         document = {**report.to_json(), "scenario": scenario.source_path or scenario.name, "full_scenes": full_scenes,
-                    **(extra or {})}
+                    "make_room": params.make_room, **(extra or {})}
         report_path = write_json_atomic(folder / "report.json", document)
     return SceneRun(report, replay_path, report_path)
 
@@ -181,7 +183,9 @@ class EvaluationReport:
 
     @property
     def planning_s(self) -> list[float]:
-        return [t for o in self.objects for t in o.planning_s]
+        """Every pick-and-place's planning time, those that moved a bystander aside too."""
+        return ([t for o in self.objects for t in o.planning_s]
+                + [m.planning_s for r in self.reports for m in r.moved_aside])
 
     @property
     def succeeded(self) -> bool:
@@ -221,6 +225,7 @@ class EvaluationReport:
             "disturbed_rate": round(self.disturbed_rate, 4),
             "disturbed": sum(len(r.disturbed) for r in self.reports),
             "bystanders": sum(r.bystanders for r in self.reports),
+            "moved_aside": sum(len(r.moved_aside) for r in self.reports),
             "false_clearly": self.false_clearly,
             "runs_failed": [{"seed": r.seed, "failure": r.failure} for r in self.reports if r.failure is not None],
             "verdict_counts": counts,

@@ -19,6 +19,13 @@ planning-integrated executor on the scene in `context`:
    goal (margin r) and the task's true predicate (signed distance d), and list the other
    objects that moved more than `disturbed_distance`.
 
+An object that finds no free spot in the goal's region, or no grasp its fingers get down
+to, because of objects the goal does not select, has up to `make_room` of them moved out of
+its way first: each one without which it would have that spot or grasp, put down outside
+hE's region and away from the selected objects (`_Execution.make_room`), and reported under
+`moved_aside`. After the first pass over the work, the objects that found no spot or grasp
+are tried again while others have moved since.
+
 The robot's decisions use perception only. The simulator's ground truth is read for
 grading alone: the true verdicts, which objects were disturbed, and the names in the
 report. Every object not done says the stage that failed and why.
@@ -80,7 +87,7 @@ from executor.planning import PlanningError, edge_is_free
 from executor.tasks import ShelfPose, marker_polygon, target_signed_distance, true_region
 from executor.timing import to_piecewise_polynomial
 from executor.room import Room, fit_in_turn, true_region_candidates
-from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, ObjectResult, Skipped
+from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, MovedAside, ObjectResult, Skipped
 from executor.verdicts import SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
 from executor.world import World
 from learning.goal import GoalTerm, TaskGoal
@@ -90,6 +97,12 @@ FloatArray = npt.NDArray[np.float64]
 
 # The camera's faults draw from np.random.default_rng([seed, CAMERA_STREAM]).
 CAMERA_STREAM = 1
+# After the first pass over the work, the objects that found no spot or grasp are tried
+# again, at most this many more times, each while other objects moved since they failed.
+RETRY_PASSES = 2
+# Relay spots lie within this distance (m) of the robot's mid-plane (y_W = 0), where both
+# arms reach; objects moved out of the way go there last.
+RELAY_BAND = 0.2
 
 @dataclasses.dataclass(frozen=True)
 class PlacementParams:
@@ -132,6 +145,11 @@ class PlacementParams:
             multiplies the orders tried.
         arrange_reach_checks: in that arrangement, free spots whose reach is checked for
             each object before the order is given up.
+        aside_margin: a bystander moved out of the way (`ExecutionParams.make_room`) is put
+            down this far (m) beyond hE's region and beyond the selected objects' footprints
+            (the fingers' room is about 2 cm).
+        aside_candidates: bystanders checked, each time room is made, for whether moving
+            them would help (a placement check, or grasp IK, each).
     """
 
     samples_per_model: int = 500
@@ -151,6 +169,8 @@ class PlacementParams:
     room_margin: float = 0.006
     arrange_objects: int = 2
     arrange_reach_checks: int = 5
+    aside_margin: float = 0.03
+    aside_candidates: int = 3
 
 
 @dataclasses.dataclass(frozen=True)
@@ -176,6 +196,10 @@ class ExecutionParams:
             it does not touch the support it leaves or lands on (above the checker's padding).
         capture_attempts: how many frames are captured, when the camera loses them, before
             a perception fails.
+        make_room: how many bystanders (objects the goal does not select) may be moved out
+            of the way of one selected object that finds no free spot in the goal's region,
+            or no grasp, because of them (`_Execution.make_room`); 0 moves only what the
+            goal selects. Each is reported (`ExecutionReport.moved_aside`).
     """
 
     max_attempts: int = 3
@@ -190,10 +214,13 @@ class ExecutionParams:
     start_delay: float = 0.05
     held_shrink: float = 0.007
     capture_attempts: int = 3
+    make_room: int = 2
 
     def __post_init__(self) -> None:
         if self.max_attempts < 1:
             raise ValueError(f"max_attempts={self.max_attempts!r} must be >= 1")
+        if self.make_room < 0:
+            raise ValueError(f"make_room={self.make_room!r} must be >= 0 (0: never move a bystander)")
         if self.capture_attempts < 1:
             raise ValueError(f"capture_attempts={self.capture_attempts!r} must be >= 1")
         if self.held_shrink <= self.motion.padding:
@@ -300,6 +327,15 @@ class _ArmOption:
     descend: tuple[FloatArray, ...]
     lift: tuple[FloatArray, ...]
     place: dict[tuple[float, float, float], _PlaceSolution] = dataclasses.field(default_factory=dict)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Aside:
+    """A bystander's move out of the way (internal): the selected objects whose way it
+    keeps out of, and a check that its new spot leaves the object it blocked what it lacked."""
+
+    work_ids: tuple[str, ...]
+    keeps: Callable[[Footprint, Support], bool] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -445,6 +481,8 @@ class _Execution(PlacementRules):
         self.replay = replay
         self.rng = np.random.default_rng(seed)
         self.plan_counter = 0
+        # Plans run so far (an object that failed is tried again after others moved).
+        self.runs = 0
         # The selected objects not attempted yet: a placement should leave them room.
         self.pending: tuple[Track, ...] = ()
         self.issues: list[str] = []
@@ -520,11 +558,13 @@ class _Execution(PlacementRules):
 
     # --- Planning one pick-and-place.
 
-    def plan(self, target: Track, state: WorldState, *, allow_relay: bool = True) -> PickPlacePlan:
+    def plan(self, target: Track, state: WorldState, *, allow_relay: bool = True,
+             aside: _Aside | None = None) -> PickPlacePlan:
         """Choose grasp, arm and placement and plan the timed motion; when no arm reaches
         both the object and the goal's region, a relay: a place in between from which the
         other arm can take it to the goal. A grasp whose motion cannot be planned gives way
-        to the next one."""
+        to the next one. With `aside`, the object is a bystander to be put out of the way
+        (`choose_aside`)."""
         shelf = self.shelf_of(state)
         shelf_tuple = (shelf.x, shelf.y, shelf.yaw)
         grasp_params = self.params.grasp
@@ -554,12 +594,15 @@ class _Execution(PlacementRules):
             relay = False
             # Only one arm reaches the object: the other may reach the goal's region, so
             # give up on the first sooner.
-            relay_possible = allow_relay and {o.arm for o in options} != set(self.world.arms)
+            relay_possible = allow_relay and aside is None and {o.arm for o in options} != set(self.world.arms)
             try:
-                placement, option, turn = self.choose_place(
-                    estimate, options, others, shelf, q_start,
-                    max_unreachable=self.params.placement.reach_checks_before_relay if relay_possible else None,
-                )
+                if aside is not None:
+                    placement, option, turn = self.choose_aside(estimate, options, others, shelf, q_start, aside)
+                else:
+                    placement, option, turn = self.choose_place(
+                        estimate, options, others, shelf, q_start,
+                        max_unreachable=self.params.placement.reach_checks_before_relay if relay_possible else None,
+                    )
             except ExecutionFailure as err:
                 if not relay_possible:
                     raise
@@ -844,11 +887,8 @@ class _Execution(PlacementRules):
         onward_checks = [0]
         for support in self.supports(shelf).values():
             # A grid over the support, nearest the mid-plane first, then nearest the shoulders.
-            top = support.top
-            u = np.arange(-0.5 * top.length, 0.5 * top.length + 1e-9, pp.relay_grid)
-            v = np.arange(-0.5 * top.width, 0.5 * top.width + 1e-9, pp.relay_grid)
-            grid = from_frame(top.pose, np.array([[a, b] for a in u for b in v]))
-            grid = grid[np.abs(grid[:, 1]) < 0.2]
+            grid = _support_grid(support, pp.relay_grid)
+            grid = grid[np.abs(grid[:, 1]) < RELAY_BAND]
             # Not where hE already holds (on another surface, say): set down there, the
             # object would count as done and not be taken on.
             grid = grid[~satisfies_placement(self.goal.expectations, grid, (shelf.x, shelf.y, shelf.yaw))]
@@ -891,6 +931,187 @@ class _Execution(PlacementRules):
             "place", "no arm reaches both the object and the goal's region, and no relay spot is free from which "
             "the other arm reaches the goal: " + "; ".join(errors))
 
+    def make_room(self, track: Track, tracks: list[Track], work: Sequence[Track], failure: ExecutionFailure,
+                  *, tried: Sequence[str] = ()) -> MovedAside | None:
+        """Move one bystander (an object the goal does not select) out of the way of a
+        selected object that found no free spot in the goal's region ("place") or no grasp
+        its fingers get down to ("ik"): the first, by `blockers`, without which the object
+        would have that spot or grasp, and which an arm can put out of the way
+        (`choose_aside`). None when no bystander helps or none can be moved; else what was
+        moved, or how moving it failed. Bystanders of `tried` (belief ids) are not moved again."""
+        state = self.perceive()
+        match_tracks(tracks, state)
+        if track.belief is None:
+            return None
+        shelf = self.shelf_of(state)
+        estimates = self.estimates(state, shelf)
+        target = estimates.get(track.belief.id)
+        if target is None:
+            return None
+        work_ids = sorted(t.belief.id for t in work if t.belief is not None)
+        by_id = {t.belief.id: t for t in tracks if t.belief is not None}
+        bystanders = [estimates[i] for i in estimates if i in by_id and i not in work_ids and by_id[i].id not in tried
+                      and not by_id[i].belief.merged and not self.goal.evaluate_criteria(by_id[i].belief).satisfied]
+        others = [e for i, e in estimates.items() if i != target.belief_id]
+        q_start = self.world.command_source.desired_state(self.context)[: len(self.q_home)]
+        reasons = []
+        for blocker in self.blockers(target, bystanders, others, failure.stage, shelf, q_start):
+            aside = by_id[blocker.belief_id]
+            keeps = None
+            if failure.stage == "ik":
+                keeps = self.keeps_grasp(target, blocker, others, shelf, q_start)
+            t_plan = time.perf_counter()
+            try:
+                plan = self.plan(aside, state, allow_relay=False, aside=_Aside(tuple(work_ids), keeps))
+            except ExecutionFailure as err:
+                reasons.append(f"{blocker.belief_id}: {err.reason}")
+                continue
+            finally:
+                elapsed = time.perf_counter() - t_plan
+                self.planning_s += elapsed
+            if self.replay is not None:
+                self.replay.mark_target(aside.id, plan.target, time=self.context.get_time(), aside=True)
+            aside.moved = True
+            slipped = self.run(plan)
+            if slipped is None:
+                aside.expected_xy = np.array(plan.target[:2])
+            else:
+                aside.carried_xy = (aside.expected_xy.copy(), np.array(plan.target[:2]))
+            return MovedAside(id=aside.id, truth=aside.truth, for_id=track.id, blocked=failure.stage,
+                              stage="done" if slipped is None else "grasp", reason=slipped or "",
+                              arm=plan.arm, target=plan.target, planning_s=elapsed)
+        if reasons:
+            self.issues.append(f"no bystander could be moved out of {track.id}'s way: " + "; ".join(reasons))
+        return None
+
+    def keeps_grasp(self, target: ObjectEstimate, blocker: ObjectEstimate, others: list[ObjectEstimate],
+                    shelf: ShelfPose, q_start: FloatArray) -> Callable[[Footprint, Support], bool]:
+        """Whether `blocker`, put down at a spot, leaves `target` a grasp that an arm reaches."""
+        grasps = grasp_candidates(target, self.params.grasp)
+        around = tuple(o.obstacle() for o in others if o is not blocker)
+
+        def keeps(placed: Footprint, support: Support) -> bool:
+            moved = dataclasses.replace(blocker, p_W=(placed.x, placed.y), yaw=placed.yaw, support=support.name,
+                                        support_z=support.z)
+            try:
+                self.arm_options(target, grasps, shelf, q_start, around + (moved.obstacle(),))
+            except ExecutionFailure:
+                return False
+            return True
+
+        return keeps
+
+    def blockers(
+        self,
+        target: ObjectEstimate,
+        bystanders: Sequence[ObjectEstimate],
+        others: list[ObjectEstimate],
+        stage: str,
+        shelf: ShelfPose,
+        q_start: FloatArray,
+    ) -> list[ObjectEstimate]:
+        """The bystanders without which `target` would have what it lacked, best first: for
+        "place", a free spot in the goal's region where the bystander lies (the first in
+        activation order first); for "ik", a grasp that an arm reaches (the nearest first).
+        At most `PlacementParams.aside_candidates` are checked."""
+        pp = self.params.placement
+        found: list[tuple[float, ObjectEstimate]] = []
+        if stage == "place":
+            support = self.target_support(shelf)
+            candidates = self.goal_candidates(shelf)
+            fixtures = self.fixture_obstacles(support, shelf)
+            size = 0.5 * math.hypot(target.length, target.width)
+            hand = self.presumed_hand(target)
+            # The freed spot must be one that an arm reaches with the object in hand: one that
+            # takes it where it lies, or another after a relay.
+            carriers = self.carriers(target, others, shelf)
+            grasp = carriers[0].grasp if carriers else grasp_candidates(target, self.params.grasp)[0]
+            carriers += [_Carrier(arm, grasp, self.q_home) for arm in self.world.arms
+                         if arm not in {c.arm for c in carriers}]
+            on_support = [b for b in bystanders if b.support == support.name]
+            for bystander in on_support:
+                reach = size + 0.5 * math.hypot(bystander.length, bystander.width) + pp.clearance
+                near = [k for k, c in enumerate(candidates) if math.dist(c.p_W, bystander.p_W) < reach]
+                if not near:
+                    continue
+                around = [o for o in others if o is not bystander]
+                obstacles = [o.footprint() for o in around] + fixtures
+                try:
+                    spot = choose_placement(
+                        [candidates[k] for k in near], target.footprint(), [support], obstacles,
+                        reachable=lambda placed, sup: self.reaches_place(carriers, target, placed, sup, around, shelf),
+                        max_reach_checks=pp.arrange_reach_checks, turns=self.turns(target, support, others),
+                        **self.fit(hand, obstacles, support, shelf))
+                except PlanningError:
+                    continue
+                found.append((next(k for k in near if candidates[k] is spot.candidate), bystander))
+                if len(found) >= pp.aside_candidates:
+                    break
+        elif stage == "ik":
+            grasps = grasp_candidates(target, self.params.grasp)
+            around = target.footprint()
+            near = sorted((b for b in bystanders if b.support == target.support
+                           and around.overlaps(b.footprint(), clearance=2 * pp.aside_margin)),
+                          key=lambda b: math.dist(b.p_W, target.p_W))
+            for bystander in near[: pp.aside_candidates]:
+                obstacles = tuple(o.obstacle() for o in others if o is not bystander)
+                try:
+                    self.arm_options(target, grasps, shelf, q_start, obstacles)
+                except ExecutionFailure:
+                    continue
+                found.append((math.dist(bystander.p_W, target.p_W), bystander))
+        return [b for _, b in sorted(found, key=lambda f: f[0])]
+
+    def choose_aside(
+        self,
+        estimate: ObjectEstimate,
+        options: list[_ArmOption],
+        others: list[ObjectEstimate],
+        shelf: ShelfPose,
+        q_start: FloatArray,
+        aside: _Aside,
+    ) -> tuple[Placement, _ArmOption, float]:
+        """A spot out of the way for a bystander (an object the goal does not select),
+        nearest where it lies first: its footprint, turned any way, outside hE's region; its
+        fingers' room away from the selected objects of `aside.work_ids`, so that it blocks
+        neither their placement nor their grasp; and where `aside.keeps` holds. Spots off the
+        relay band (near the mid-plane, where one arm hands an object to the other) come
+        first, and on each a support other than the goal's first: the goal's support keeps
+        its room for the work."""
+        pp = self.params.placement
+        shelf_pose = (shelf.x, shelf.y, shelf.yaw)
+        supports = self.supports(shelf)
+        reach = 0.5 * math.hypot(estimate.length, estimate.width)
+        ring = np.array([[math.cos(a), math.sin(a)] for a in np.linspace(0.0, 2 * math.pi, 12, endpoint=False)])
+        work = [o for o in others if o.belief_id in set(aside.work_ids)]
+        errors = []
+        goal_support = self.target_support(shelf).name
+        for in_band, name in itertools.product((False, True), sorted(supports, key=lambda n: n == goal_support)):
+            support = supports[name]
+            grid = _support_grid(support, pp.relay_grid)
+            # Out of hE's region: the centre and a ring at the footprint's half-diagonal.
+            clear = (np.abs(grid[:, 1]) < RELAY_BAND) == in_band
+            clear &= ~satisfies_placement(self.goal.expectations, grid, shelf_pose)
+            for offset in (reach + pp.aside_margin) * ring:
+                clear &= ~satisfies_placement(self.goal.expectations, grid + offset, shelf_pose)
+            for o in work:
+                room = reach + 0.5 * math.hypot(o.length, o.width) + pp.aside_margin
+                clear &= np.hypot(*(grid - np.asarray(o.p_W)).T) > room
+            grid = grid[clear]
+            if not len(grid):
+                continue
+            order = np.argsort(np.hypot(*(grid - np.asarray(estimate.p_W)).T), kind="stable")
+            candidates = [PlacementCandidate(grid[k].copy(), 0.0, 0.0) for k in order]
+            try:
+                # The spots nearest may lie beyond the arm that holds it: more are checked.
+                return self.place_among(estimate, options, others, shelf, q_start, candidates, support,
+                                        also=aside.keeps, max_unreachable=3 * pp.max_reach_checks)
+            except ExecutionFailure as err:
+                band = "near" if in_band else "off"
+                errors.append(err.reason.replace("inside the goal's region", "out of the way") + f" ({band} the mid-plane)")
+        raise ExecutionFailure("place", "no spot out of the goal's way is free and reachable for it: "
+                               + "; ".join(errors))
+
     def hand_of(self, options: Sequence[_ArmOption | _Carrier]) -> tuple[float, float, float, float, float] | None:
         """The open fingers' rectangle in the object's frame for the grasps of `options`
         (the widest when they differ)."""
@@ -929,6 +1150,18 @@ class _Execution(PlacementRules):
             room_margin=pp.room_margin, checks=pp.room_checks, flat=self.flat_fixtures(support, shelf),
         )
 
+    def estimates(self, state: WorldState, shelf: ShelfPose) -> dict[str, ObjectEstimate]:
+        """The perceived objects as manipulation sees them, by belief id (those that cannot
+        be estimated left out)."""
+        out = {}
+        for belief in state.beliefs:
+            try:
+                out[belief.id] = estimate_object(belief, self.scenario, (shelf.x, shelf.y, shelf.yaw),
+                                                 params=self.params.grasp)
+            except GraspError:
+                continue
+        return out
+
     def room(self, work: Sequence[Track], state: WorldState) -> Room | None:
         """How many of the work fit, put down in thought in the learned and in the true
         region (`executor.room`); None when the shelf was not seen."""
@@ -936,13 +1169,7 @@ class _Execution(PlacementRules):
             shelf = self.shelf_of(state)
         except ExecutionFailure:
             return None
-        shelf_tuple = (shelf.x, shelf.y, shelf.yaw)
-        estimates = {}
-        for belief in state.beliefs:
-            try:
-                estimates[belief.id] = estimate_object(belief, self.scenario, shelf_tuple, params=self.params.grasp)
-            except GraspError:
-                continue
+        estimates = self.estimates(state, shelf)
         ids = [t.belief.id for t in work if t.belief.id in estimates]
         try:
             learned = fit_in_turn(self, ids, estimates, self.goal_candidates(shelf), self.target_support(shelf), shelf)
@@ -1191,6 +1418,7 @@ class _Execution(PlacementRules):
     def run(self, plan: PickPlacePlan) -> str | None:
         """Simulate a plan; None when it went through, else why the grasp failed (the arm
         is then back at home and the fingers open)."""
+        self.runs += 1
         motion = plan.motion
         t0 = self.context.get_time() + self.params.start_delay
         trajectory = to_piecewise_polynomial(dataclasses.replace(motion.path, t=motion.path.t + t0))
@@ -1283,6 +1511,14 @@ class _Abort(Exception):
         self.stage = stage
 
 
+def _support_grid(support: Support, spacing: float) -> FloatArray:
+    """Points (n, 2) in W of a grid over a support's top, `spacing` apart."""
+    top = support.top
+    u = np.arange(-0.5 * top.length, 0.5 * top.length + 1e-9, spacing)
+    v = np.arange(-0.5 * top.width, 0.5 * top.width + 1e-9, spacing)
+    return from_frame(top.pose, np.array([[a, b] for a in u for b in v]))
+
+
 def _key(fp: Footprint) -> tuple[float, float, float]:
     return (round(fp.x, 6), round(fp.y, 6), round(fp.yaw, 6))
 
@@ -1373,23 +1609,35 @@ def execute_task(
         replay.draw_goal(goal, state.landmarks.get("shelf"), world.scenario, run.task_spec, world.shelf_pose(context))
     work, skipped = _select(goal, tracks, run.shoulders)
     room = run.room(work, state)
-    outcomes: dict[str, _Outcome] = {}
+    outcomes = {track.id: _Outcome() for track in work}
+    asides: list[MovedAside] = []
     aborted = None
-    for k, track in enumerate(work):
-        outcome = outcomes[track.id] = _Outcome()
-        if aborted is not None:
-            outcome.fail(*aborted)
-            continue
-        run.pending = tuple(work[k + 1:])
-        try:
-            _handle(run, track, tracks, state if k == 0 else None, outcome)
-        except ExecutionFailure as err:
-            outcome.fail(err.stage, err.reason)
-            if err.stage == "place" and track.truth is not None:
-                outcome.room = true_room(world, context, track.truth, run.task_spec)
-        except _Abort as err:
-            outcome.fail(err.stage, str(err))
-            aborted = (err.stage, f"not attempted: {err}")
+    # A first pass in order; then the objects that found no spot or grasp, while others
+    # have moved since they failed (moving them may have made room).
+    queue = list(work)
+    for attempt_pass in range(1 + RETRY_PASSES):
+        first = attempt_pass == 0
+        for k, track in enumerate(queue):
+            outcome = outcomes[track.id]
+            if aborted is not None:
+                if first:
+                    outcome.fail(*aborted)
+                continue
+            run.pending = tuple(queue[k + 1:])
+            outcome.fail("done", "")
+            try:
+                _attempt(run, track, tracks, work, state if first and k == 0 else None, outcome, asides)
+            except ExecutionFailure as err:
+                outcome.fail(err.stage, err.reason)
+                outcome.failed_after = run.runs
+                if err.stage == "place" and track.truth is not None:
+                    outcome.room = true_room(world, context, track.truth, run.task_spec)
+            except _Abort as err:
+                outcome.fail(err.stage, str(err))
+                aborted = (err.stage, f"not attempted: {err}")
+        queue = [t for t in work if outcomes[t.id].stage in ("place", "ik") and outcomes[t.id].failed_after < run.runs]
+        if not queue or aborted is not None:
+            break
     results, disturbed, bystanders = _verify(run, work, tracks, outcomes, start_poses)
     if replay is not None:
         replay.show_verdicts(results, {t.id: t.belief for t in work}, world.scenario.table.top_z,
@@ -1398,7 +1646,7 @@ def execute_task(
     return ExecutionReport(
         task=task, seed=seed, time_step=float(world.plant.time_step()), objects=tuple(results),
         skipped=tuple(skipped), disturbed=tuple(disturbed), bystanders=bystanders, issues=tuple(run.issues),
-        timing=timing, room=room,
+        timing=timing, room=room, moved_aside=tuple(asides),
     )
 
 
@@ -1415,6 +1663,8 @@ class _Outcome:
     support: str | None = None
     planning_s: list[float] = dataclasses.field(default_factory=list)
     room: bool | None = None
+    # How many plans had run when it failed: it is tried again once more have.
+    failed_after: int = 0
 
     def fail(self, stage: str, reason: str) -> None:
         self.stage, self.reason = stage, reason
@@ -1438,6 +1688,41 @@ def _select(
             work.append(track)
     work.sort(key=lambda t: min(float(np.hypot(*(t.expected_xy - s))) for s in shoulders.values()))
     return work, skipped
+
+
+def _attempt(
+    run: _Execution,
+    track: Track,
+    tracks: list[Track],
+    work: Sequence[Track],
+    state: WorldState | None,
+    outcome: _Outcome,
+    asides: list[MovedAside],
+) -> None:
+    """Pick and place one object (`_handle`); when bystanders keep it from a spot or a
+    grasp, move up to `make_room` of them out of its way (recorded in `asides`) and try
+    again.
+
+    Raises:
+        ExecutionFailure: the stage and reason it could not be done.
+    """
+    moved: list[str] = []
+    while True:
+        try:
+            _handle(run, track, tracks, state, outcome)
+            return
+        except ExecutionFailure as err:
+            if err.stage not in ("place", "ik") or len(moved) >= run.params.make_room:
+                raise
+            aside = run.make_room(track, tracks, work, err, tried=moved)
+            if aside is None:
+                raise
+            asides.append(aside)
+            moved.append(aside.id)
+            if aside.stage != "done":
+                raise ExecutionFailure(err.stage, f"{err.reason}; moving {aside.id} out of its way failed: "
+                                       f"{aside.reason}") from None
+        state = None
 
 
 def _handle(run: _Execution, track: Track, tracks: list[Track], state: WorldState | None, outcome: _Outcome) -> None:
@@ -1530,8 +1815,9 @@ def _verify(
             signed_distance_m=d, arm=outcome.arm, target=outcome.target, support=outcome.support,
             planning_s=tuple(outcome.planning_s), room_in_true_region=outcome.room,
         ))
-    # The others: every object the robot did not set out to move.
-    handled = {t.truth for t in work if t.moved and t.truth is not None}
+    # The others: every object the robot did not set out to move (those it moved out of
+    # the way are reported as such).
+    handled = {t.truth for t in tracks if t.moved and t.truth is not None}
     end_poses = world.object_poses(run.context, include_hidden=True)
     disturbed = []
     for name, p0 in start_poses.items():

@@ -112,14 +112,18 @@ class ReplayRecorder:
             self._flat_box(name, centre, size, yaw + yaw_offset, z, Rgba(*colour, 0.28))
             self._flat_box(f"{name}_clearly", centre, 0.75 * size, yaw + yaw_offset, z + 0.0003, Rgba(*colour, 0.32))
 
-    def mark_target(self, object_id: str, target: Sequence[float], *, time: float, relay: bool = False) -> None:
+    def mark_target(self, object_id: str, target: Sequence[float], *, time: float, relay: bool = False,
+                    aside: bool = False) -> None:
         """Mark a chosen placement target (x, y, z of the footprint centre on its support),
-        shown from simulation time `time` on: red for the goal, orange for a relay spot."""
+        shown from simulation time `time` on: red for the goal, orange for a relay spot,
+        grey for a spot out of the way (an object the goal does not select, moved aside)."""
         x, y, z = (float(v) for v in target)
         self._targets += 1
         path = f"{ROOT}/targets/{object_id}_{self._targets}"
         self._show_from(path, time)
         colour = Rgba(0.95, 0.55, 0.05, 0.9) if relay else Rgba(0.9, 0.1, 0.1, 0.9)
+        if aside:
+            colour = Rgba(0.45, 0.45, 0.5, 0.9)
         self.meshcat.SetObject(f"{path}/disc", Cylinder(0.012, 0.002), colour)
         self.meshcat.SetTransform(f"{path}/disc", RigidTransform([x, y, z + 0.001]))
         self.meshcat.SetObject(f"{path}/pin", Cylinder(0.002, 0.12), colour)

@@ -87,6 +87,40 @@ class Disturbance:
 
 
 @dataclasses.dataclass(frozen=True)
+class MovedAside:
+    """A bystander (an object the goal does not select) that the robot moved out of the way.
+
+    Attributes:
+        id: the belief's id in the first perception.
+        truth: the simulator's name of the object (ground truth, for people).
+        for_id: the selected object it was in the way of.
+        blocked: what it kept that object from: "place" (a free spot in the goal's region)
+            or "ik" (a grasp the fingers get down to).
+        stage: "done" when it was put down out of the way, "grasp" when it slipped.
+        reason: why moving it failed (empty when done).
+        arm: the arm that moved it.
+        target: (x, y, z) of the spot it was put down at.
+        planning_s: seconds spent planning the move.
+    """
+
+    id: str
+    truth: str | None
+    for_id: str
+    blocked: str
+    stage: str
+    reason: str
+    arm: str
+    target: tuple[float, float, float]
+    planning_s: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["target"] = [round(v, 5) for v in self.target]
+        out["planning_s"] = round(self.planning_s, 4)
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
 class ExecutionTiming:
     """Where the time went.
 
@@ -141,7 +175,7 @@ class ExecutionReport:
         skipped: the other beliefs and why they were not selected.
         disturbed: other objects that moved more than the threshold.
         bystanders: how many objects the robot did not set out to move (the disturbed
-            ones are among them).
+            ones are among them; those it moved out of the way are not).
         issues: what perception reported.
         timing: where the time went.
         failure: why the execution could not start at all (e.g. "perceive: the camera lost
@@ -151,6 +185,7 @@ class ExecutionReport:
             or the shelf was not seen.
         redrawn: how many layouts the seed drew before this scene's and set aside, their
             true region having no room for all their work (`executor.evaluation.scene_layout`).
+        moved_aside: the bystanders moved out of a selected object's way, in order.
     """
 
     task: str
@@ -165,6 +200,7 @@ class ExecutionReport:
     failure: str | None = None
     room: Room | None = None
     redrawn: int = 0
+    moved_aside: tuple[MovedAside, ...] = ()
 
     @property
     def succeeded(self) -> bool:
@@ -181,6 +217,7 @@ class ExecutionReport:
             "objects": [o.to_json() for o in self.objects],
             "skipped": [s.to_json() for s in self.skipped],
             "disturbed": [d.to_json() for d in self.disturbed],
+            "moved_aside": [m.to_json() for m in self.moved_aside],
             "bystanders": self.bystanders,
             "issues": list(self.issues),
             "timing": self.timing.to_json(),

@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
-    from executor.commands.execute import load_goal
+    from executor.commands.execute import execution_params, load_goal
     from executor.evaluation import evaluate_task
     from executor.goal_reach import UnreachableGoalError
     from executor.layout import LayoutError
@@ -69,6 +69,7 @@ def run(args: argparse.Namespace) -> int:
                 scenario, goal, args.task, scenes=args.scenes, seed=args.seed, time_step=args.time_step,
                 progress=progress, workers=args.workers, ray_address=args.ray,
                 finished=lambda done, total: update(done, total, "scenes"), full_scenes=args.full_scenes,
+                params=execution_params(args),
             )
     except RuntimeError as err:
         if "--ray needs Ray" in str(err):
@@ -95,6 +96,9 @@ def run(args: argparse.Namespace) -> int:
           f"{room['true_region']} the true one")
     print(f"{'with room (true region)':24s} {document['scenes_with_room']} scenes, success_rate_true "
           f"{document['success_rate_true_with_room']}")
+    if document["moved_aside"]:
+        print(f"{'moved aside':24s} {document['moved_aside']} objects the goal does not select, out of the way of "
+              "ones it does")
     if document["redrawn"]:
         print(f"{'layouts set aside':24s} {document['redrawn']}, their target too full for their work")
     print(path)

@@ -36,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def add_goal_options(parser: argparse.ArgumentParser) -> None:
-    """--goal, --library, --time-step and --full-scenes, shared with `grounded evaluate`."""
+    """--goal, --library, --time-step, --full-scenes and --leave-others, shared with `grounded evaluate`."""
     from executor.commands import options
     from executor.evaluation import DEFAULT_TIME_STEP
 
@@ -54,6 +54,19 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
         help="lay out the seed's first random scene even when the task's target has no room for all its work "
              "(default: such a layout is set aside and the seed draws the next one)",
     )
+    parser.add_argument(
+        "--leave-others", action="store_true",
+        help="move only the objects the goal selects (default: an object the goal does not select may be moved "
+             "out of the way of one that it keeps from a free spot or a grasp; the report lists it under "
+             "moved_aside)",
+    )
+
+
+def execution_params(args: argparse.Namespace) -> Any:
+    """The execution's parameters from the command line (--leave-others)."""
+    from executor.execution import ExecutionParams
+
+    return ExecutionParams(make_room=0) if args.leave_others else ExecutionParams()
 
 
 def require_task(scenario: Any, task: str) -> None:
@@ -119,6 +132,7 @@ def run(args: argparse.Namespace) -> int:
         scene = run_scene(
             scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,
             replay=not args.no_replay, extra={"source": source}, full_scenes=args.full_scenes,
+            params=execution_params(args),
         )
     except UnreachableGoalError as err:
         raise UserError(f"{args.goal or 'the taught goal'}: {err}") from None
@@ -137,6 +151,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"could not start: {report.failure}")
     elif not report.objects:
         print("nothing to do: no perceived object satisfies the criteria and not yet the expectations")
+    for m in report.moved_aside:
+        done = "" if m.stage == "done" else f"  [{m.stage}] {m.reason}"
+        print(f"moved aside: {m.id} {m.truth or '?'}, in the way of {m.for_id} "
+              f"({'a free spot' if m.blocked == 'place' else 'a grasp'}){done}")
     for d in report.disturbed:
         print(f"disturbed: {d.name} moved {d.moved_m * 100:.1f} cm")
     t = report.timing

@@ -81,7 +81,7 @@ def _live(document: dict, goal_path) -> int:
     from pydrake.geometry import Meshcat
 
     from executor.evaluation import scene_layout
-    from executor.execution import execute_task
+    from executor.execution import ExecutionParams, execute_task
     from executor.scenario import load_scenario
     from executor.world import build_world
     from learning.goal import TaskGoal
@@ -96,7 +96,8 @@ def _live(document: dict, goal_path) -> int:
     world.apply_layout(context, layout)
     print(f"watch at {meshcat.web_url()} ; re-running {task} with seed {seed} ...")
     time.sleep(2.0)  # time to open the page before the robot moves
-    report = execute_task(world, context, goal, task, seed=seed)
+    params = ExecutionParams(make_room=int(document.get("make_room", ExecutionParams().make_room)))
+    report = execute_task(world, context, goal, task, seed=seed, params=params)
     for o in report.objects:
         print(f"  {(o.truth or o.id):22s} learned {o.verdict_learned:8s} true {o.verdict_true:8s} {o.stage}")
     input("done; press Enter to close Meshcat ")

@@ -49,7 +49,8 @@ def test_arranged_the_first_marker_leaves_the_second_a_spot_its_arm_reaches(scen
 
 
 def test_placed_on_its_own_the_first_marker_takes_the_part_the_second_needs(scene):
-    params = ExecutionParams()
+    # Nor is anything moved out of the way (make_room=0): with that, the blue marker is done anyway.
+    params = ExecutionParams(make_room=0)
     alone = dataclasses.replace(params, placement=dataclasses.replace(params.placement, arrange_objects=1))
     red, blue = _execute(scene, alone).objects
     assert red.verdict_true in SUCCESSES and red.target[1] > 0

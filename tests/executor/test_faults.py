@@ -255,7 +255,8 @@ def test_a_full_target_region_fails_at_place_with_no_room():
                                      seed=1)
     context = world.create_context()
     world.apply_layout(context, layout)
-    report = execute_task(world, context, goal, "T3", seed=3)
+    # Moving only what the goal selects (no bystander moved out of the way: test_make_room.py).
+    report = execute_task(world, context, goal, "T3", seed=3, params=ExecutionParams(make_room=0))
     (result,) = report.objects
     assert result.truth == work and result.stage == "place", result
     assert "no free placement inside the goal's region" in result.reason, result.reason

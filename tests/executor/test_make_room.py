@@ -1,0 +1,75 @@
+"""Bystanders moved out of a selected object's way (`ExecutionParams.make_room`).
+
+The scene: T3 (green tea bags onto the shelf) with the shelf top packed by every object but
+the one to do (`faults.fill_target`), so that no spot of the goal's region is free. The
+objects on the shelf that the goal does not select may be moved: one of them, put down on
+the table out of the goal's way, leaves the tea bag a spot. With `make_room=0` the robot
+moves only what the goal selects, and the tea bag fails at place (as in test_faults.py).
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from executor.execution import ExecutionParams, execute_task
+from executor.layout import sample_layout
+from executor.placement import satisfies_placement
+from executor.scenario import load_scenario
+from executor.verdicts import SUCCESSES
+from executor.world import build_world
+from tests.executor.goal_fixtures import ground_truth_goal_fixture
+
+
+@pytest.fixture(scope="module")
+def full_shelf():
+    scenario = load_scenario(overrides="plant_config: {time_step: 0.005}\nfaults: {fill_target: true}")
+    layout = sample_layout(scenario, np.random.default_rng(0), task="T3")
+    world = build_world(scenario)
+    # A ground-truth test fixture, not a taught goal: fitted from T3's true predicate.
+    goal = ground_truth_goal_fixture(build_world(load_scenario(overrides="plant_config: {time_step: 0.005}")), "T3",
+                                     seed=1)
+    return world, goal, layout
+
+
+def _execute(full_shelf, params: ExecutionParams):
+    world, goal, layout = full_shelf
+    context = world.create_context()
+    world.apply_layout(context, layout)
+    return world, context, execute_task(world, context, goal, "T3", seed=3, params=params)
+
+
+def test_a_bystander_moved_off_the_goals_region_leaves_the_object_a_spot(full_shelf):
+    world, context, report = _execute(full_shelf, ExecutionParams())
+    _, goal, layout = full_shelf
+    (result,) = report.objects
+    assert result.stage == "done" and result.verdict_true in SUCCESSES, result
+    assert report.room.learned_region == 0  # nothing fit before anything moved
+    assert 1 <= len(report.moved_aside) <= ExecutionParams().make_room
+    shelf = world.shelf_pose(context)
+    for aside in report.moved_aside:
+        assert aside.for_id == result.id and aside.blocked == "place" and aside.stage == "done", aside
+        # It was on the shelf, among the goal's region, and not in the task.
+        assert layout.supports[aside.truth] == "shelf" and not aside.truth.startswith("teabag_green")
+        # Put down outside hE's region, where it now lies.
+        x, y, _ = aside.target
+        assert not satisfies_placement(goal.expectations, [[x, y]], (shelf.x, shelf.y, shelf.yaw))[0]
+        p = world.object_poses(context)[aside.truth].translation()
+        assert np.hypot(p[0] - x, p[1] - y) < 0.02
+    # Moved on purpose, they are not bystanders, and nothing else was disturbed.
+    assert report.disturbed == ()
+    assert report.bystanders == len(layout.poses) - 1 - len(report.moved_aside)
+    document = report.to_json()
+    assert [m["truth"] for m in document["moved_aside"]] == [m.truth for m in report.moved_aside]
+
+
+def test_without_making_room_the_object_fails_at_place(full_shelf):
+    _, _, report = _execute(full_shelf, dataclasses.replace(ExecutionParams(), make_room=0))
+    (result,) = report.objects
+    assert result.stage == "place" and "no free placement inside the goal's region" in result.reason
+    assert report.moved_aside == ()
+
+
+def test_make_room_is_validated():
+    with pytest.raises(ValueError, match=r"make_room=-1 must be >= 0"):
+        ExecutionParams(make_room=-1)
