@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 from executor.cli import build_parser, main
+from executor.commands.execute import execution_params
+from executor.execution import ExecutionParams
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
 from learning.model import PerceptModel
 
@@ -35,6 +37,10 @@ def test_defaults(tmp_path):
     assert args.scenario is None and args.seed == 0 and args.goal is None and args.time_step == 0.005
     args = build_parser().parse_args(["evaluate", "--task", "T1", "--out", str(tmp_path)])
     assert args.scenes == 20
+    # Objects the goal does not select may be moved out of the way, unless --leave-others.
+    assert execution_params(args).make_room == ExecutionParams().make_room > 0
+    args = build_parser().parse_args(["execute", "--task", "T1", "--leave-others", "--out", str(tmp_path)])
+    assert execution_params(args).make_room == 0
 
 
 def test_bad_input_exits_with_2_and_says_why(tmp_path, t1_goal_file, capsys):

@@ -3,6 +3,8 @@ evaluation sums the room, and the ground-truth check that sets aside layouts wit
 before they are executed; the count itself is checked end to end in test_execution.py (an
 open table: all fit) and test_faults.py (a full region: none fit)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -10,7 +12,7 @@ from executor import evaluation
 from executor.evaluation import EvaluationReport, scene_layout
 from executor.execution import ExecutionParams, PlacementRules
 from executor.layout import LayoutError, sample_layout
-from executor.results import ExecutionReport, ExecutionTiming, ObjectResult
+from executor.results import ExecutionReport, ExecutionTiming, MovedAside, ObjectResult
 from executor.room import Room, scene_room, true_region_candidates
 from executor.scenario import load_scenario
 from executor.tasks import Region, polygon_signed_distance, rectangle
@@ -63,6 +65,16 @@ def test_an_evaluation_sums_the_room_and_rates_the_scenes_with_room_apart():
     assert document["room"] == {"objects": 4, "learned_region": 2, "true_region": 3}
     assert document["success_rate_true"] == 0.4
     assert document["scenes_with_room"] == 1 and document["success_rate_true_with_room"] == 0.5
+
+
+def test_an_evaluation_counts_the_objects_moved_aside_and_their_planning():
+    aside = MovedAside(id="b7", truth="book_blue", for_id="o00", blocked="place", stage="done", reason="",
+                       arm="right", target=(0.35, 0.04, 0.87), planning_s=0.25)
+    scene = dataclasses.replace(_scene(0, ["clearly"], None), moved_aside=(aside,))
+    document = EvaluationReport("T4", 0, 0.005, (scene, _scene(1, ["clearly"], None))).to_json()
+    assert document["moved_aside"] == 1 and document["disturbed"] == 0
+    assert document["pick_and_places"] == 1 and document["planning_s_median"] == 0.25
+    assert document["reports"][0]["moved_aside"] == [{**dataclasses.asdict(aside), "target": [0.35, 0.04, 0.87]}]
 
 
 # --- Scenes with room for their work.
