@@ -15,17 +15,18 @@ The figures:
 - success_rate_true: share of the selected objects whose true verdict is clearly or barely;
 - disturbed_rate: share of the bystanders (objects the robot did not set out to move) that
   moved more than 1 cm;
-- moved_aside: objects the task is not about that the robot moved on purpose, out of a
+- moved_aside: objects the goal does not select that the robot moved on purpose, out of a
   selected object's way (`ExecutionParams.make_room`); they are not bystanders;
 - false_clearly: objects graded clearly against the learned goal while the true verdict is
   almost or failed (the learned goal accepting what the task does not);
 - planning_s_median: median planning time of one pick-and-place (IK, placement, paths,
-  timing and checks; a relay and a retry are pick-and-places of their own);
+  timing and checks; a relay, a retry and a move out of the way are pick-and-places of
+  their own);
 - realtime_factor_median: median over scenes of simulated time per wall second spent
   simulating, at the plant's time step;
 - room: how many of the selected objects fit, put down in thought at each scene's start, in
   the learned and in the true region (`executor.room`): what bounds success_rate_true when
-  the robot moves nothing the task is not about;
+  the robot moves nothing the goal does not select (`make_room=0`);
 - success_rate_true_with_room: the same share over the scenes_with_room, those whose work
   all fit the true region in thought: what the executor does when the scene allows it.
 """
