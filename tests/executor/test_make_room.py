@@ -2,9 +2,10 @@
 
 The scene: T3 (green tea bags onto the shelf) with the shelf top packed by every object but
 the one to do (`faults.fill_target`), so that no spot of the goal's region is free. The
-objects on the shelf that the goal does not select may be moved: one of them, put down on
-the table out of the goal's way, leaves the tea bag a spot. With `make_room=0` the robot
-moves only what the goal selects, and the tea bag fails at place (as in test_faults.py).
+objects on the shelf that the goal does not select may be moved: put down outside hE's
+region (a surface other than the goal's is tried first), one or two of them leave the tea
+bag a spot. With `make_room=0` the robot moves only what the goal selects, and the tea bag
+fails at place (as in test_faults.py).
 """
 
 import dataclasses
