@@ -137,6 +137,9 @@ class TaskSpec:
     # The target region: "shelf_top", "table_left" (y > 0), "table_right" (y < 0) or
     # "table" (the whole top); table regions exclude the shelf's footprint.
     target: str = "shelf_top"
+    # The tasks taught before this one whose grounded concepts it is learned with (the
+    # paper: T3-T5 with those of T1 and T2); empty: continuous models only.
+    transfer_from: list[str] = dc.field(default_factory=list)
 
 
 @dc.dataclass(kw_only=True)
@@ -401,6 +404,11 @@ def validate(scenario: Scenario, *, where: str | os.PathLike = "scenario") -> No
             _one_of(fail, f"tasks.{name}.colours", colour, tuple(scenario.colours))
         _one_of(fail, f"tasks.{name}.source", task.source, SOURCES)
         _one_of(fail, f"tasks.{name}.target", task.target, REGIONS)
+        for source in task.transfer_from:
+            _one_of(fail, f"tasks.{name}.transfer_from", source, tuple(t for t in scenario.tasks if t != name))
+            if scenario.tasks[source].transfer_from:
+                fail(f"tasks.{name}.transfer_from", f"{source!r} is itself learned with transferred concepts "
+                     f"({scenario.tasks[source].transfer_from}); name tasks learned with continuous models only")
     lay = scenario.layout
     if not 0 <= lay.shelf_share <= 1:
         fail("layout.shelf_share", f"must be in [0, 1], got {lay.shelf_share!r}")

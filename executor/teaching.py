@@ -146,3 +146,31 @@ def write_teaching(result: TeachResult, out: str | os.PathLike) -> dict[str, Pat
         lines.append("  new concepts: " + ", ".join(f"{c.id} {c.name!r} ({c.base_percept})" for c in result.new_concepts))
     summary_path = write_text_atomic(out / f"summary_{result.task}.txt", "\n".join(lines) + "\n")
     return {"goal": goal_path, "summary": summary_path}
+
+
+def source_library(
+    scenario: Scenario,
+    task: str,
+    *,
+    seed: int = 0,
+    teachers: TeacherSet | None = None,
+    recorder: Recorder | None = None,
+    cache_dir: str | os.PathLike | None = DEFAULT_CACHE,
+    progress: Progress | None = None,
+) -> ConceptLibrary | None:
+    """The concept library `task` is learned with: its `transfer_from` tasks taught by the
+    teachers with continuous models only and grounded, in the order the scenario names
+    them (as the paper taught T1 and T2 before T3-T5). None when the task names none.
+
+    Their demonstrations come from the dataset cache when recorded before (the same
+    scenario, teachers and seed), so only the first call records; learning and grounding
+    them take milliseconds and give the same library every time.
+    """
+    sources = scenario.task(task).transfer_from
+    if not sources:
+        return None
+    library = ConceptLibrary()
+    for source in sources:
+        teach_task(source, scenario=scenario, seed=seed, library=library, transfer=False, teachers=teachers,
+                   recorder=recorder, cache_dir=cache_dir, progress=progress)
+    return library

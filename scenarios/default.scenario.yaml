@@ -127,15 +127,18 @@ tasks:
     colours: [green]
     source: table
     target: shelf_top
+    transfer_from: [T1, T2]
   T4:
     description: place tea bags on the right side of the table
     kinds: [teabag]
     source: table
     target: table_right
+    transfer_from: [T1, T2]
   T5:
     description: place objects from the shelf to the left side of the table
     source: shelf
     target: table_left
+    transfer_from: [T1, T2]
 
 layout:
   shelf_share: 0.1
