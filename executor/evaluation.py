@@ -1,18 +1,28 @@
 """Executions on seeded scenes: one with its replay and report, or many for figures.
 
 `run_scene` is the one call behind `grounded execute` and `grounded demo`: build the world
-(with Meshcat when a replay is wanted), lay out a random scene for the task from the seed,
-carry out the goal, and write `replay.html` and `report.json`. `evaluate_task` runs the
+(with Meshcat when a replay is wanted), lay out the scene of the seed as the scenario draws
+it, carry out the goal, and write `replay.html` and `report.json`. `evaluate_task` runs the
 same on N scenes (seeds seed, seed + 1, ...) and summarises them (`grounded evaluate`,
 `evaluation.json`).
 
-A scene is the first of its seed's random layouts whose true region holds all the task's
-work (`scene_layout`): a layout whose target is too full for the work, whatever is done
-short of moving what the task is not about, measures the layout and not the executor. The
-layouts set aside are counted (`redrawn`); `full_scenes=True` keeps the first layout.
-The figures:
+A scene is the first random layout of its seed, as the scenario draws it: never chosen
+with the executor's own rules. `scenes_with_room=True` opts into the old filter (the first
+of the seed's layouts whose true region holds all the task's work, put down in thought
+with the executor's rules; the layouts set aside are counted as `redrawn`), and the
+evaluation says so in `scenes`.
 
-- success_rate_true: share of the selected objects whose true verdict is clearly or barely;
+The figures are over the whole task (docs/design.md, "Measures"):
+
+- true_work, completion_true: the objects the task's true predicate wants moved, and the
+  share of them whose true verdict ends clearly or barely, whether the learned goal
+  selected them or not (the headline);
+- missed: true work the goal did not select (each is reported as "not_selected", with the
+  criterion that rejected it);
+- wrong_moves, wrong_move_rate: objects moved as work that the true task did not want
+  (criteria false positives), over the objects moved as work;
+- success_rate_selected: the share of the selected objects whose true verdict is clearly
+  or barely (what the robot did with what it chose);
 - disturbed_rate: share of the bystanders (objects the robot did not set out to move) that
   moved more than 1 cm;
 - moved_aside: objects the goal does not select that the robot moved on purpose, out of a
@@ -25,10 +35,8 @@ The figures:
 - realtime_factor_median: median over scenes of simulated time per wall second spent
   simulating, at the plant's time step;
 - room: how many of the selected objects fit, put down in thought at each scene's start, in
-  the learned and in the true region (`executor.room`): what bounds success_rate_true when
-  the robot moves nothing the goal does not select (`make_room=0`);
-- success_rate_true_with_room: the same share over the scenes_with_room, those whose work
-  all fit the true region in thought: what the executor does when the scene allows it.
+  the learned and in the true region (`executor.room`): what bounds the selected objects'
+  success when the robot moves nothing the goal does not select (`make_room=0`).
 """
 
 import dataclasses
@@ -44,10 +52,10 @@ from executor.execution import ExecutionParams, PlacementRules, execute_task
 from executor.layout import Layout, LayoutError, sample_layout
 from executor.motion import PlanningScene
 from executor.parallel import cached, run_jobs
-from executor.results import ExecutionReport
+from executor.results import ExecutionReport, ObjectResult, task_figures
 from executor.room import scene_room
 from executor.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
-from executor.verdicts import ALMOST, CLEARLY, FAILED, SUCCESSES, VERDICTS
+from executor.verdicts import ALMOST, CLEARLY, FAILED, VERDICTS
 from executor.world import build_world
 from learning.goal import TaskGoal
 from perception.files import write_json_atomic, write_text_atomic
@@ -60,32 +68,36 @@ DEFAULT_TIME_STEP = 0.005
 
 # Layouts a seed draws in search of one with room for the task's work before giving up.
 SCENE_DRAWS = 50
+# How the scenes were chosen, as evaluation.json and report.json say it.
+SCENES_AS_DRAWN = "the first layout of each seed, as the scenario draws it"
+SCENES_WITH_ROOM = "the first layout of each seed whose true region has room for all the work (--scenes-with-room)"
 
 
 def scene_layout(
-    scenario: Scenario, task: str, seed: int, *, params: ExecutionParams = ExecutionParams(), full_scenes: bool = False
+    scenario: Scenario, task: str, seed: int, *, params: ExecutionParams = ExecutionParams(),
+    scenes_with_room: bool = False,
 ) -> tuple[Layout, int]:
     """The layout of the scene of `seed` for `task`, and how many drawn before it were set
-    aside: the first of the seed's random layouts whose true region holds all the task's
-    work, put down in thought with the executor's rules from the ground truth
-    (`executor.room.scene_room`). With `full_scenes`, or when the scenario's faults fill
-    the target on purpose, the first layout.
+    aside: the seed's first random layout, as the scenario draws it. With
+    `scenes_with_room` (and no fault filling the target on purpose), the first of the seed's
+    layouts whose true region holds all the task's work, put down in thought with the
+    executor's rules from the ground truth (`executor.room.scene_room`).
 
     Raises:
-        LayoutError: no layout with room in `SCENE_DRAWS` draws.
+        LayoutError: with `scenes_with_room`, no layout with room in `SCENE_DRAWS` draws.
     """
     rng = np.random.default_rng(seed)
     rules = PlacementRules(scenario, params)
     for redrawn in range(SCENE_DRAWS):
         layout = sample_layout(scenario, rng, task=task)
-        if full_scenes or scenario.faults.fill_target:
+        if not scenes_with_room or scenario.faults.fill_target:
             return layout, 0
         room = scene_room(rules, layout, task)
         if room.true_region == room.objects:
             return layout, redrawn
     raise LayoutError(
         f"none of {SCENE_DRAWS} layouts for {task} (seed {seed}) has room in its target region for all its work; "
-        "place fewer objects, enlarge the target, or pass --full-scenes to execute such a scene anyway"
+        "place fewer objects, enlarge the target, or leave out --scenes-with-room to execute the scenes as drawn"
     )
 
 
@@ -109,7 +121,7 @@ def run_scene(
     time_step: float | None = DEFAULT_TIME_STEP,
     replay: bool = True,
     extra: dict[str, Any] | None = None,
-    full_scenes: bool = False,
+    scenes_with_room: bool = False,
 ) -> SceneRun:
     """Execute a goal in a new random scene and write its replay and report.
 
@@ -123,8 +135,8 @@ def run_scene(
         time_step: the plant's time step (s); None keeps the scenario's.
         replay: record the execution in Meshcat and write replay.html.
         extra: keys added to report.json (e.g. where the goal came from).
-        full_scenes: execute the seed's first layout even when its target has no room
-            for all the work (`scene_layout`).
+        scenes_with_room: set aside the seed's layouts whose target has no room for all
+            the work (`scene_layout`); by default the first layout is the scene.
     """
     from pydrake.geometry import Meshcat
 
@@ -133,7 +145,7 @@ def run_scene(
     meshcat = Meshcat() if replay else None
     world = build_world(scenario, meshcat=meshcat, time_step=time_step)
     context = world.create_context()
-    layout, redrawn = scene_layout(scenario, task, seed, params=params, full_scenes=full_scenes)
+    layout, redrawn = scene_layout(scenario, task, seed, params=params, scenes_with_room=scenes_with_room)
     world.apply_layout(context, layout)
     recorder = ReplayRecorder(meshcat) if meshcat is not None else None
     report = execute_task(world, context, goal, task, seed=seed, params=params, replay=recorder)
@@ -143,8 +155,9 @@ def run_scene(
         folder = Path(out)
         if recorder is not None:
             replay_path = write_text_atomic(folder / "replay.html", recorder.finish())
-        document = {**report.to_json(), "scenario": scenario.source_path or scenario.name, "full_scenes": full_scenes,
-                    "make_room": params.make_room, **(extra or {})}
+        document = {**report.to_json(), "scenario": scenario.source_path or scenario.name,
+                    "scenes": SCENES_WITH_ROOM if scenes_with_room else SCENES_AS_DRAWN, "make_room": params.make_room,
+                    **(extra or {})}
         report_path = write_json_atomic(folder / "report.json", document)
     return SceneRun(report, replay_path, report_path)
 
@@ -158,20 +171,23 @@ class EvaluationReport:
         seed: the first scene's seed (scene k has seed + k).
         time_step: the plant's time step (s).
         reports: each scene's execution report.
+        scenes_with_room: whether the scenes were chosen for room (`scene_layout`).
     """
 
     task: str
     seed: int
     time_step: float
     reports: tuple[ExecutionReport, ...]
+    scenes_with_room: bool = False
 
     @property
-    def objects(self) -> list[Any]:
+    def objects(self) -> list[ObjectResult]:
         return [o for r in self.reports for o in r.objects]
 
     @property
-    def success_rate_true(self) -> float:
-        return _success_rate(self.objects)
+    def figures(self) -> dict[str, Any]:
+        """The whole-task figures of every scene together (`executor.results.task_figures`)."""
+        return task_figures(self.objects)
 
     @property
     def disturbed_rate(self) -> float:
@@ -190,12 +206,9 @@ class EvaluationReport:
 
     @property
     def succeeded(self) -> bool:
-        return all(r.succeeded for r in self.reports)
-
-    @property
-    def with_room(self) -> list[ExecutionReport]:
-        """The scenes whose work all fit the true region in thought (`Room`)."""
-        return [r for r in self.reports if r.room is not None and r.room.true_region == r.room.objects]
+        """Some scene had true work, and every scene succeeded (`ExecutionReport.succeeded`):
+        an evaluation in which the task wanted nothing moved measured nothing."""
+        return self.figures["true_work"] > 0 and all(r.succeeded for r in self.reports)
 
     @property
     def room(self) -> dict[str, int]:
@@ -219,22 +232,22 @@ class EvaluationReport:
         return {
             "task": self.task,
             "scenes": len(self.reports),
+            "scene_rule": SCENES_WITH_ROOM if self.scenes_with_room else SCENES_AS_DRAWN,
             "seeds": [r.seed for r in self.reports],
             "time_step": self.time_step,
-            "objects": len(objects),
-            "success_rate_true": round(self.success_rate_true, 4),
+            **self.figures,
+            "succeeded": self.succeeded,
             "disturbed_rate": round(self.disturbed_rate, 4),
             "disturbed": sum(len(r.disturbed) for r in self.reports),
             "bystanders": sum(r.bystanders for r in self.reports),
             "moved_aside": sum(len(r.moved_aside) for r in self.reports),
             "false_clearly": self.false_clearly,
+            "missed_by": _missed_by(objects),
             "runs_failed": [{"seed": r.seed, "failure": r.failure} for r in self.reports if r.failure is not None],
             "verdict_counts": counts,
             "stage_counts": stages,
             "room": self.room,
             "redrawn": sum(r.redrawn for r in self.reports),
-            "scenes_with_room": len(self.with_room),
-            "success_rate_true_with_room": round(_success_rate([o for r in self.with_room for o in r.objects]), 4),
             "pick_and_places": len(planning),
             "planning_s_median": round(statistics.median(planning), 4) if planning else None,
             "planning_s_max": round(max(planning), 4) if planning else None,
@@ -245,9 +258,16 @@ class EvaluationReport:
         }
 
 
-def _success_rate(objects: list[Any]) -> float:
-    """The share of `objects` whose true verdict is clearly or barely (1 for none)."""
-    return sum(o.verdict_true in SUCCESSES for o in objects) / len(objects) if objects else 1.0
+def _missed_by(objects: list[ObjectResult]) -> dict[str, int]:
+    """The true work the goal did not select, counted by what kept it out: the percepts of
+    the hC terms that rejected it ("hC: height, hue"), or the reason ("already satisfies
+    hE", what perception did)."""
+    counts: dict[str, int] = {}
+    for o in objects:
+        if o.stage == "not_selected":
+            key = "hC: " + ", ".join(o.rejected_by) if o.rejected_by else o.reason
+            counts[key] = counts.get(key, 0) + 1
+    return dict(sorted(counts.items(), key=lambda kv: -kv[1]))
 
 
 def evaluate_task(
@@ -263,7 +283,7 @@ def evaluate_task(
     workers: int = 1,
     ray_address: str | None = None,
     finished: Callable[[int, int], None] | None = None,
-    full_scenes: bool = False,
+    scenes_with_room: bool = False,
 ) -> EvaluationReport:
     """Execute a goal on `scenes` seeded random scenes (no replay) and gather the figures.
 
@@ -285,14 +305,14 @@ def evaluate_task(
             overrides `workers`.
         finished: with several workers or Ray, called as finished(done, total) as scenes end
             (their reports come back together at the end).
-        full_scenes: execute each seed's first layout even when its target has no room for
-            all the work (`scene_layout`).
+        scenes_with_room: set aside the layouts whose target has no room for all the work
+            (`scene_layout`); by default each seed's first layout is its scene.
     """
     if scenes < 1:
         raise ValueError(f"scenes={scenes!r} must be >= 1")
     text = scenario_to_yaml(scenario)
     goal_doc = goal.to_json()
-    jobs = [(text, goal_doc, task, seed + k, params, time_step, full_scenes) for k in range(scenes)]
+    jobs = [(text, goal_doc, task, seed + k, params, time_step, scenes_with_room) for k in range(scenes)]
     if workers == 1 and ray_address is None:
         # In this process, scene by scene, so that progress is reported as each ends.
         reports = []
@@ -306,12 +326,12 @@ def evaluate_task(
             for k, report in enumerate(reports):
                 progress(k, report)
     step = time_step if time_step is not None else scenario.plant_config.time_step
-    return EvaluationReport(task, seed, float(step), tuple(reports))
+    return EvaluationReport(task, seed, float(step), tuple(reports), scenes_with_room)
 
 
 def _scene_job(
     scenario_yaml: str, goal_doc: dict[str, Any], task: str, seed: int, params: ExecutionParams,
-    time_step: float | None, full_scenes: bool,
+    time_step: float | None, scenes_with_room: bool,
 ) -> ExecutionReport:
     """One evaluated scene; the world and planning scene are built once per process."""
     world = cached(("world", scenario_yaml, time_step),
@@ -319,7 +339,7 @@ def _scene_job(
     plan_scene = cached(("planning-scene", scenario_yaml, params.motion),
                         lambda: PlanningScene(world.scenario, params=params.motion, seed=seed))
     context = world.create_context()
-    layout, redrawn = scene_layout(world.scenario, task, seed, params=params, full_scenes=full_scenes)
+    layout, redrawn = scene_layout(world.scenario, task, seed, params=params, scenes_with_room=scenes_with_room)
     world.apply_layout(context, layout)
     report = execute_task(world, context, TaskGoal.from_json(goal_doc), task, seed=seed, params=params,
                           scene=plan_scene)

@@ -84,13 +84,13 @@ from executor.placement import (
 )
 from executor.goal_reach import check_goal_reachable
 from executor.planning import PlanningError, edge_is_free
-from executor.tasks import ShelfPose, marker_polygon, target_signed_distance, true_region
+from executor.tasks import ShelfPose, in_task, marker_polygon, satisfies, target_signed_distance, true_region
 from executor.timing import to_piecewise_polynomial
 from executor.room import Room, fit_in_turn, true_region_candidates
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, MovedAside, ObjectResult, Skipped
-from executor.verdicts import SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
+from executor.verdicts import FAILED, SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
 from executor.world import World
-from learning.goal import GoalTerm, TaskGoal
+from learning.goal import CRITERION, GoalEvaluation, GoalTerm, TaskGoal
 from perception.state import Belief, WorldState
 
 FloatArray = npt.NDArray[np.float64]
@@ -1594,13 +1594,21 @@ def execute_task(
     except ExecutionFailure as err:
         # Nothing seen, nothing selected or moved: a report that says so (not a success).
         timing = ExecutionTiming(run.planning_s, run.simulated_s, run.simulation_wall_s, time.perf_counter() - wall0)
+        # The true work is still the task's: none of it was done.
+        unseen = tuple(
+            ObjectResult(id="", truth=name, stage="not_selected", reason=f"the scene was not seen ({err.reason})",
+                         attempts=0, relays=0, verdict_learned=FAILED, verdict_true=FAILED, margin=None,
+                         signed_distance_m=None, selected=False, wanted=True)
+            for name in sorted(true_work(world, context, run.task_spec))
+        )
         return ExecutionReport(
-            task=task, seed=seed, time_step=float(world.plant.time_step()), objects=(), skipped=(), disturbed=(),
+            task=task, seed=seed, time_step=float(world.plant.time_step()), objects=unseen, skipped=(), disturbed=(),
             bystanders=len(world.object_poses(context)), issues=tuple(run.issues), timing=timing,
             failure=f"perceive: {err.reason}; nothing was selected or moved",
         )
     truth = run.truth_names(state)
     start_poses = {n: X.translation().copy() for n, X in world.object_poses(context).items()}
+    wanted = true_work(world, context, run.task_spec)
     tracks = [
         Track(b.id, _appearance(b), np.asarray(b.values["location"], dtype=np.float64).copy(), b, truth.get(b.id))
         for b in state.beliefs
@@ -1608,6 +1616,8 @@ def execute_task(
     if replay is not None:
         replay.draw_goal(goal, state.landmarks.get("shelf"), world.scenario, run.task_spec, world.shelf_pose(context))
     work, skipped = _select(goal, tracks, run.shoulders)
+    missed = _missed(goal, wanted, work, tracks, skipped)
+    skipped = [s for s in skipped if s.truth not in wanted]
     room = run.room(work, state)
     outcomes = {track.id: _Outcome() for track in work}
     asides: list[MovedAside] = []
@@ -1638,9 +1648,9 @@ def execute_task(
         queue = [t for t in work if outcomes[t.id].stage in ("place", "ik") and outcomes[t.id].failed_after < run.runs]
         if not queue or aborted is not None:
             break
-    results, disturbed, bystanders = _verify(run, work, tracks, outcomes, start_poses)
+    results, disturbed, bystanders = _verify(run, work, missed, tracks, outcomes, start_poses, wanted)
     if replay is not None:
-        replay.show_verdicts(results, {t.id: t.belief for t in work}, world.scenario.table.top_z,
+        replay.show_verdicts(results, {t.id: t.belief for t in tracks}, world.scenario.table.top_z,
                              time=context.get_time())
     timing = ExecutionTiming(run.planning_s, run.simulated_s, run.simulation_wall_s, time.perf_counter() - wall0)
     return ExecutionReport(
@@ -1681,13 +1691,59 @@ def _select(
         if belief.merged:
             skipped.append(Skipped(belief.id, track.truth, "perception merged it with a touching object"))
         elif not criteria.satisfied:
-            skipped.append(Skipped(belief.id, track.truth, f"not in the task: hC fails on {', '.join(criteria.failed)}"))
+            skipped.append(Skipped(belief.id, track.truth, f"not in the task: {rejection(goal.criteria, criteria)}"))
         elif goal.evaluate_expectations(belief).satisfied:
             skipped.append(Skipped(belief.id, track.truth, "already satisfies hE"))
         else:
             work.append(track)
     work.sort(key=lambda t: min(float(np.hypot(*(t.expected_xy - s))) for s in shoulders.values()))
     return work, skipped
+
+
+def rejection(terms: Sequence[GoalTerm], evaluation: GoalEvaluation) -> str:
+    """Which terms of hC (or hE) reject a belief, each with the concept it is and the
+    belief's margin r there, e.g. "hC fails on height (concept c3 'marker or book', r = 1.62)"."""
+    by_percept = {t.percept: t for t in terms}
+    parts = []
+    for result in evaluation.terms:
+        if result.member:
+            continue
+        term = by_percept[result.percept]
+        what = ("continuous model" if term.concept_id is None
+                else f"concept {term.concept_id}" + (f" {term.label!r}" if term.label else ""))
+        margin = "percept missing" if not math.isfinite(result.margin) else f"r = {result.margin:.2f}"
+        parts.append(f"{result.percept} ({what}, {margin})")
+    role = "hC" if terms and terms[0].role == CRITERION else "hE"
+    return f"{role} fails on " + ", ".join(parts)
+
+
+def true_work(world: World, context: Context, task: Any) -> frozenset[str]:
+    """Ground truth, for grading: the objects the task's true predicate wants moved now
+    (they qualify, lie at the task's source and are not yet in its target region)."""
+    scenario, shelf = world.scenario, world.shelf_pose(context)
+    return frozenset(t.name for t in world.object_truths(context)
+                     if in_task(t, task, scenario, shelf) and not satisfies(t, task, scenario, shelf))
+
+
+def _missed(
+    goal: TaskGoal, wanted: frozenset[str], work: Sequence[Track], tracks: Sequence[Track],
+    skipped: Sequence[Skipped],
+) -> list[tuple[Track | None, str, str, tuple[str, ...]]]:
+    """The true work the goal did not select: its track (None when no belief answers to
+    it), its name, why it was not selected and the percepts of the hC terms that rejected
+    it, in the order of the names."""
+    selected = {t.truth for t in work}
+    track_of = {t.truth: t for t in tracks if t.truth is not None}
+    reason_of = {s.truth: s.reason for s in skipped if s.truth is not None}
+    missed = []
+    for name in sorted(wanted - selected):
+        track = track_of.get(name)
+        if track is None:
+            missed.append((None, name, "perception did not see it (hidden, or merged with a touching object)", ()))
+            continue
+        rejected = () if track.belief.merged else goal.evaluate_criteria(track.belief).failed
+        missed.append((track, name, reason_of[name], tuple(rejected)))
+    return missed
 
 
 def _attempt(
@@ -1773,12 +1829,15 @@ def _handle(run: _Execution, track: Track, tracks: list[Track], state: WorldStat
 def _verify(
     run: _Execution,
     work: list[Track],
+    missed: Sequence[tuple[Track | None, str, str, tuple[str, ...]]],
     tracks: list[Track],
     outcomes: dict[str, _Outcome],
     start_poses: dict[str, FloatArray],
+    wanted: frozenset[str],
 ) -> tuple[list[ObjectResult], list[Disturbance], int]:
-    """Let everything settle, perceive again, grade each selected object against the
-    learned goal and the true predicate, and find the other objects that moved."""
+    """Let everything settle, perceive again, grade each selected object and each object of
+    the true work that was not selected against the learned goal and the true predicate,
+    and find the other objects that moved."""
     world, params = run.world, run.params
     run.settle()
     unseen = None
@@ -1791,16 +1850,19 @@ def _verify(
             track.belief = None
     true_shelf = world.shelf_pose(run.context)
     truths = {t.name: t for t in world.object_truths(run.context)}
+
+    def grade(belief: Belief | None, name: str | None) -> tuple[float | None, str, float | None, str]:
+        margin = None if belief is None else float(run.goal.evaluate_expectations(belief).margin)
+        d = None
+        if name is not None and name in truths:
+            d = target_signed_distance(truths[name], run.task_spec, world.scenario, true_shelf)
+            d = float(d) if math.isfinite(d) else None
+        return margin, learned_verdict(margin, params.thresholds), d, true_verdict(d, params.thresholds)
+
     results = []
     for track in work:
         outcome = outcomes[track.id]
-        margin = None if track.belief is None else float(run.goal.evaluate_expectations(track.belief).margin)
-        v_learned = learned_verdict(margin, params.thresholds)
-        d = None
-        if track.truth is not None and track.truth in truths:
-            d = target_signed_distance(truths[track.truth], run.task_spec, world.scenario, true_shelf)
-            d = float(d) if math.isfinite(d) else None
-        v_true = true_verdict(d, params.thresholds)
+        margin, v_learned, d, v_true = grade(track.belief, track.truth)
         stage, reason = outcome.stage, outcome.reason
         if stage == "done" and (v_learned not in SUCCESSES or v_true not in SUCCESSES):
             stage = "verify"
@@ -1813,7 +1875,15 @@ def _verify(
             id=track.id, truth=track.truth, stage=stage, reason=reason, attempts=outcome.attempts,
             relays=outcome.relays, verdict_learned=v_learned, verdict_true=v_true, margin=margin,
             signed_distance_m=d, arm=outcome.arm, target=outcome.target, support=outcome.support,
-            planning_s=tuple(outcome.planning_s), room_in_true_region=outcome.room,
+            planning_s=tuple(outcome.planning_s), room_in_true_region=outcome.room, selected=True,
+            wanted=None if track.truth is None else track.truth in wanted,
+        ))
+    for track, name, reason, rejected in missed:
+        margin, v_learned, d, v_true = grade(None if track is None else track.belief, name)
+        results.append(ObjectResult(
+            id="" if track is None else track.id, truth=name, stage="not_selected", reason=reason, attempts=0,
+            relays=0, verdict_learned=v_learned, verdict_true=v_true, margin=margin, signed_distance_m=d,
+            selected=False, wanted=True, rejected_by=rejected,
         ))
     # The others: every object the robot did not set out to move (those it moved out of
     # the way are reported as such).

@@ -1,12 +1,15 @@
-"""What an execution reports: per selected object its stage, reason, attempts and two
-verdicts, the disturbed objects, and where the time went. Every type has `to_json`, the
-format of `report.json` (`grounded execute`)."""
+"""What an execution reports: for every object of the task's true work and every object
+the goal selected, its stage, reason, attempts and two verdicts; the disturbed objects;
+where the time went; and the whole-task figures (docs/design.md, "Measures"). Every type
+has `to_json`, the format of `report.json` (`grounded execute`)."""
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from typing import Any
 
 from executor.room import Room
+from executor.verdicts import SUCCESSES
 
 # The stages an object can end in, and what each means.
 STAGES = {
@@ -17,15 +20,17 @@ STAGES = {
     "ik": "no arm reaches the grasp",
     "path": "no collision-free, timed path for the arm",
     "verify": "moved, but the end state does not satisfy the goal (learned or true)",
+    "not_selected": "the true task wants it moved, but the learned goal did not select it (the reason says why)",
 }
 
 
 @dataclasses.dataclass(frozen=True)
 class ObjectResult:
-    """What became of one selected object.
+    """What became of one object of the task: one the goal selected, or one the task's true
+    predicate wants moved (its true work), or both.
 
     Attributes:
-        id: the belief's id in the first perception.
+        id: the belief's id in the first perception ("" when perception did not see it).
         truth: the simulator's name of the object (ground truth, for people and grading).
         stage: "done", or the stage that failed (see `STAGES`).
         reason: why it failed, for people (empty when done).
@@ -43,6 +48,12 @@ class ObjectResult:
         planning_s: seconds spent planning each attempt (IK, placement, paths, timing, checks).
         room_in_true_region: for a "place" failure, whether the true target region had a
             spot for the object at all (ground truth; False: the scene was full), else None.
+        selected: whether the learned goal selected it (hC holds, hE not yet).
+        wanted: whether the task's true predicate wants it moved at the start (it
+            qualifies, lies at the source and is not yet in the target); None when no
+            simulated object answers to the belief.
+        rejected_by: for true work the goal did not select because hC rejected it, the
+            percepts of the terms that did.
     """
 
     id: str
@@ -60,13 +71,32 @@ class ObjectResult:
     support: str | None = None
     planning_s: tuple[float, ...] = ()
     room_in_true_region: bool | None = None
+    selected: bool = True
+    wanted: bool | None = None
+    rejected_by: tuple[str, ...] = ()
 
     @property
     def succeeded(self) -> bool:
         return self.stage == "done"
 
+    @property
+    def moved(self) -> bool:
+        """The robot picked it up as work (a pick-and-place of it started)."""
+        return self.attempts > 0
+
+    @property
+    def completed(self) -> bool:
+        """True work that ends in the true target: its true verdict is clearly or barely."""
+        return bool(self.wanted) and self.verdict_true in SUCCESSES
+
+    @property
+    def wrong_move(self) -> bool:
+        """Moved as work, though the true task does not want it moved (a criteria false positive)."""
+        return self.moved and not self.wanted
+
     def to_json(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
+        out["moved"] = self.moved
         out["target"] = None if self.target is None else [round(v, 5) for v in self.target]
         out["planning_s"] = [round(v, 4) for v in self.planning_s]
         for key in ("margin", "signed_distance_m"):
@@ -163,6 +193,41 @@ class Skipped:
         return dataclasses.asdict(self)
 
 
+def task_figures(objects: Sequence[ObjectResult]) -> dict[str, Any]:
+    """The whole-task figures of a scene's objects, or of many scenes' together.
+
+    - true_work: objects the task's true predicate wants moved; completed_true: those whose
+      true verdict ends clearly or barely; completion_true: their share (the headline; None
+      when there was no true work: that is neither a success nor a failure);
+    - missed: true work the learned goal did not select;
+    - selected, success_rate_selected: the objects the goal selected, and the share of them
+      whose true verdict is clearly or barely (what the robot did with what it chose);
+    - moved_as_work, wrong_moves, wrong_move_rate: the objects picked up as work, those of
+      them the true task did not want moved, and their share (objects moved out of the way
+      on purpose are `moved_aside`, counted apart).
+    """
+    work = [o for o in objects if o.wanted]
+    selected = [o for o in objects if o.selected]
+    moved = [o for o in objects if o.moved]
+    completed = sum(o.completed for o in work)
+    wrong = sum(o.wrong_move for o in moved)
+    return {
+        "true_work": len(work),
+        "completed_true": completed,
+        "completion_true": _ratio(completed, len(work)),
+        "missed": sum(not o.selected for o in work),
+        "selected": len(selected),
+        "success_rate_selected": _ratio(sum(o.verdict_true in SUCCESSES for o in selected), len(selected)),
+        "moved_as_work": len(moved),
+        "wrong_moves": wrong,
+        "wrong_move_rate": _ratio(wrong, len(moved)),
+    }
+
+
+def _ratio(a: int, b: int) -> float | None:
+    return round(a / b, 4) if b else None
+
+
 @dataclasses.dataclass(frozen=True)
 class ExecutionReport:
     """The outcome of one execution.
@@ -171,8 +236,9 @@ class ExecutionReport:
         task: the task's name.
         seed: the seed every random choice came from.
         time_step: the plant's time step (s).
-        objects: the selected objects, in the order they were handled.
-        skipped: the other beliefs and why they were not selected.
+        objects: the selected objects, in the order they were handled, then the task's
+            true work that the goal did not select (stage "not_selected").
+        skipped: the other perceived beliefs and why they were not selected.
         disturbed: other objects that moved more than the threshold.
         bystanders: how many objects the robot did not set out to move (the disturbed
             ones are among them; those it moved out of the way are not).
@@ -204,8 +270,16 @@ class ExecutionReport:
 
     @property
     def succeeded(self) -> bool:
-        """It ran, and every selected object is done (an empty selection counts as success)."""
-        return self.failure is None and all(o.succeeded for o in self.objects)
+        """It ran, every object of the true work and of the selection is done (none missed),
+        and nothing the task did not want was moved as work. A scene without true work and
+        without a selection has nothing to fail."""
+        return (self.failure is None and all(o.succeeded for o in self.objects)
+                and not any(o.wrong_move for o in self.objects))
+
+    @property
+    def figures(self) -> dict[str, Any]:
+        """The whole-task figures of this scene (`task_figures`)."""
+        return task_figures(self.objects)
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -214,6 +288,7 @@ class ExecutionReport:
             "time_step": self.time_step,
             "succeeded": self.succeeded,
             "failure": self.failure,
+            **self.figures,
             "objects": [o.to_json() for o in self.objects],
             "skipped": [s.to_json() for s in self.skipped],
             "disturbed": [d.to_json() for d in self.disturbed],

@@ -47,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.execute import object_table
     from executor.evaluation import run_scene
     from executor.figures import concept_figure
     from executor.progress import progress_bar
@@ -54,7 +55,6 @@ def run(args: argparse.Namespace) -> int:
     from executor.scenario import load_scenario
     from executor.teachers import load_teachers
     from executor.teaching import teach_task, write_teaching
-    from executor.verdicts import SUCCESSES
     from learning.concepts import ConceptLibrary
 
     if args.t5_demos < 1:
@@ -101,25 +101,15 @@ def run(args: argparse.Namespace) -> int:
     concept_figure(library, {t: results[t].dataset for t in ("T1", "T2")}, scenario, out / "fig4_concepts.png")
 
     goal = results["T5"].goal
-    seed, passed = _scene_with_work(recorder, goal, first_seed=args.seed + 1000)
-    if passed:
-        print(f"In the scenes of seeds {args.seed + 1000}-{seed - 1} the robot saw no object that the goal "
-              f"learned from {args.t5_demos} demonstrations selects; executing the scene of seed {seed}.")
+    seed = args.seed + 1000
     with progress_bar("executing T5 in a new scene with the humanoid"):
         scene = run_scene(
             scenario, goal, "T5", seed=seed, out=out,
-            extra={"goal": str(out / "goal_T5.json"), "library": str(library_path), "scenes_without_work": passed},
+            extra={"goal": str(out / "goal_T5.json"), "library": str(library_path)},
         )
     report = scene.report
-    print(f"\nExecution of T5 (seed {seed}):")
-    print(f"  {'object':22s} {'learned':8s} {'true':8s} {'margin':>7s} {'d (cm)':>7s}  stage")
-    for o in report.objects:
-        margin = "-" if o.margin is None else f"{o.margin:.2f}"
-        distance = "-" if o.signed_distance_m is None else f"{100 * o.signed_distance_m:.1f}"
-        stage = o.stage + (f": {o.reason}" if o.reason else "")
-        print(f"  {(o.truth or o.id):22s} {o.verdict_learned:8s} {o.verdict_true:8s} {margin:>7s} {distance:>7s}  {stage}")
-    if not report.objects:
-        print("  no object on the table met the learned criteria, so there was nothing to do")
+    print(f"\nExecution of T5 (seed {seed}): every object the task wants moved, selected by the goal or not")
+    print("\n".join(object_table(report)))
     for d in report.disturbed:
         print(f"  disturbed: {d.name} moved {100 * d.moved_m:.1f} cm")
     print(f"\nOpen: {scene.replay_path}  (the replay, in any browser)")
@@ -127,24 +117,4 @@ def run(args: argparse.Namespace) -> int:
     print(f"      {out / 'fig4_concepts.png'}  (the concepts)")
     print(f"      {out}/summary_T5.txt  (what T5 was learned from)")
     print(f"done in {time.perf_counter() - start:.0f} s")
-    ok = all(o.verdict_true in SUCCESSES for o in report.objects)
-    return EXIT_OK if ok else EXIT_PARTIAL
-
-
-def _scene_with_work(recorder, goal, *, first_seed: int, tries: int = 10) -> tuple[int, int]:
-    """The first scene seed from `first_seed` in which perception shows an object that the
-    goal selects (hC holds, hE does not yet); and how many scenes were passed over. A goal
-    learned from two demonstrations knows only their kinds and colours, so a random scene
-    may hold nothing for it to do."""
-    from executor.evaluation import scene_layout
-    from executor.perception_eval import make_perceiver
-
-    world = recorder.world
-    for k in range(tries):
-        context = world.create_context()
-        # The scene `run_scene` lays out for the seed.
-        world.apply_layout(context, scene_layout(world.scenario, "T5", first_seed + k)[0])
-        state = recorder.observe(context, make_perceiver(world, context, calibration=recorder.calibration))
-        if any(goal.evaluate_criteria(b).satisfied and not goal.evaluate_expectations(b).satisfied for b in state.beliefs):
-            return first_seed + k, k
-    return first_seed, 0
+    return EXIT_OK if report.succeeded else EXIT_PARTIAL

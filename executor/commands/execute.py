@@ -14,12 +14,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "Lay out a random scene for the task, perceive it, select the objects that satisfy the "
             "goal's criteria and not yet its expectations, place each (grasp, plan, time, simulate with "
             "contact physics), perceive again and grade every object against the learned goal and the "
-            "task's true predicate. The goal is read from --goal, or taught on the spot by the "
-            "simulated teachers (with the concepts of --library, if given)."
+            "task's true predicate, the whole task counted: every object the task wants moved, selected or not. "
+            "The scene is the seed's first layout, as the scenario draws it. The goal is read from --goal, or "
+            "taught on the spot by the simulated teachers, with the concepts of --library, or else of the "
+            "task's transfer_from tasks (T3-T5: T1 and T2), taught on the spot too (cached)."
         ),
         epilog=(
             "writes DIR/replay.html (open it in a browser) and DIR/report.json\n"
-            "exit code: 0 every selected object done, 1 some not done, 2 bad usage or input\n"
+            "exit code: 0 every object the task wants moved is done and nothing else was moved as work, "
+            "1 not so, 2 bad usage or input\n"
             "examples:\n"
             "  grounded execute --task T1 --goal runs/teach/goal_T1.json --seed 3 --out runs/exec\n"
             "  grounded execute --task T5 --library runs/lib.json --seed 3 --out runs/exec"
@@ -36,7 +39,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def add_goal_options(parser: argparse.ArgumentParser) -> None:
-    """--goal, --library, --time-step, --full-scenes and --leave-others, shared with `grounded evaluate`."""
+    """--goal, --library, --no-transfer, --time-step, --scenes-with-room and --leave-others, shared with
+    `grounded evaluate`."""
     from executor.commands import options
     from executor.evaluation import DEFAULT_TIME_STEP
 
@@ -50,9 +54,14 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
         help=f"the physics time step in seconds (default {DEFAULT_TIME_STEP}; the scenario's is 0.002)",
     )
     parser.add_argument(
-        "--full-scenes", action="store_true",
-        help="lay out the seed's first random scene even when the task's target has no room for all its work "
-             "(default: such a layout is set aside and the seed draws the next one)",
+        "--scenes-with-room", action="store_true",
+        help="set aside a seed's layouts whose target has no room for all the task's work (put down in thought with "
+             "the executor's rules) and draw the next (default: the seed's first layout, as the scenario draws it)",
+    )
+    parser.add_argument(
+        "--no-transfer", action="store_true",
+        help="when the goal is taught now, learn it with continuous models only (default: with the concepts of "
+             "the task's transfer_from tasks, taught now, or of --library)",
     )
     parser.add_argument(
         "--leave-others", action="store_true",
@@ -104,17 +113,27 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
             )
         return goal, {"goal": str(args.goal)}
     from executor.progress import progress_bar
-    from executor.teaching import teach_task
+    from executor.teaching import source_library, teach_task
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
 
-    library = ConceptLibrary.load(args.library) if args.library else None
+    sources = scenario.tasks[args.task].transfer_from
+    if args.library:
+        library, where = ConceptLibrary.load(args.library), str(args.library)
+    elif sources and not args.no_transfer:
+        with progress_bar(f"teaching {', '.join(sources)} for their concepts") as update:
+            library = source_library(scenario, args.task, seed=args.seed, progress=update)
+        where = f"the concepts of {', '.join(sources)}, taught now (seed {args.seed})"
+    else:
+        library, where = None, None
     try:
         with progress_bar(f"teaching {args.task}") as update:
-            result = teach_task(args.task, scenario=scenario, seed=args.seed, library=library, progress=update)
+            result = teach_task(args.task, scenario=scenario, seed=args.seed, library=library,
+                                transfer=not args.no_transfer, progress=update)
     except NoUsableDemonstrationsError as err:
         raise UserError(str(err)) from None
-    source = {"goal": "taught", "library": args.library, "demonstrations": result.goal.n_demonstrations,
+    source = {"goal": "taught" if library is not None and not args.no_transfer else "taught, continuous models only",
+              "library": where, "demonstrations": result.goal.n_demonstrations,
               "teachers": list(result.goal.teachers)}
     return result.goal, source
 
@@ -131,7 +150,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         scene = run_scene(
             scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,
-            replay=not args.no_replay, extra={"source": source}, full_scenes=args.full_scenes,
+            replay=not args.no_replay, extra={"source": source}, scenes_with_room=args.scenes_with_room,
             params=execution_params(args),
         )
     except UnreachableGoalError as err:
@@ -141,16 +160,7 @@ def run(args: argparse.Namespace) -> int:
     report = scene.report
     if report.redrawn:
         print(f"{report.redrawn} layouts of seed {args.seed} set aside first: the target had no room for all their work")
-    for o in report.objects:
-        where = "" if o.stage == "done" else f"  [{o.stage}] {o.reason}"
-        margin = "-" if o.margin is None else f"{o.margin:.2f}"
-        distance = "-" if o.signed_distance_m is None else f"{o.signed_distance_m * 100:+.1f} cm"
-        print(f"{o.id:5s} {o.truth or '?':20s} learned {o.verdict_learned:8s} (r {margin})  "
-              f"true {o.verdict_true:8s} (d {distance})  attempts {o.attempts}{where}")
-    if report.failure is not None:
-        print(f"could not start: {report.failure}")
-    elif not report.objects:
-        print("nothing to do: no perceived object satisfies the criteria and not yet the expectations")
+    print("\n".join(object_table(report)))
     for m in report.moved_aside:
         done = "" if m.stage == "done" else f"  [{m.stage}] {m.reason}"
         print(f"moved aside: {m.id} {m.truth or '?'}, in the way of {m.for_id} "
@@ -164,3 +174,33 @@ def run(args: argparse.Namespace) -> int:
         if path is not None:
             print(path)
     return EXIT_OK if report.succeeded else EXIT_PARTIAL
+
+
+# How an object stands to the task, in the tables: the true task wants it moved and the goal
+# selected it; wants it but the goal did not select it; or the goal selected what it does not want.
+ROLES = {(True, True): "work", (True, False): "missed", (False, True): "not wanted"}
+
+
+def object_table(report: Any) -> list[str]:
+    """Lines for people: every object of the whole task (the true work, selected or not, and
+    what the goal selected), with both verdicts and the stage, then the scene's figures."""
+    lines = [f"  {'object':22s} {'role':10s} {'learned':8s} {'r':>5s} {'true':8s} {'d (cm)':>7s}  stage"]
+    for o in report.objects:
+        margin = "-" if o.margin is None else f"{o.margin:.2f}"
+        distance = "-" if o.signed_distance_m is None else f"{100 * o.signed_distance_m:+.1f}"
+        stage = o.stage + (f": {o.reason}" if o.reason else "")
+        name = o.truth or o.id
+        role = ROLES.get((bool(o.wanted), o.selected), "-")
+        lines.append(f"  {name:22s} {role:10s} {o.verdict_learned:8s} {margin:>5s} {o.verdict_true:8s} "
+                     f"{distance:>7s}  {stage}")
+    if report.failure is not None:
+        lines.append(f"  could not start: {report.failure}")
+    f = report.figures
+    if f["true_work"]:
+        lines.append(f"  whole task: {f['completed_true']} of the {f['true_work']} objects the task wants moved end "
+                     f"in its target (completion_true {f['completion_true']:.2f}); {f['missed']} not selected by the "
+                     f"goal; {f['wrong_moves']} moved that the task does not want")
+    else:
+        lines.append(f"  whole task: the task wanted nothing moved in this scene; {f['wrong_moves']} objects moved "
+                     "that it does not want")
+    return lines

@@ -80,7 +80,7 @@ def _live(document: dict, goal_path) -> int:
 
     from pydrake.geometry import Meshcat
 
-    from executor.evaluation import scene_layout
+    from executor.evaluation import SCENES_WITH_ROOM, scene_layout
     from executor.execution import ExecutionParams, execute_task
     from executor.scenario import load_scenario
     from executor.world import build_world
@@ -92,7 +92,7 @@ def _live(document: dict, goal_path) -> int:
     meshcat = Meshcat()
     world = build_world(scenario, meshcat=meshcat, time_step=document.get("time_step"))
     context = world.create_context()
-    layout, _ = scene_layout(scenario, task, seed, full_scenes=bool(document.get("full_scenes", False)))
+    layout, _ = scene_layout(scenario, task, seed, scenes_with_room=document.get("scenes") == SCENES_WITH_ROOM)
     world.apply_layout(context, layout)
     print(f"watch at {meshcat.web_url()} ; re-running {task} with seed {seed} ...")
     time.sleep(2.0)  # time to open the page before the robot moves
