@@ -317,11 +317,11 @@ def evaluate_task(
         # In this process, scene by scene, so that progress is reported as each ends.
         reports = []
         for k, args in enumerate(jobs):
-            reports.append(_scene_job(*args))
+            reports.append(scene_job(*args))
             if progress is not None:
                 progress(k, reports[-1])
     else:
-        reports = run_jobs(_scene_job, jobs, workers=workers, ray_address=ray_address, progress=finished)
+        reports = run_jobs(scene_job, jobs, workers=workers, ray_address=ray_address, progress=finished)
         if progress is not None:
             for k, report in enumerate(reports):
                 progress(k, report)
@@ -329,7 +329,7 @@ def evaluate_task(
     return EvaluationReport(task, seed, float(step), tuple(reports), scenes_with_room)
 
 
-def _scene_job(
+def scene_job(
     scenario_yaml: str, goal_doc: dict[str, Any], task: str, seed: int, params: ExecutionParams,
     time_step: float | None, scenes_with_room: bool,
 ) -> ExecutionReport:

@@ -153,3 +153,35 @@ def concept_figure(
     if locations:
         fig.legend(handles, labels, loc="upper right", ncol=len(labels), fontsize=8, frameon=False)
     _save(fig, path)
+
+
+def teach_execute_figure(results: Mapping[str, Any], path: str | os.PathLike) -> None:
+    """The teach-then-execute curve: completion of the whole task in new scenes against the
+    number of demonstrations, with grounded concepts and with continuous models only, a
+    panel per task; the bars are each mean's spread (min to max) over the orderings."""
+    tasks = results["tasks"]
+    fig, axes = plt.subplots(1, len(tasks), figsize=(4.2 * len(tasks), 3.6), squeeze=False)
+    protocol = results["protocol"]
+    for ax, (task, row) in zip(axes.flat, tasks.items()):
+        n = np.asarray(row["n"], dtype=float)
+        for mode, style, label in (("continuous", "r--", "continuous models only"),
+                                   ("grounded", "b-", "with grounded concepts")):
+            figures = row[mode]["completion_true"]
+            mean = np.array([np.nan if v is None else v for v in figures["mean"]], dtype=float)
+            low = mean - np.array([np.nan if v is None else v for v in figures["min"]], dtype=float)
+            high = np.array([np.nan if v is None else v for v in figures["max"]], dtype=float) - mean
+            ax.errorbar(n, mean, yerr=[low, high], fmt=style, marker=".", capsize=3, label=label)
+        ax.set_xscale("log")
+        ax.set_xticks(n)
+        ax.set_xticklabels([str(int(v)) for v in n])
+        ax.minorticks_off()
+        ax.set_title(f"{task} ({row['demonstrations']} demonstrations)")
+        ax.set_xlabel("demonstrations learned from n")
+        ax.set_ylabel("completion of the true task")
+        ax.set_ylim(-0.02, 1.05)
+        ax.grid(alpha=0.3)
+    axes.flat[0].legend(loc="lower right")
+    fig.suptitle(f"Teach, then execute in {protocol['scenes']} new scenes "
+                 f"(mean over {protocol['orderings']} orderings; bars: min to max)")
+    fig.tight_layout()
+    _save(fig, path)

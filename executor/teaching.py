@@ -154,6 +154,8 @@ def source_library(
     *,
     seed: int = 0,
     teachers: TeacherSet | None = None,
+    teacher_names: Sequence[str] | None = None,
+    per_teacher: int | None = None,
     recorder: Recorder | None = None,
     cache_dir: str | os.PathLike | None = DEFAULT_CACHE,
     progress: Progress | None = None,
@@ -164,7 +166,8 @@ def source_library(
 
     Their demonstrations come from the dataset cache when recorded before (the same
     scenario, teachers and seed), so only the first call records; learning and grounding
-    them take milliseconds and give the same library every time.
+    them take milliseconds and give the same library every time. `teacher_names` and
+    `per_teacher` choose who demonstrates them and how often (see `record_dataset`).
     """
     sources = scenario.task(task).transfer_from
     if not sources:
@@ -172,5 +175,6 @@ def source_library(
     library = ConceptLibrary()
     for source in sources:
         teach_task(source, scenario=scenario, seed=seed, library=library, transfer=False, teachers=teachers,
-                   recorder=recorder, cache_dir=cache_dir, progress=progress)
+                   teacher_names=teacher_names, per_teacher=per_teacher, recorder=recorder, cache_dir=cache_dir,
+                   progress=progress)
     return library

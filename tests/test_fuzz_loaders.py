@@ -5,6 +5,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -112,10 +113,12 @@ def test_arbitrary_text_is_a_clear_error(tmp_path, text):
     path = tmp_path / "f.json"
     path.write_text(text, encoding="utf-8")
     for loader in (Dataset.load, ConceptLibrary.load, TaskGoal.load):
-        try:
+        # No text of this kind is a valid file: each loader refuses it with an error that
+        # names the file and what is wrong in it (never another exception, never success).
+        with pytest.raises(DataFormatError) as caught:
             loader(path)
-        except DataFormatError:
-            pass
+        message = str(caught.value)
+        assert message.startswith(f"{path}: ") and caught.value.field and len(caught.value.problem) > 10, message
 
 
 SCENARIO_TEXT = (Path(__file__).resolve().parents[1] / "scenarios" / "default.scenario.yaml").read_text()

@@ -3,7 +3,7 @@
 import argparse
 
 PROTOCOLS = {
-    "paper": "five teachers x eight demonstrations of T1-T5, 20 orderings, 20 held-out scenes per task",
+    "paper": "five teachers x eight demonstrations of T1-T5, 20 orderings, 25 held-out scenes per task",
     "small": "two teachers x four demonstrations, 5 orderings, 2 held-out scenes per task (a quick check)",
 }
 
@@ -13,28 +13,94 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
     parser = subparsers.add_parser(
         "experiment",
-        help="re-run the paper's experiment: Table I, the learning curves, the concepts",
+        help="re-run the paper's experiment (Table I, the curves, the concepts), or the teach-then-execute curve",
         description=(
-            "Five simulated teachers demonstrate T1-T5; T1 and T2 ground a concept library; T3-T5 are "
-            "learned with and without it. Writes results.json (table1, learning_curve, concepts, "
-            "heldout), table1.md (the paper's Table I beside ours), fig5_learning_curve.png, "
-            "fig4_concepts.png and concepts.json. Demonstrations are cached (.cache/), so a second "
-            "run does not re-render."
+            "The experiments: the paper's (five simulated teachers demonstrate T1-T5; T1 and T2 ground a concept "
+            "library; T3-T5 are learned with and without it), in its full or a small protocol; and the "
+            "teach-then-execute curve (goals learned from n demonstrations, with the concepts and without, "
+            "executed by the humanoid in new scenes and measured over the whole task)."
         ),
-        epilog="protocols:\n" + "\n".join(f"  {k:6s} {v}" for k, v in PROTOCOLS.items())
-        + "\nexample: grounded experiment paper --out runs/paper",
+        epilog="example: grounded experiment paper --out runs/paper\n"
+               "         grounded experiment teach-execute --out runs/teach_execute --workers 2",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    parser.add_argument("protocol", choices=sorted(PROTOCOLS), help="which protocol to run")
+    which = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT", required=True)
+    for protocol, text in PROTOCOLS.items():
+        paper = which.add_parser(
+            protocol,
+            help=f"the paper's experiment: {text}",
+            description=(
+                "Five simulated teachers demonstrate T1-T5; T1 and T2 ground a concept library; T3-T5 are "
+                f"learned with and without it ({text}). Writes results.json (table1, learning_curve, concepts, "
+                "heldout), table1.md (the paper's Table I beside ours), fig5_learning_curve.png, "
+                "fig4_concepts.png and concepts.json. Demonstrations are cached (.cache/), so a second "
+                "run does not re-render."
+            ),
+            epilog=f"example: grounded experiment {protocol} --out runs/{protocol}",
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
+        options.add_out(paper)
+        options.add_scenario(paper)
+        options.add_seed(paper, "demonstrations, orderings and held-out scenes")
+        options.add_teachers(paper)
+        paper.add_argument("--orderings", type=int, default=None, help="random orderings per learning curve")
+        paper.add_argument("--heldout-scenes", type=int, default=None,
+                           help="fresh scenes per task for held-out accuracy")
+        paper.add_argument("--no-cache", action="store_true", help="record every demonstration again")
+        options.add_parallel(paper)
+        paper.set_defaults(run=run, protocol=protocol)
+    _register_teach_execute(which)
+
+
+# The teach-execute protocol's defaults, as its help states them (executor.teach_execute
+# holds them; that module imports Drake, which building the parser must not, and
+# tests/executor/test_teach_execute.py checks that the two agree).
+TEACH_EXECUTE_DEFAULTS = {"tasks": "T3,T4,T5", "demos": "1,2,3,5,all", "orderings": 3, "scenes": 3}
+
+
+def _register_teach_execute(which: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
+    defaults = TEACH_EXECUTE_DEFAULTS
+    parser = which.add_parser(
+        "teach-execute",
+        help="how many demonstrations until the robot does a task in new scenes, with concepts and without",
+        description=(
+            "For each task and n, goals learned from the first n demonstrations of K random orderings, with "
+            "the concepts of the task's transfer_from tasks (grounded) and with continuous models only; each "
+            "executed by the humanoid in the same S new scenes (the first layout of each scene seed, as the "
+            "scenario draws it) and measured over the whole task: completion_true (the share of the objects "
+            "the task wants moved that end in its target), wrong_move_rate and the share missed, with their "
+            "spread over the orderings. A goal learned from several orderings is executed once per scene."
+        ),
+        epilog=(
+            "writes DIR/teach_execute.json and DIR/fig_teach_execute.png\n"
+            "example: grounded experiment teach-execute --out runs/teach_execute --workers 2\n"
+            "         grounded experiment teach-execute --tasks T5 --demos 1,3,all --orderings 2 --scenes 4 --out runs/te"
+        ),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     options.add_out(parser)
     options.add_scenario(parser)
-    options.add_seed(parser, "demonstrations, orderings and held-out scenes")
-    options.add_teachers(parser)
-    parser.add_argument("--orderings", type=int, default=None, help="random orderings per learning curve")
-    parser.add_argument("--heldout-scenes", type=int, default=None, help="fresh scenes per task for held-out accuracy")
-    parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
+    options.add_seed(parser, "demonstrations, orderings and scenes")
+    parser.add_argument("--tasks", default=defaults["tasks"], metavar="T,T,...",
+                        help=f"the tasks (default {defaults['tasks']}; each needs transfer_from)")
+    parser.add_argument("--demos", default=defaults["demos"], metavar="N,N,...",
+                        help=f"numbers of demonstrations learned from, 'all' for all (default {defaults['demos']})")
+    parser.add_argument("--teachers", type=int, default=None, metavar="K",
+                        help="how many of the simulated teachers demonstrate (default: all)")
+    parser.add_argument("--per-teacher", type=int, default=None, metavar="N",
+                        help="demonstrations per teacher and task (default: the teachers file's, 8)")
+    parser.add_argument("--teachers-file", default=None, metavar="FILE",
+                        help="teacher profiles YAML (default: scenarios/teachers.yaml)")
+    parser.add_argument("--orderings", type=int, default=defaults["orderings"], metavar="K",
+                        help=f"random orderings of each task's demonstrations (default {defaults['orderings']})")
+    parser.add_argument("--scenes", type=int, default=defaults["scenes"], metavar="S",
+                        help=f"new scenes every goal is executed in (default {defaults['scenes']})")
+    parser.add_argument("--leave-others", action="store_true",
+                        help="move only the objects the goals select (default: others may be moved out of the way)")
     options.add_parallel(parser)
-    parser.set_defaults(run=run)
+    parser.set_defaults(run=run_teach_execute_command)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -95,4 +161,58 @@ def run(args: argparse.Namespace) -> int:
               f"{fmt(h['criteria_recall'])}  {fmt(h['goal_precision'])} {fmt(h['goal_recall'])}")
     print(f"\nwrote {out}/results.json, table1.md, fig5_learning_curve.png, fig4_concepts.png, concepts.json "
           f"in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+def run_teach_execute_command(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from executor.cli import UserError
+    from executor.execution import ExecutionParams
+    from executor.scenario import load_scenario
+    from executor.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
+    from executor.teachers import load_teachers
+
+    scenario = load_scenario(args.scenario)
+    teachers = load_teachers(args.teachers_file)
+    tasks = tuple(t.strip() for t in args.tasks.split(",") if t.strip())
+    unknown = [t for t in tasks if t not in scenario.tasks]
+    if unknown:
+        raise UserError(f"--tasks: unknown {', '.join(unknown)}; the scenario's tasks are "
+                        f"{', '.join(sorted(scenario.tasks))}")
+    names = None
+    if args.teachers is not None:
+        if not 1 <= args.teachers <= len(teachers.teachers):
+            raise UserError(f"--teachers {args.teachers} must be between 1 and {len(teachers.teachers)}")
+        names = tuple(t.name for t in teachers.teachers[: args.teachers])
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers} must be at least 1")
+    if args.per_teacher is not None and args.per_teacher < 1:
+        raise UserError(f"--per-teacher {args.per_teacher} must be at least 1")
+    try:
+        config = TeachExecuteConfig(tasks=tasks, demos=parse_demos(args.demos), orderings=args.orderings,
+                                    scenes=args.scenes, seed=args.seed, teacher_names=names,
+                                    per_teacher=args.per_teacher)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    params = ExecutionParams(make_room=0) if args.leave_others else ExecutionParams()
+    start = time.perf_counter()
+    from executor.progress import progress_bar
+
+    try:
+        with progress_bar("teach-execute", enabled=True) as update:
+            document = run_teach_execute(scenario, args.out, config=config, teachers=teachers, params=params,
+                                         workers=args.workers, ray_address=args.ray, progress=update)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    for task, row in document["tasks"].items():
+        print(f"{task} ({row['demonstrations']} demonstrations): completion_true (mean over orderings)")
+        print("  n           " + " ".join(f"{n:5d}" for n in row["n"]))
+        for mode in ("grounded", "continuous"):
+            means = row[mode]["completion_true"]["mean"]
+            print(f"  {mode:11s} " + " ".join("   - " if v is None else f"{v:5.2f}" for v in means))
+    out = Path(args.out)
+    print(f"\nwrote {out / 'teach_execute.json'} and {out / 'fig_teach_execute.png'} ({document['executions']} "
+          f"executions of {document['goals']} goals) in {time.perf_counter() - start:.0f} s")
     return 0

@@ -9,15 +9,15 @@ screenshot of the replay.
 import base64
 import math
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest
 import umsgpack
 
 from executor.execution import ExecutionParams, execute_task
+from executor.ik import top_down_pose
 from executor.layout import Layout
-from executor.motion import PlanningScene
+from executor.motion import Move, Obstacle, PlanningScene, SceneState, plan_motion
 from executor.scenario import SCENARIOS_DIR, load_scenario
 from executor.tasks import ShelfPose, satisfies
 from executor.verdicts import SUCCESSES
@@ -148,5 +148,46 @@ def test_replay_opens_in_headless_chromium_and_shows_the_scene(run):
 
 
 def test_planning_scene_is_reusable_and_seeded(scenario):
+    shelf = ShelfPose.default(scenario)
     scene = PlanningScene(scenario, seed=5)
-    assert scene.ready["left"] is not None and scene.ready["right"] is not None
+    arm = "right"
+    # The ready postures (the via point of most motions) are real, collision-free and the
+    # arms' own: the left hand over the left of the table, the right over the right.
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        q = _robot(scene, side, scene.ready[side])
+        assert scene.is_free(q)
+        assert sign * scene.gripper_pose(side, q).translation()[1] > 0.15
+    # A box over the straight way down forces a search (RRTConnect, seeded).
+    X_pre = top_down_pose([0.36, -0.30, 0.85], math.radians(25))
+    pre = scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=scene.home, opening=0.06, state=SceneState())
+    assert pre.success, pre.reason
+    goal = pre.q[scene.arm_rows(arm)].copy()
+    goal[7:] = scene.home[scene.arm_rows(arm)][7:]
+    mid = scene.home.copy()
+    mid[scene.arm_rows(arm)] = 0.5 * (scene.home[scene.arm_rows(arm)] + pre.q[scene.arm_rows(arm)])
+    p = scene.gripper_pose(arm, mid).translation()
+    boxed = SceneState((Obstacle("in the way", tuple(p), (0.08, 0.08, 0.08), 0.0),))
+
+    def plan(on: PlanningScene, state: SceneState, seed: int) -> np.ndarray:
+        return plan_motion(on, arm, on.home, [Move("approach", goal, state, 0.8, plan=True)], shelf=shelf,
+                           seed=seed).path.q
+
+    searched = plan(scene, boxed, 11)
+    # Seeded: the same query on the same scene, and on a new scene, gives the same path.
+    assert np.array_equal(plan(scene, boxed, 11), searched)
+    assert np.array_equal(plan(PlanningScene(scenario, seed=5), boxed, 11), searched)
+    # Reusable: after the boxed query the scene holds no trace of the box; a free query on
+    # it is the same as on a new scene, and it goes where the box was.
+    free = plan(scene, SceneState(), 11)
+    assert np.array_equal(free, plan(PlanningScene(scenario, seed=5), SceneState(), 11))
+    assert not np.array_equal(free, searched)
+    scene.set_state(boxed, arm)
+    assert not all(scene.is_free(_robot(scene, arm, q)) for q in free)
+    scene.set_state(SceneState(), arm)
+
+
+def _robot(scene: PlanningScene, arm: str, q9: np.ndarray) -> np.ndarray:
+    """The robot's 18 positions: home, with `arm`'s 9 rows at `q9`."""
+    q = scene.home.copy()
+    q[scene.arm_rows(arm)] = q9
+    return q
