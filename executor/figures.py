@@ -181,7 +181,8 @@ def teach_execute_figure(results: Mapping[str, Any], path: str | os.PathLike) ->
         ax.set_ylim(-0.02, 1.05)
         ax.grid(alpha=0.3)
     axes.flat[0].legend(loc="lower right")
-    fig.suptitle(f"Teach, then execute in {protocol['scenes']} new scenes "
+    scenes = protocol["scenes"]
+    fig.suptitle(f"Teach, then execute in {scenes} new scene{'' if scenes == 1 else 's'} "
                  f"(mean over {protocol['orderings']} orderings; bars: min to max)")
     fig.tight_layout()
     _save(fig, path)
