@@ -290,16 +290,17 @@ class Track:
     belief: Belief | None
     truth: str | None
     moved: bool = False
-    carried_xy: tuple[FloatArray, FloatArray] | None = None
+    # The way the hand carried it: (k, 2) points in W, in order (k >= 2), or None.
+    carried_xy: npt.ArrayLike | None = None
 
     def distance(self, p_xy: FloatArray) -> float:
         """How far `p_xy` lies from where the object is expected (or from the way it was carried)."""
         d = float(np.hypot(*(p_xy - self.expected_xy)))
         if self.carried_xy is not None:
-            a, b = self.carried_xy
-            ab = b - a
-            s = float(np.clip((p_xy - a) @ ab / max(float(ab @ ab), 1e-12), 0.0, 1.0))
-            d = min(d, float(np.hypot(*(p_xy - a - s * ab))))
+            way = np.asarray(self.carried_xy, dtype=np.float64)
+            a, ab = way[:-1], np.diff(way, axis=0)
+            s = np.clip(np.einsum("ij,ij->i", p_xy - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+            d = min(d, float(np.min(np.hypot(*(p_xy - a - s[:, None] * ab).T))))
         return d
 
 
@@ -332,10 +333,13 @@ class _ArmOption:
 @dataclasses.dataclass(frozen=True)
 class _Aside:
     """A bystander's move out of the way (internal): the selected objects whose way it
-    keeps out of, and a check that its new spot leaves the object it blocked what it lacked."""
+    keeps out of, a check that its new spot leaves the object it blocked what it lacked,
+    and the selected objects still to place (the blocked one first), which a spot on the
+    goal's own support must leave room for."""
 
     work_ids: tuple[str, ...]
     keeps: Callable[[Footprint, Support], bool] | None = None
+    to_place: tuple[str, ...] = ()
 
 
 @dataclasses.dataclass(frozen=True)
@@ -377,11 +381,28 @@ def match_tracks(tracks: Sequence[Track], state: WorldState, *, gate: float = 0.
             if d <= gate and a <= 4.0:
                 cost[i, j] = d / 0.02 + a
     rows, cols = linear_sum_assignment(cost)
+    taken = set()
     for i, j in zip(rows, cols):
         if cost[i, j] < 1e6:
-            tracks[i].belief = beliefs[j]
-            tracks[i].expected_xy = np.asarray(beliefs[j].values["location"], dtype=np.float64).copy()
-            tracks[i].carried_xy = None
+            _follow(tracks[i], beliefs[j])
+            taken.add(j)
+    # A dropped object may bounce or be flung off the way it was carried: one that is still
+    # not found is the object that looks like it, if exactly one unclaimed object does (as a
+    # person looks around the table for the green marker they dropped).
+    for track in tracks:
+        if track.belief is None and track.carried_xy is not None:
+            alike = [j for j, b in enumerate(beliefs) if j not in taken and not b.merged
+                     and _appearance_cost(track.appearance, _appearance(b)) <= 4.0]
+            if len(alike) == 1:
+                _follow(track, beliefs[alike[0]])
+                taken.add(alike[0])
+
+
+def _follow(track: Track, belief: Belief) -> None:
+    """The track's object is `belief`: it is expected where that is seen."""
+    track.belief = belief
+    track.expected_xy = np.asarray(belief.values["location"], dtype=np.float64).copy()
+    track.carried_xy = None
 
 
 class PlacementRules:
@@ -962,7 +983,8 @@ class _Execution(PlacementRules):
                 keeps = self.keeps_grasp(target, blocker, others, shelf, q_start)
             t_plan = time.perf_counter()
             try:
-                plan = self.plan(aside, state, allow_relay=False, aside=_Aside(tuple(work_ids), keeps))
+                to_place = (track.belief.id,) + tuple(t.belief.id for t in self.pending if t.belief is not None)
+                plan = self.plan(aside, state, allow_relay=False, aside=_Aside(tuple(work_ids), keeps, to_place))
             except ExecutionFailure as err:
                 reasons.append(f"{blocker.belief_id}: {err.reason}")
                 continue
@@ -976,7 +998,7 @@ class _Execution(PlacementRules):
             if slipped is None:
                 aside.expected_xy = np.array(plan.target[:2])
             else:
-                aside.carried_xy = (aside.expected_xy.copy(), np.array(plan.target[:2]))
+                aside.carried_xy = self.hand_way(plan, aside.expected_xy)
             return MovedAside(id=aside.id, truth=aside.truth, for_id=track.id, blocked=failure.stage,
                               stage="done" if slipped is None else "grasp", reason=slipped or "",
                               arm=plan.arm, target=plan.target, planning_s=elapsed)
@@ -1077,7 +1099,10 @@ class _Execution(PlacementRules):
         neither their placement nor their grasp; and where `aside.keeps` holds. Spots off the
         relay band (near the mid-plane, where one arm hands an object to the other) come
         first, and on each a support other than the goal's first: the goal's support keeps
-        its room for the work."""
+        its room for the work. A bystander that lies on the goal's support may also be moved
+        along it, inside hE's region, to a spot that leaves room there for every object of
+        `aside.to_place` (put down in thought, as `room` does): as a person pushes a book to
+        the shelf's edge to make room on it."""
         pp = self.params.placement
         shelf_pose = (shelf.x, shelf.y, shelf.yaw)
         supports = self.supports(shelf)
@@ -1089,11 +1114,17 @@ class _Execution(PlacementRules):
         for in_band, name in itertools.product((False, True), sorted(supports, key=lambda n: n == goal_support)):
             support = supports[name]
             grid = _support_grid(support, pp.relay_grid)
-            # Out of hE's region: the centre and a ring at the footprint's half-diagonal.
+            # Out of hE's region: the centre, and on the goal's own support (where the
+            # footprint would take the work's room) a ring at the footprint's half-diagonal.
+            # On another support the region is not at stake: the table beside the shelf
+            # keeps the shelf top's room, though hE, over (x, y) only, reaches over it.
             clear = (np.abs(grid[:, 1]) < RELAY_BAND) == in_band
-            clear &= ~satisfies_placement(self.goal.expectations, grid, shelf_pose)
-            for offset in (reach + pp.aside_margin) * ring:
-                clear &= ~satisfies_placement(self.goal.expectations, grid + offset, shelf_pose)
+            along = name == goal_support and estimate.support == name and bool(aside.to_place)
+            if not along:
+                clear &= ~satisfies_placement(self.goal.expectations, grid, shelf_pose)
+            if name == goal_support and not along:
+                for offset in (reach + pp.aside_margin) * ring:
+                    clear &= ~satisfies_placement(self.goal.expectations, grid + offset, shelf_pose)
             for o in work:
                 room = reach + 0.5 * math.hypot(o.length, o.width) + pp.aside_margin
                 clear &= np.hypot(*(grid - np.asarray(o.p_W)).T) > room
@@ -1102,15 +1133,36 @@ class _Execution(PlacementRules):
                 continue
             order = np.argsort(np.hypot(*(grid - np.asarray(estimate.p_W)).T), kind="stable")
             candidates = [PlacementCandidate(grid[k].copy(), 0.0, 0.0) for k in order]
+            also = aside.keeps
+            if along:
+                also = self.leaves_room(estimate, others, aside, shelf)
             try:
                 # The spots nearest may lie beyond the arm that holds it: more are checked.
                 return self.place_among(estimate, options, others, shelf, q_start, candidates, support,
-                                        also=aside.keeps, max_unreachable=3 * pp.max_reach_checks)
+                                        also=also, max_unreachable=3 * pp.max_reach_checks)
             except ExecutionFailure as err:
                 band = "near" if in_band else "off"
                 errors.append(err.reason.replace("inside the goal's region", "out of the way") + f" ({band} the mid-plane)")
         raise ExecutionFailure("place", "no spot out of the goal's way is free and reachable for it: "
                                + "; ".join(errors))
+
+    def leaves_room(self, estimate: ObjectEstimate, others: list[ObjectEstimate], aside: _Aside,
+                    shelf: ShelfPose) -> Callable[[Footprint, Support], bool]:
+        """A check of a spot for a bystander moved along the goal's support: with it there,
+        every object of `aside.to_place` still fits the goal's region, put down in thought
+        one after another (`executor.room.fit_in_turn`); and `aside.keeps`, if any."""
+        estimates = {o.belief_id: o for o in others}
+        ids = [i for i in aside.to_place if i in estimates]
+        candidates = self.goal_candidates(shelf)
+
+        def check(placed: Footprint, support: Support) -> bool:
+            if aside.keeps is not None and not aside.keeps(placed, support):
+                return False
+            moved = dataclasses.replace(estimate, p_W=(placed.x, placed.y), yaw=placed.yaw)
+            return fit_in_turn(self, ids, {**estimates, estimate.belief_id: moved}, candidates, support,
+                               shelf) == len(ids)
+
+        return check
 
     def hand_of(self, options: Sequence[_ArmOption | _Carrier]) -> tuple[float, float, float, float, float] | None:
         """The open fingers' rectangle in the object's frame for the grasps of `options`
@@ -1410,6 +1462,24 @@ class _Execution(PlacementRules):
         ]
 
     # --- Running a plan.
+
+    def hand_way(self, plan: PickPlacePlan, start_xy: FloatArray, *, points: int = 60) -> FloatArray:
+        """Where the hand carried the object in `plan` ((k, 2) points in W, from `start_xy`
+        to the target): a dropped object lies somewhere under that way, which may bend far
+        from the straight line (a hand takes the way by its own side)."""
+        q = np.asarray(plan.q_start, dtype=np.float64).copy()
+        rows = self.scene.arm_rows(plan.arm)
+        motion = plan.motion
+        # Held from the lift to the release.
+        held = (motion.path.t >= motion.starts["lift"]) & (motion.path.t <= motion.starts["release"])
+        carried = motion.path.q[held]
+        samples = carried[np.linspace(0, len(carried) - 1, min(points, len(carried))).astype(int)]
+        way = [np.asarray(start_xy, dtype=np.float64)]
+        for q_arm in samples:
+            q[rows] = q_arm
+            way.append(self.scene.gripper_pose(plan.arm, q).translation()[:2])
+        way.append(np.array(plan.target[:2]))
+        return np.array(way)
 
     def finger_opening(self, arm: str) -> float:
         q = self.world.robot_positions(self.context)
@@ -1820,7 +1890,7 @@ def _handle(run: _Execution, track: Track, tracks: list[Track], state: WorldStat
             outcome.relays += 1
             continue
         # Slipped or dropped: it lies where it was, where it was going, or on the way.
-        track.carried_xy = (track.expected_xy.copy(), np.array(plan.target[:2]))
+        track.carried_xy = run.hand_way(plan, track.expected_xy)
         failures += 1
         if failures >= params.max_attempts:
             raise ExecutionFailure("grasp", f"every one of {failures} grasps failed; the last: {failure}")

@@ -74,3 +74,28 @@ def test_without_making_room_the_object_fails_at_place(full_shelf):
 def test_make_room_is_validated():
     with pytest.raises(ValueError, match=r"make_room=-1 must be >= 0"):
         ExecutionParams(make_room=-1)
+
+
+def test_a_bystander_on_the_goals_support_is_pushed_along_it_when_nothing_off_it_is_free():
+    """T1 (markers onto the shelf) in the first layout of seed 17: a marker already on the
+    shelf and the book in its middle leave no spot for the two markers still to do, and the
+    table outside hE's region has no free spot for the book. It is moved along the shelf
+    instead, to a spot that leaves room for both markers, and the first is placed."""
+    from executor.evaluation import scene_layout
+    from executor.teaching import teach_task
+
+    scenario = load_scenario()
+    goal = teach_task("T1", scenario=scenario, seed=0, transfer=False).goal
+    world = build_world(scenario, time_step=0.005)
+    context = world.create_context()
+    world.apply_layout(context, scene_layout(scenario, "T1", 17)[0])
+    report = execute_task(world, context, goal, "T1", seed=17)
+    (aside,) = [m for m in report.moved_aside if m.truth == "book_blue"]
+    assert aside.blocked == "place" and aside.stage == "done"
+    # Still on the shelf top, now inside hE's region.
+    shelf = world.shelf_pose(context)
+    x, y, z = aside.target
+    assert abs(z - scenario.shelf_z()) < 1e-6
+    assert satisfies_placement(goal.expectations, [[x, y]], (shelf.x, shelf.y, shelf.yaw))[0]
+    done = {o.truth for o in report.objects if o.stage == "done"}
+    assert "marker_blue" in done, report.to_json()["objects"]

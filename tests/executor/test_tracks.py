@@ -3,7 +3,9 @@
 A grasp that slipped leaves the object where it was, where the hand was taking it, or
 somewhere on the way; the track must find it there, or the object is reported lost
 although it lies in plain view (T4, seed 11: a tea bag dropped on the shelf at the end of
-a relay, 33 cm from where it was picked).
+a relay, 33 cm from where it was picked). One that bounced off the way is found by its
+look, when exactly one unclaimed object looks like it (T1, seed 17: a marker dropped on
+the way to a relay came to rest on a tea bag 27 cm off it).
 """
 
 import numpy as np
@@ -42,10 +44,33 @@ def test_a_dropped_object_is_found_where_the_hand_was_taking_it_or_on_the_way():
         assert track.belief is not None and track.belief.id == "b1", p_seen
         # Seen again: the way it was carried no longer widens where it is looked for.
         assert track.carried_xy is None
-    # Off the way, or of another colour, it is not taken for the dropped one.
+    # Of another colour, on the way, it is not taken for the dropped one.
     track = _track("a", (0.40, 0.35))
     track.carried_xy = (np.array([0.40, 0.35]), np.array([0.28, 0.03]))
-    match_tracks([track], WorldState([_belief("b1", (0.22, 0.30)), _belief("b2", (0.28, 0.03), green=False)]))
+    match_tracks([track], WorldState([_belief("b2", (0.28, 0.03), green=False)]))
+    assert track.belief is None
+
+
+def test_a_dropped_object_flung_off_the_way_is_found_by_its_look_when_only_one_is_alike():
+    # Bounced 20 cm off the way: the one unclaimed object that looks like it is it.
+    track = _track("a", (0.40, 0.35))
+    track.carried_xy = np.array([[0.40, 0.35], [0.34, 0.20], [0.28, 0.03]])
+    match_tracks([track], WorldState([_belief("b1", (0.15, 0.30)), _belief("b2", (0.28, 0.03), green=False)]))
+    assert track.belief is not None and track.belief.id == "b1" and track.carried_xy is None
+    # Two alike and unclaimed: which one is not known, so neither is taken.
+    track = _track("a", (0.40, 0.35))
+    track.carried_xy = np.array([[0.40, 0.35], [0.28, 0.03]])
+    match_tracks([track], WorldState([_belief("b1", (0.15, 0.30)), _belief("b3", (0.50, -0.30))]))
+    assert track.belief is None
+    # One alike, but another track's object (near where that track expects it): not taken.
+    still = _track("c", (0.15, 0.31))
+    track = _track("a", (0.40, 0.35))
+    track.carried_xy = np.array([[0.40, 0.35], [0.28, 0.03]])
+    match_tracks([track, still], WorldState([_belief("b1", (0.15, 0.30))]))
+    assert still.belief is not None and track.belief is None
+    # Not dropped (no way carried): an object not where it is expected is lost, not guessed.
+    track = _track("a", (0.40, 0.35))
+    match_tracks([track], WorldState([_belief("b1", (0.15, 0.30))]))
     assert track.belief is None
 
 
