@@ -3,13 +3,21 @@
 Every file the product writes goes through `write_json_atomic` or `write_text_atomic`: the
 content is written to a temporary file in the same folder, flushed to disk and renamed
 over the target, so a crash or a full disk never leaves a half-written file behind and an
-existing file is either kept whole or replaced whole.
+existing file is either kept whole or replaced whole. The file gets the permissions a file
+written in place would have: an existing target's mode, else 0666 less the umask.
+
+For tests only: with GROUNDED_TEST_PAUSE_WRITE=NAME=SECONDS in the environment, a write of a
+file named NAME pauses for SECONDS after the first half of its content is in the temporary
+file (so a test can kill the writer in the middle of writing, e.g. `lib.json=30`).
 """
 
+import glob
 import json
 import math
 import os
+import stat
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -38,31 +46,40 @@ class DataFormatError(ValueError):
         return DataFormatError(self.field, self.problem, path=path)
 
 
+TEST_PAUSE_ENV = "GROUNDED_TEST_PAUSE_WRITE"
+
+
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
     """Write `text` to `path` atomically (temporary file + fsync + rename)."""
-    target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, target)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return target
+    return _write_atomic(path, text.encode("utf-8"))
 
 
 def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
     """Write `data` to `path` atomically (temporary file + fsync + rename)."""
+    return _write_atomic(path, data)
+
+
+def _write_atomic(path: str | os.PathLike, data: bytes) -> Path:
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
     try:
+        # mkstemp makes the file 0600; a file written in place would keep the target's mode,
+        # or get 0666 less the umask when new.
+        try:
+            mode = stat.S_IMODE(target.stat().st_mode)
+        except FileNotFoundError:
+            mode = 0o666 & ~_umask()
+        os.fchmod(fd, mode)
         with os.fdopen(fd, "wb") as f:
-            f.write(data)
+            pause = _test_pause(target.name)
+            if pause:
+                f.write(data[: len(data) // 2])
+                f.flush()
+                time.sleep(pause)
+                f.write(data[len(data) // 2:])
+            else:
+                f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, target)
@@ -70,6 +87,50 @@ def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return target
+
+
+def remove_stale_temporaries(path: str | os.PathLike) -> list[Path]:
+    """Remove the temporary files that writers of `path` killed mid-write left beside it.
+
+    Only call this while holding the lock every writer of `path` holds (see
+    `perception.locking`): a temporary file of a live writer would be removed too.
+
+    Returns:
+        The files removed.
+    """
+    target = Path(path)
+    removed = []
+    for leftover in target.parent.glob(f".{glob.escape(target.name)}.*.tmp"):
+        leftover.unlink(missing_ok=True)
+        removed.append(leftover)
+    return removed
+
+
+def _umask() -> int:
+    """The process's umask, read without changing it where the system allows (os.umask can
+    only be read by setting it, which would briefly change it for every thread)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _test_pause(name: str) -> float:
+    """Seconds to pause in the middle of writing a file named `name` (tests only; see the
+    module docstring)."""
+    setting = os.environ.get(TEST_PAUSE_ENV, "")
+    wanted, _, seconds = setting.rpartition("=")
+    if not wanted or wanted != name:
+        return 0.0
+    try:
+        return max(0.0, float(seconds))
+    except ValueError:
+        return 0.0
 
 
 def write_json_atomic(path: str | os.PathLike, document: Any) -> Path:
