@@ -16,8 +16,8 @@ from executor.labels import label_concepts
 from executor.recording import DEFAULT_CACHE, Progress, Recorder, record_dataset
 from executor.scenario import Scenario
 from executor.teachers import TeacherSet
-from learning.concepts import Concept, ConceptLibrary
-from learning.goal import TaskGoal
+from learning.concepts import Concept, ConceptLibrary, MergeResult
+from learning.goal import GoalTerm, TaskGoal
 from learning.learner import GoalLearner
 from learning.metrics import coverage
 from perception.files import DataFormatError
@@ -125,6 +125,31 @@ def _relabel(term, library: ConceptLibrary):
     if term.concept_id is None or term.concept_id not in library:
         return term
     return dataclasses.replace(term, label=library[term.concept_id].name)
+
+
+def with_merged_ids(result: TeachResult, merged: MergeResult, library: ConceptLibrary) -> TeachResult:
+    """The teaching result with its goal referring to the ids its new concepts got when
+    they were merged into the library file (`ConceptLibrary.save_merged`), and the labels
+    the concepts have there now.
+
+    Only the goal's terms name concepts by id: the selections name the concepts the task
+    was learned with, which keep their ids, and the hierarchy is computed from the regions.
+    `result.new_concepts` are the library's own objects, renamed by the merge already.
+    """
+
+    def remap(term: GoalTerm) -> GoalTerm:
+        if term.concept_id is None:
+            return term
+        return _relabel(dataclasses.replace(term, concept_id=merged.renamed.get(term.concept_id, term.concept_id)),
+                        library)
+
+    goal = dataclasses.replace(
+        result.goal,
+        criteria=tuple(remap(t) for t in result.goal.criteria),
+        expectations=tuple(remap(t) for t in result.goal.expectations),
+    )
+    result.learner.goal_ = goal
+    return dataclasses.replace(result, goal=goal)
 
 
 def write_teaching(result: TeachResult, out: str | os.PathLike) -> dict[str, Path]:

@@ -18,8 +18,15 @@ the box, in the PCA frame of every value the library has observed, just wide eno
 hold them all. It is not stored (the observed values define it) and is not a grounded
 task concept: it lets a later task whose objects span several grounded concepts ("objects
 of any kind") use "any" instead of a continuous model fitted to its first few values.
+
+Several processes may update one library file at once (teaching tasks side by side, labelling,
+pruning). Each update holds the file's lock (`lib.json.lock`, `perception.locking`) while it
+re-reads the file, applies its own changes on top of what is there now and writes it back
+atomically (`ConceptLibrary.save_merged`, `ConceptLibrary.editing`), so no writer's concepts
+are lost and concept ids stay unique.
 """
 
+import contextlib
 import dataclasses
 import os
 from collections.abc import Iterable, Iterator, Sequence
@@ -37,8 +44,10 @@ from perception.files import (
     check_str,
     check_vector,
     read_json,
+    remove_stale_temporaries,
     write_json_atomic,
 )
+from perception.locking import FileLock, lock_path
 from perception.percepts import BASE_PERCEPTS, PerceptSet
 from perception.state import WorldState
 
@@ -173,6 +182,10 @@ class ConceptLibrary:
         self._informativeness: dict[str, float | None] = {}
         # General concepts by percept, built from the reference on first use.
         self._general: dict[str, Concept | None] = {}
+        # What the library was when last read from or written to a file, and the values
+        # observed since: what `save_merged` adds to the file as it is then.
+        self._synced = _Synced(None, {})
+        self._observed_since_sync: dict[str, list[npt.NDArray[np.float64]]] = {}
 
     def __len__(self) -> int:
         return len(self._concepts)
@@ -286,12 +299,16 @@ class ConceptLibrary:
                 for name, value in b.values.items():
                     if name in self.percepts:
                         new.setdefault(name, []).append(value)
+        stacked = {name: np.stack(values) for name, values in new.items()}
+        for name, values in stacked.items():
+            # Kept for `save_merged`, thinned as the reference is (it never holds more).
+            journal = self._observed_since_sync.get(name)
+            self._observed_since_sync[name] = [_thin(values if journal is None else np.vstack([*journal, values]))]
+        self._extend_reference(stacked)
+
+    def _extend_reference(self, new: dict[str, npt.NDArray[np.float64]]) -> None:
         for name, values in new.items():
-            stacked = np.vstack([self.reference[name], np.stack(values)]) if name in self.reference else np.stack(values)
-            if len(stacked) > REFERENCE_CAP:
-                # Deterministic thinning that keeps old and new values alike.
-                stacked = stacked[np.linspace(0, len(stacked) - 1, REFERENCE_CAP).round().astype(int)]
-            self.reference[name] = stacked
+            self.reference[name] = _thin(np.vstack([self.reference[name], values]) if name in self.reference else values)
         self._informativeness.clear()
         self._general.clear()
 
@@ -426,23 +443,215 @@ class ConceptLibrary:
             ).reshape(-1, dim)
         return library
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write the library atomically (a crash never leaves a half-written file)."""
-        return write_json_atomic(path, self.to_json())
+    def save(self, path: str | os.PathLike, *, timeout: float | None = None) -> Path:
+        """Write the library atomically, replacing what the file holds (a crash never leaves
+        a half-written file). To add this library's changes to a file that other processes
+        may update too, use `save_merged`.
+
+        Args:
+            path: the library file.
+            timeout: seconds to wait for the file's lock (None: as long as its holder lives).
+        """
+        with library_lock(path, timeout=timeout):
+            written = self._write(path)
+        return written
+
+    def save_merged(self, path: str | os.PathLike, *, timeout: float | None = None) -> "MergeResult":
+        """Add this library's changes to the library file as it is now, under its lock.
+
+        The file is re-read while holding its lock, and what changed here since this
+        library was loaded from it (or last saved to it) is applied on top: new concepts
+        are added with ids numbered from the file's `next_id` (so ids stay unique when
+        others added concepts meanwhile), tasks added to a concept's `used_by` and changed
+        labels are applied to that concept, removed concepts are removed, and the values
+        observed here join the file's. A library read from another file, or new, adds all
+        of its concepts and observed values. Then the file is written atomically, and this
+        library becomes what the file now holds: its new concepts keep their objects,
+        renamed where another writer had taken their ids.
+
+        Args:
+            path: the library file (created when it does not exist).
+            timeout: seconds to wait for the file's lock (None: as long as its holder lives).
+
+        Returns:
+            The ids this library's new concepts got, and what could not be applied.
+
+        Raises:
+            DataFormatError: the file is corrupt, or of another percept set.
+        """
+        with library_lock(path, timeout=timeout):
+            current = ConceptLibrary.load_or_new(path, percepts=self.percepts)
+            result, new = current._apply_changes(self, path)
+            written = current._write(path)
+        for concept, new_id in new:
+            # The concept objects callers hold (a teaching result's new concepts) are the
+            # ones in the library from now on, under the ids the file gave them.
+            concept.id = new_id
+            current._concepts[new_id] = concept
+        self._concepts = current._concepts
+        self.reference = current.reference
+        self._next_id = current._next_id
+        self._informativeness.clear()
+        self._general.clear()
+        self._mark_synced(written)
+        return dataclasses.replace(result, path=written)
+
+    def _apply_changes(
+        self, other: "ConceptLibrary", path: str | os.PathLike
+    ) -> tuple["MergeResult", list[tuple[Concept, str]]]:
+        """Apply to this library (the file as it is now) what changed in `other` since it
+        was synced with `path`; returns the result and each new concept of `other` with
+        the id it gets (the copies added here carry those ids)."""
+        same_file = other._synced.path is not None and other._synced.path == _resolved(path)
+        base = other._synced.concepts if same_file else {}
+        lost: list[str] = []
+        for cid, (used_by, label, auto_label) in base.items():
+            mine = other._concepts.get(cid)
+            here = self._concepts.get(cid)
+            if mine is None:
+                if here is not None:
+                    del self._concepts[cid]
+                continue
+            added_tasks = [t for t in mine.used_by if t not in used_by]
+            relabelled = mine.label != label or mine.auto_label != auto_label
+            if here is None:
+                if added_tasks or relabelled:
+                    lost.append(cid)
+                continue
+            here.used_by.extend(t for t in added_tasks if t not in here.used_by)
+            if mine.label != label:
+                here.label = mine.label
+            if mine.auto_label != auto_label:
+                here.auto_label = mine.auto_label
+        new: list[tuple[Concept, str]] = []
+        renamed: dict[str, str] = {}
+        for cid, concept in other._concepts.items():
+            if cid in base:
+                continue
+            new_id = f"c{self._next_id}"
+            self._next_id += 1
+            self._concepts[new_id] = dataclasses.replace(concept, id=new_id, used_by=list(concept.used_by))
+            new.append((concept, new_id))
+            if new_id != cid:
+                renamed[cid] = new_id
+        observed = (
+            {k: np.vstack(v) for k, v in other._observed_since_sync.items()}
+            if same_file
+            else dict(other.reference)
+        )
+        self._extend_reference(observed)
+        result = MergeResult(
+            path=Path(path), added=tuple(new_id for _, new_id in new), renamed=renamed, lost=tuple(lost)
+        )
+        return result, new
+
+    @classmethod
+    @contextlib.contextmanager
+    def editing(
+        cls,
+        path: str | os.PathLike,
+        *,
+        percepts: PerceptSet | None = BASE_PERCEPTS,
+        timeout: float | None = None,
+    ) -> Iterator["ConceptLibrary"]:
+        """The library file to change in place (label, prune): read under the file's lock,
+        which is held until the block ends, and written back atomically when the block ends
+        without an error (after an error the file is left as it was).
+
+        Args:
+            path: the library file (it must exist).
+            percepts: the percept set it must have (None: any).
+            timeout: seconds to wait for the lock (None: as long as its holder lives).
+        """
+        with library_lock(path, timeout=timeout):
+            library = cls.load(path, percepts=percepts)
+            yield library
+            library._write(path)
+
+    def _write(self, path: str | os.PathLike) -> Path:
+        """Write the file (the caller holds its lock) and remember it as synced."""
+        written = write_json_atomic(path, self.to_json())
+        # Only lock holders write the file, so any other temporary file beside it is a
+        # killed writer's.
+        remove_stale_temporaries(written)
+        self._mark_synced(written)
+        return written
+
+    def _mark_synced(self, path: str | os.PathLike) -> None:
+        self._synced = _Synced(
+            _resolved(path), {c.id: (tuple(c.used_by), c.label, c.auto_label) for c in self._concepts.values()}
+        )
+        self._observed_since_sync = {}
 
     @classmethod
     def load(cls, path: str | os.PathLike, *, percepts: PerceptSet | None = BASE_PERCEPTS) -> "ConceptLibrary":
         """Read and validate a library; a corrupt file, or one made with another percept
-        set, raises DataFormatError naming the file and the problem."""
+        set, raises DataFormatError naming the file and the problem. Reading takes no lock:
+        every write replaces the file whole."""
         data = read_json(path, what="concept library")
         try:
-            return cls.from_json(data, percepts=percepts)
+            library = cls.from_json(data, percepts=percepts)
         except DataFormatError as err:
             raise err.with_path(path) from None
+        library._mark_synced(path)
+        return library
 
     @classmethod
     def load_or_new(cls, path: str | os.PathLike | None, *, percepts: PerceptSet = BASE_PERCEPTS) -> "ConceptLibrary":
         """The library at `path`, or an empty one when the file does not exist yet."""
         if path is None or not Path(path).exists():
-            return cls(percepts)
+            library = cls(percepts)
+            if path is not None:
+                library._mark_synced(path)
+            return library
         return cls.load(path, percepts=percepts)
+
+
+@dataclasses.dataclass(frozen=True)
+class MergeResult:
+    """What `ConceptLibrary.save_merged` did.
+
+    Attributes:
+        path: the library file written.
+        added: the ids of the concepts this library added, as the file numbers them.
+        renamed: old id -> new id of the added concepts whose ids another writer had taken
+            meanwhile (empty when nobody else wrote the file).
+        lost: concepts whose changes here (a task in `used_by`, a label) could not be
+            applied because another writer removed them meanwhile.
+    """
+
+    path: Path
+    added: tuple[str, ...] = ()
+    renamed: dict[str, str] = dataclasses.field(default_factory=dict)
+    lost: tuple[str, ...] = ()
+
+
+@dataclasses.dataclass(frozen=True)
+class _Synced:
+    """A library file as this library last read or wrote it: its resolved path and, per
+    concept id, (used_by, label, auto_label)."""
+
+    path: Path | None
+    concepts: dict[str, tuple[tuple[str, ...], str | None, str | None]]
+
+
+def library_lock(path: str | os.PathLike, *, timeout: float | None = None) -> FileLock:
+    """The lock that every writer of the library file `path` holds (`lib.json.lock`)."""
+    return FileLock(
+        lock_path(path),
+        timeout=timeout,
+        why="it updates the same concept library",
+        stale_note=f"{path} holds what the last complete write left (writes are atomic)",
+    )
+
+
+def _resolved(path: str | os.PathLike) -> Path:
+    return Path(path).resolve()
+
+
+def _thin(values: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+    """At most REFERENCE_CAP of the values: a deterministic thinning that keeps old and new
+    values alike."""
+    if len(values) <= REFERENCE_CAP:
+        return values
+    return values[np.linspace(0, len(values) - 1, REFERENCE_CAP).round().astype(int)]

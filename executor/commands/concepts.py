@@ -41,55 +41,64 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from executor.cli import UserError
-    from learning.concepts import DEFAULT_UNINFORMATIVE, ConceptLibrary
+    from learning.concepts import DEFAULT_UNINFORMATIVE, Concept, ConceptLibrary
 
-    library = ConceptLibrary.load(args.library, percepts=None)
-
-    def line(c) -> str:
+    def line(library: ConceptLibrary, c: Concept) -> str:
         info = library.informativeness(c)
         shown = "-" if info is None else f"{info:.2f}"
         return (f"{c.id:5s} {c.base_percept:15s} {c.name!r:30s} from {c.task} ({c.role}, {c.n_demonstrations} demos)"
                 f"  informativeness {shown}")
 
+    if args.action == "label":
+        # Read, changed and written back under the library's lock, so that a teach or
+        # another label at the same time loses nothing.
+        with ConceptLibrary.editing(args.library, percepts=None) as library:
+            try:
+                library.label(args.id, args.name)
+            except KeyError as err:
+                raise UserError(str(err.args[0])) from None
+            except ValueError as err:
+                raise UserError(str(err)) from None
+        print(f"labelled {args.id} {args.name!r} in {args.library}")
+        return 0
+    if args.action == "prune":
+        threshold = DEFAULT_UNINFORMATIVE if args.threshold is None else args.threshold
+        if not 0.0 <= threshold <= 1.0:
+            raise UserError(f"--threshold {threshold!r} must be between 0 and 1")
+        if args.dry_run:
+            library = ConceptLibrary.load(args.library, percepts=None)
+            doomed = library.uninformative(threshold)
+        else:
+            # What to remove is decided on the file as it is under the lock (a teach may
+            # have added concepts and observed values a moment ago).
+            with ConceptLibrary.editing(args.library, percepts=None) as library:
+                doomed = library.uninformative(threshold)
+                shown = [line(library, c) for c in doomed]
+                library.prune(threshold)
+        for k, c in enumerate(doomed):
+            print(("would remove " + line(library, c)) if args.dry_run else ("removed " + shown[k]))
+        if not doomed:
+            print(f"no concept rejects less than {threshold:.0%} of the observed values")
+        return 0
+    library = ConceptLibrary.load(args.library, percepts=None)
     if args.action == "list":
         if not len(library):
             print("the library holds no concepts yet")
         for c in library:
-            print(line(c))
+            print(line(library, c))
         return 0
     if args.action == "tree":
         print("\n".join(library.tree_lines()) or "the library holds no concepts yet")
         return 0
-    if args.action in ("show", "label"):
-        try:
-            concept = library[args.id]
-        except KeyError as err:
-            raise UserError(str(err.args[0])) from None
-        if args.action == "label":
-            try:
-                library.label(args.id, args.name)
-            except ValueError as err:
-                raise UserError(str(err)) from None
-            library.save(args.library)
-            print(f"labelled {args.id} {args.name!r} in {args.library}")
-            return 0
-        m = concept.model
-        print(line(concept))
-        print(f"  label {concept.label!r}, automatic label {concept.auto_label!r}")
-        print(f"  teachers {', '.join(concept.teachers) or '-'}; used by {', '.join(concept.used_by) or '-'}")
-        print(f"  prototype {m.mean_.round(4).tolist()}")
-        print(f"  tau       {m.tau_.round(4).tolist()}  (c = {m.c}, sigma floor {m.sigma_floor:.4g})")
-        print(f"  generalisations: {', '.join(p.id for p in library.parents(concept)) or '-'}")
-        return 0
-    threshold = DEFAULT_UNINFORMATIVE if args.threshold is None else args.threshold
-    if not 0.0 <= threshold <= 1.0:
-        raise UserError(f"--threshold {threshold!r} must be between 0 and 1")
-    doomed = library.uninformative(threshold)
-    for c in doomed:
-        print(("would remove " if args.dry_run else "removed ") + line(c))
-    if not doomed:
-        print(f"no concept rejects less than {threshold:.0%} of the observed values")
-    if doomed and not args.dry_run:
-        library.prune(threshold)
-        library.save(args.library)
+    try:
+        concept = library[args.id]
+    except KeyError as err:
+        raise UserError(str(err.args[0])) from None
+    m = concept.model
+    print(line(library, concept))
+    print(f"  label {concept.label!r}, automatic label {concept.auto_label!r}")
+    print(f"  teachers {', '.join(concept.teachers) or '-'}; used by {', '.join(concept.used_by) or '-'}")
+    print(f"  prototype {m.mean_.round(4).tolist()}")
+    print(f"  tau       {m.tau_.round(4).tolist()}  (c = {m.c}, sigma floor {m.sigma_floor:.4g})")
+    print(f"  generalisations: {', '.join(p.id for p in library.parents(concept)) or '-'}")
     return 0

@@ -16,10 +16,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             "continuous ones as new concepts, and write the goal and a summary."
         ),
         epilog=(
-            "writes DIR/goal_T.json, DIR/summary_T.txt, DIR/dataset_T.json and updates the library\n"
+            "writes DIR/goal_T.json, DIR/summary_T.txt, DIR/dataset_T.json and adds the new concepts to the "
+            "library (several teach commands may update one library at once)\n"
             "examples:\n"
-            "  grounded teach --task T1 --library runs/lib.json --out runs/teach --no-transfer\n"
-            "  grounded teach --task T5 --teachers 1 --demos 2 --library runs/lib.json --out runs/teach\n"
+            "  grounded teach --task T1 --library runs/lib.json --out runs/t1 --no-transfer\n"
+            "  grounded teach --task T5 --teachers 1 --demos 2 --library runs/lib.json --out runs/t5\n"
             "  grounded teach --task tidy --dataset my_robot.json --library lib.json --out runs/mine"
         ),
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -49,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.commands.execute import require_task
     from executor.scenario import load_scenario
     from executor.teachers import load_teachers
-    from executor.teaching import teach_task, write_teaching
+    from executor.teaching import teach_task, with_merged_ids, write_teaching
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
     from perception.percepts import BASE_PERCEPTS
@@ -74,6 +75,8 @@ def run(args: argparse.Namespace) -> int:
     if args.demos is not None and args.demos < 1:
         raise UserError(f"--demos {args.demos} must be at least 1")
     percepts = dataset.percepts if dataset is not None else BASE_PERCEPTS
+    # Learned with the library as it is now; other commands may add to the file meanwhile,
+    # and this task's concepts are merged into the file as it is then.
     library = ConceptLibrary.load_or_new(args.library, percepts=percepts) if args.library else None
     try:
         with progress_bar(f"teaching {args.task}", enabled=dataset is None) as update:
@@ -94,12 +97,28 @@ def run(args: argparse.Namespace) -> int:
     except DataFormatError as err:
         raise (err.with_path(args.dataset) if args.dataset and err.path is None else err) from None
     out = Path(args.out)
+    notes = []
+    if library is not None:
+        # Merged first: the goal written below names the ids its concepts got in the file.
+        merged = library.save_merged(args.library)
+        result = with_merged_ids(result, merged, library)
+        if merged.renamed:
+            notes.append(f"{args.library} was changed by another command while {args.task} was taught: its "
+                         f"{len(merged.added)} new concepts were added to what is there now, as "
+                         f"{', '.join(merged.added)}")
+        used = {t.concept_id for t in (*result.goal.criteria, *result.goal.expectations)}
+        gone = [cid for cid in merged.lost if cid in used]
+        if gone:
+            notes.append(f"the goal uses {', '.join(gone)}, which another command removed from {args.library} "
+                         "meanwhile; the goal keeps their models")
     paths = write_teaching(result, out)
     paths["dataset"] = result.dataset.save(out / f"dataset_{args.task}.json")
     if library is not None:
-        paths["library"] = library.save(args.library)
+        paths["library"] = merged.path
     print(Path(paths["summary"]).read_text(), end="")
     print()
+    for note in notes:
+        print(f"note: {note}")
     for name, path in paths.items():
         print(f"{name:8s} {path}")
     return 0
