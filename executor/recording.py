@@ -13,13 +13,18 @@ are the same with and without them: a demonstration whose W(tS) or W(tE) frame i
 still demonstrated, then dropped.
 
 Datasets are cached on disk by everything that determines them (scenario and teachers
-files, task, seed, counts, recorder version), so a second run does not re-render.
+files, task, seed, counts, recorder version), so a second run does not re-render. Processes
+that want the same entry at once take turns under its lock (`T1-<key>.json.lock`): one
+records it while the others wait, then reuse it. An entry is written atomically, so none is
+ever read half written; one that cannot be read or is not what its name says (corrupt,
+another format, another request) is recorded again, with a warning.
 """
 
 import dataclasses
 import hashlib
 import json
 import os
+import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -42,6 +47,8 @@ from executor.teachers import (
 from executor.world import World, build_world
 from learning.demonstration import analyse_demonstration
 from perception.calibration import Calibration
+from perception.files import DataFormatError, remove_stale_temporaries
+from perception.locking import FileLock, describe_holder, lock_path
 from perception.percepts import BASE_PERCEPTS
 from perception.state import Dataset, Demonstration, DroppedDemonstration, WorldState
 
@@ -257,9 +264,69 @@ def record_dataset(
     if n < 1:
         raise ValueError(f"per_teacher={n!r} must be >= 1")
     key = dataset_key(scenario, teachers, task, seed, names, n)
-    cached = None if cache_dir is None else Path(cache_dir) / "datasets" / f"{task}-{key}.json"
-    if cached is not None and cached.is_file():
-        return Dataset.load(cached)
+    request = {"recorder_version": RECORDER_VERSION, "task": task, "seed": seed, "teachers": names, "per_teacher": n}
+
+    def record() -> Dataset:
+        return _record(scenario, task, seed, teachers, names, profiles, n, recorder, progress, workers, ray_address)
+
+    if cache_dir is None:
+        return record()
+    cached = Path(cache_dir) / "datasets" / f"{task}-{key}.json"
+    if cached.is_file():
+        found, _ = _load_entry(cached, request)
+        if found is not None:
+            return found
+    lock = FileLock(
+        lock_path(cached),
+        why="it records the same dataset, which this run then reuses",
+        stale_note="the entry is whole or absent (entries are written atomically)",
+    )
+    with lock:
+        found, problem = _load_entry(cached, request) if cached.is_file() else (None, None)
+        if found is not None:
+            # It was not there a moment ago: the holder this process waited for recorded it.
+            print(f"reusing {cached}, recorded meanwhile by {describe_holder(lock.previous)}",
+                  file=sys.stderr, flush=True)
+            return found
+        if problem is not None:
+            print(f"warning: the cached dataset {problem}; recording it again", file=sys.stderr, flush=True)
+        lock.update_record(recording=str(cached))
+        dataset = record()
+        dataset.save(cached)
+        # Writers of the entry hold its lock, so other temporary files are killed writers'.
+        remove_stale_temporaries(cached)
+    return dataset
+
+
+def _load_entry(path: Path, request: dict) -> tuple[Dataset | None, str | None]:
+    """A cache entry, or None and why it cannot be used (corrupt, another format, or
+    recorded for another request than its name says)."""
+    try:
+        dataset = Dataset.load(path)
+    except DataFormatError as err:
+        return None, str(err)
+    if dataset.percepts != BASE_PERCEPTS:
+        return None, f"{path}: percepts: recorded with another percept set than this program's"
+    for field, wanted in request.items():
+        if dataset.meta.get(field) != wanted:
+            return None, f"{path}: meta.{field}: {dataset.meta.get(field)!r}, where this request has {wanted!r}"
+    return dataset, None
+
+
+def _record(
+    scenario: Scenario,
+    task: str,
+    seed: int,
+    teachers: TeacherSet,
+    names: list[str],
+    profiles: dict[str, TeacherProfile],
+    n: int,
+    recorder: Recorder | None,
+    progress: Progress | None,
+    workers: int,
+    ray_address: str | None,
+) -> Dataset:
+    """Record the dataset `record_dataset` describes (no cache)."""
     demos: list[Demonstration] = []
     dropped: list[DroppedDemonstration] = []
     if workers == 1 and ray_address is None:
@@ -299,8 +366,6 @@ def record_dataset(
             "per_teacher": n,
         },
     )
-    if cached is not None:
-        dataset.save(cached)
     return dataset
 
 
