@@ -66,4 +66,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # `python -m executor.cli`: run the main of the module the commands import, so that the
+    # UserError they raise is the class caught there (this file runs as __main__, a copy).
+    from executor.cli import main as _main
+
+    sys.exit(_main())
