@@ -49,20 +49,26 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
+    from executor.run_folder import release_claims
     from perception.files import DataFormatError
 
+    code: int | None = None
     try:
-        return int(args.run(args) or EXIT_OK)
+        code = int(args.run(args) or EXIT_OK)
     except (UserError, DataFormatError) as err:
         print(f"grounded {args.command}: error: {err}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        code = EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"grounded {args.command}: interrupted", file=sys.stderr)
-        return 130
+        code = 130
     except BrokenPipeError:
         # The reader went away (e.g. `| head`): stop quietly, as command-line tools do.
         sys.stderr.close()
-        return EXIT_OK
+        code = EXIT_OK
+    finally:
+        # The --out folder's record says how the run ended (None: an unexpected error).
+        release_claims(code)
+    return code
 
 
 if __name__ == "__main__":

@@ -154,7 +154,8 @@ def test_target_region_beyond_the_robots_reach(tmp_path, capsys):
     out.mkdir()
     (out / "report.json").write_text('{"kept": true}')
     before = _digest(out / "report.json")
-    code, err = _run(["execute", "--task", "T2", "--goal", goal, "--no-replay", "--out", out], capsys)
+    # Even allowed to overwrite the earlier report, a run refused for its goal leaves it.
+    code, err = _run(["execute", "--task", "T2", "--goal", goal, "--no-replay", "--out", out, "--overwrite"], capsys)
     assert code == 2
     assert "the goal's target region (hE location, centred at x=2.50 m, y=-1.00 m" in err
     assert "beyond the robot's reach" in err and "teach it again in this scenario" in err

@@ -44,13 +44,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import time
-    from pathlib import Path
 
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.evaluation import run_scene
     from executor.figures import concept_figure
     from executor.progress import progress_bar
     from executor.recording import Recorder
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
     from executor.teachers import load_teachers
     from executor.teaching import teach_task, write_teaching
@@ -60,7 +60,6 @@ def run(args: argparse.Namespace) -> int:
     if args.t5_demos < 1:
         raise UserError(f"--t5-demos {args.t5_demos} must be at least 1")
     start = time.perf_counter()
-    out = Path(time.strftime("runs/%Y%m%d-%H%M%S") if args.out == "runs/<timestamp>" else args.out)
     scenario = load_scenario(args.scenario)
     for task in ("T1", "T2", "T5"):
         if task not in scenario.tasks:
@@ -73,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         names = [t.name for t in teachers.teachers[: args.teachers]]
     if args.demos is not None and args.demos < 1:
         raise UserError(f"--demos {args.demos} must be at least 1")
+    out = claim_out(args)
     library = ConceptLibrary()
     recorder = Recorder.for_scenario(scenario)
     results = {}

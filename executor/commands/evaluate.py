@@ -46,6 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.goal_reach import UnreachableGoalError
     from executor.layout import LayoutError
     from executor.progress import progress_bar
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
     from perception.files import write_json_atomic
 
@@ -55,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers {args.workers} must be at least 1")
     scenario = load_scenario(args.scenario)
     goal, source = load_goal(args, scenario)
+    claim_out(args)
 
     def progress(k: int, report) -> None:  # noqa: ANN001 (an ExecutionReport)
         done = sum(o.succeeded for o in report.objects)

@@ -104,11 +104,14 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
             )
         return goal, {"goal": str(args.goal)}
     from executor.progress import progress_bar
+    from executor.run_folder import claim_out
     from executor.teaching import teach_task
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
 
     library = ConceptLibrary.load(args.library) if args.library else None
+    # The --out folder is claimed before teaching, which takes a while (see executor.run_folder).
+    claim_out(args)
     try:
         with progress_bar(f"teaching {args.task}") as update:
             result = teach_task(args.task, scenario=scenario, seed=args.seed, library=library, progress=update)
@@ -124,10 +127,12 @@ def run(args: argparse.Namespace) -> int:
     from executor.evaluation import run_scene
     from executor.goal_reach import UnreachableGoalError
     from executor.layout import LayoutError
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     goal, source = load_goal(args, scenario)
+    claim_out(args)
     try:
         scene = run_scene(
             scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,

@@ -45,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.cli import UserError
     from executor.experiment import ExperimentConfig, run_experiment
     from executor.recording import DEFAULT_CACHE
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
     from executor.teachers import load_teachers
 
@@ -67,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
             config = dataclasses.replace(config, **{"per_teacher" if name == "demos" else name: value})
     if args.workers < 1:
         raise UserError(f"--workers {args.workers} must be at least 1")
+    claim_out(args)
     start = time.perf_counter()
     try:
         results = run_experiment(scenario, args.out, config=config, teachers=teachers,

@@ -13,9 +13,28 @@ def add_seed(parser: argparse.ArgumentParser, what: str = "every random choice")
     parser.add_argument("--seed", type=int, default=0, help=f"seed of {what} (default 0)")
 
 
-def add_out(parser: argparse.ArgumentParser, *, required: bool = True, default: str | None = None) -> None:
-    help_text = "folder to write the results into" + (f" (default {default})" if default else "")
+def add_out(
+    parser: argparse.ArgumentParser,
+    *,
+    required: bool = True,
+    default: str | None = None,
+    help_text: str = "folder to write the results into",
+) -> None:
+    """--out DIR and --overwrite (see `executor.run_folder`)."""
+    help_text += f" (default {default})" if default else ""
+    help_text += "; a new or empty one, unless --overwrite"
     parser.add_argument("--out", required=required and default is None, default=default, metavar="DIR", help=help_text)
+    add_overwrite(parser)
+
+
+def add_overwrite(parser: argparse.ArgumentParser) -> None:
+    """--overwrite, for a command that writes into an --out folder."""
+    parser.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="write into --out even when it holds an earlier run's files (those of the same name are replaced); "
+        "a folder a running command is writing into is refused all the same",
+    )
 
 
 def add_library(parser: argparse.ArgumentParser, *, help_text: str | None = None) -> None:

@@ -7,6 +7,8 @@ from typing import Any
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
     parser = subparsers.add_parser(
         "perception-report",
         help="measure perception against the simulator's ground truth",
@@ -23,7 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--scenario", type=Path, default=None, help="scenario file (default: the default scenario)")
     parser.add_argument("--scenes", type=int, default=100, help="how many random layouts (default 100)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the layouts (default 0)")
-    parser.add_argument("--out", type=Path, required=True, help="folder for perception.json")
+    parser.add_argument("--out", type=Path, required=True, help="folder for perception.json; a new or empty one, "
+                        "unless --overwrite")
+    options.add_overwrite(parser)
     parser.add_argument(
         "--rgb-noise",
         type=float,
@@ -46,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--out {args.out} is a file; give a folder for perception.json")
 
     from executor.perception_eval import CameraNoise, calibrate, evaluate_perception
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
     from executor.world import build_world
     from perception.files import write_json_atomic
@@ -55,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise UserError(f"--rgb-noise/--depth-noise: {err}") from None
     scenario = load_scenario(args.scenario)
+    claim_out(args)
     world = build_world(scenario)
 
     def progress(done: int, total: int) -> None:

@@ -4,6 +4,8 @@ import argparse
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
     parser = subparsers.add_parser(
         "render",
         help="render the overhead colour and depth images of a random layout",
@@ -24,19 +26,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("--seed", type=int, default=0, help="seed of the random layout (default 0)")
     parser.add_argument("--task", default=None, help="prepare the layout for this task (e.g. T1)")
-    parser.add_argument("--out", required=True, metavar="DIR", help="folder to write the images into")
+    options.add_out(parser, help_text="folder to write the images into")
     parser.set_defaults(run=run)
 
 
 def run(args: argparse.Namespace) -> int:
     import io
-    from pathlib import Path
 
     import cv2
     import numpy as np
 
     from executor.cli import UserError
     from executor.layout import LayoutError, sample_layout
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
     from executor.world import build_world
     from perception.files import write_bytes_atomic, write_json_atomic
@@ -54,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
     settle = world.settle(world.make_simulator(context), max_time=1.0)
     rgb, depth = world.render(context)
 
-    out = Path(args.out)
+    out = claim_out(args)
     paths = {}
     png = _encode_png(cv2, cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     paths["overhead"] = write_bytes_atomic(out / "overhead.png", png)

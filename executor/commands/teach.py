@@ -48,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.cli import UserError
     from executor.progress import progress_bar
     from executor.commands.execute import require_task
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
     from executor.teachers import load_teachers
     from executor.teaching import teach_task, with_merged_ids, write_teaching
@@ -78,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     # Learned with the library as it is now; other commands may add to the file meanwhile,
     # and this task's concepts are merged into the file as it is then.
     library = ConceptLibrary.load_or_new(args.library, percepts=percepts) if args.library else None
+    out = claim_out(args)
     try:
         with progress_bar(f"teaching {args.task}", enabled=dataset is None) as update:
             result = teach_task(
@@ -96,7 +98,6 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(str(err)) from None
     except DataFormatError as err:
         raise (err.with_path(args.dataset) if args.dataset and err.path is None else err) from None
-    out = Path(args.out)
     notes = []
     if library is not None:
         # Merged first: the goal written below names the ids its concepts got in the file.
