@@ -563,6 +563,9 @@ class ConceptLibrary:
             percepts: the percept set it must have (None: any).
             timeout: seconds to wait for the lock (None: as long as its holder lives).
         """
+        if not Path(path).is_file():
+            # Refused before the lock file is made: a mistyped path leaves nothing behind.
+            cls.load(path, percepts=percepts)
         with library_lock(path, timeout=timeout):
             library = cls.load(path, percepts=percepts)
             yield library

@@ -119,10 +119,9 @@ def test_merging_into_a_file_that_does_not_exist_yet_creates_it(tmp_path):
 
 def test_an_edit_that_fails_leaves_the_file_as_it_was(path):
     before = path.read_bytes()
-    with pytest.raises(KeyError):
-        with ConceptLibrary.editing(path, percepts=LOC) as lib:
-            lib.prune(threshold=1.0)
-            lib.label("c99", "nothing")
+    with pytest.raises(KeyError), ConceptLibrary.editing(path, percepts=LOC) as lib:
+        lib.prune(threshold=1.0)
+        lib.label("c99", "nothing")
     assert path.read_bytes() == before
 
 
@@ -132,3 +131,11 @@ def test_a_file_of_another_percept_set_is_not_merged_into(path):
     with pytest.raises(ValueError, match="another percept set"):
         other.save_merged(path)
     assert path.read_bytes() == before
+
+
+def test_editing_a_library_that_does_not_exist_leaves_nothing_behind(tmp_path):
+    with pytest.raises(ValueError, match="no such concept library file"), ConceptLibrary.editing(
+        tmp_path / "typo" / "lib.json"
+    ):
+        pass
+    assert list(tmp_path.iterdir()) == []
