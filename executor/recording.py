@@ -281,11 +281,12 @@ def record_dataset(
         why="it records the same dataset, which this run then reuses",
         stale_note="the entry is whole or absent (entries are written atomically)",
     )
-    with lock:
+    lock.acquire()
+    try:
         found, problem = _load_entry(cached, request) if cached.is_file() else (None, None)
         if found is not None:
             # It was not there a moment ago: the holder this process waited for recorded it.
-            print(f"reusing {cached}, recorded meanwhile by {describe_holder(lock.previous)}",
+            print(f"reusing {cached}, recorded meanwhile by {describe_holder(lock.waited_for)}",
                   file=sys.stderr, flush=True)
             return found
         if problem is not None:
@@ -295,6 +296,10 @@ def record_dataset(
         dataset.save(cached)
         # Writers of the entry hold its lock, so other temporary files are killed writers'.
         remove_stale_temporaries(cached)
+    finally:
+        # The cache keeps only its entries; a killed recorder's lock file stays, and the
+        # next one says it took over.
+        lock.release(remove=True)
     return dataset
 
 

@@ -47,6 +47,7 @@ class _Claim:
 
 
 _claims: list[_Claim] = []
+_at_exit = False
 
 
 def claim_out(args: argparse.Namespace) -> Path:
@@ -113,8 +114,11 @@ def claim(path: Path, *, overwrite: bool = False) -> Path:
             f"--out {path} {problem}; pass --overwrite to write into it anyway (files of the same name are "
             "replaced, the others stay), or give another --out"
         )
-    if not _claims:
+    global _at_exit
+    if not _at_exit:
+        # For claims made outside `executor.cli.main`, which releases them itself.
         atexit.register(release_claims, None)
+        _at_exit = True
     _claims.append(_Claim(path, lock, created, before))
     return path
 

@@ -9,8 +9,10 @@ with `fcntl.flock`. The kernel drops a flock when its process ends, however it e
 (SIGKILL included), so a dead holder never blocks anyone. The lock file also keeps a record
 of its holder (pid, host, command, since when), so that a process that waits can say for
 whom, and of its release: a record that was never marked released is the mark of a holder
-that died holding the lock, and the next holder says so. Lock files are left in place:
-removing one while another process waits on it would let two processes hold "the" lock.
+that died holding the lock, and the next holder says so. A holder may remove the lock file
+as it lets go (`release(remove=True)`, for locks of many short-lived files): a process that
+was waiting on the removed file finds, once it has the flock, that the path no longer names
+that file, and takes the lock of the path's new file instead, so two never hold one lock.
 
 POSIX only (fcntl). On NFS, flock works between the clients of Linux 2.6.12 and later.
 """
@@ -104,6 +106,8 @@ class FileLock:
         path: the lock file (created when missing, with 0666 less the umask).
         previous: the record found in the lock file on acquiring it: the last holder's.
         previous_text: that record as it was written (None when the file was new or empty).
+        waited_for: the record of the holder this process last saw while it waited (None
+            when it did not wait).
         stale: whether that holder died holding it (its record was never marked released).
     """
 
@@ -139,6 +143,7 @@ class FileLock:
         self.previous: dict[str, Any] | None = None
         self.stale = False
         self.previous_text: str | None = None
+        self.waited_for: dict[str, Any] | None = None
         self._fd: int | None = None
         self._record: dict[str, Any] = {}
         self._noticed = False
@@ -199,12 +204,13 @@ class FileLock:
             except BlockingIOError:
                 pass
             waited = time.monotonic() - start
+            self.waited_for = read_record(self.path) or self.waited_for
             if self.timeout is not None and waited >= self.timeout:
-                raise LockTimeout(self.path, read_record(self.path), waited)
+                raise LockTimeout(self.path, self.waited_for, waited)
             if not self._noticed and waited >= self.notice_after:
                 self._noticed = True
                 why = f": {self.why}" if self.why else ""
-                print(f"waiting for {self.path} held by {describe_holder(read_record(self.path))}{why} ...",
+                print(f"waiting for {self.path} held by {describe_holder(self.waited_for)}{why} ...",
                       file=self.stream or sys.stderr, flush=True)
             time.sleep(POLL_S)
 
@@ -215,13 +221,17 @@ class FileLock:
         self._record.update(fields)
         self._write_record(self._record)
 
-    def release(self, **fields: Any) -> None:
-        """Mark the record released (with `fields` added) and let the lock go."""
+    def release(self, *, remove: bool = False, **fields: Any) -> None:
+        """Let the lock go: mark the record released (with `fields` added), or remove the
+        lock file (`remove`; see the module docstring)."""
         if self._fd is None:
             return
         fd, self._fd = self._fd, None
         try:
-            self._write_record({**self._record, **fields, "released": round(time.time(), 3)}, fd)
+            if remove:
+                self.path.unlink(missing_ok=True)
+            else:
+                self._write_record({**self._record, **fields, "released": round(time.time(), 3)}, fd)
         finally:
             _held_paths().discard(str(self.path.resolve()))
             # Closing the descriptor drops the flock.
@@ -230,8 +240,7 @@ class FileLock:
     def release_restoring(self) -> None:
         """Let the lock go and put back the record found on acquiring it (`previous_text`),
         or remove the lock file when there was none: for a holder that changed nothing and
-        should leave no trace. Only for locks nobody waits on (see `executor.run_folder`):
-        a process waiting on a removed lock file would hold a lock of its own."""
+        should leave no trace."""
         if self._fd is None:
             return
         fd, self._fd = self._fd, None

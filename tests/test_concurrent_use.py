@@ -243,10 +243,12 @@ def test_two_processes_recording_the_same_dataset_give_one_valid_cache_file(tmp_
             wait_for(lambda r=r: f"waiting for {lock_path(entry)}" in r.stderr, "both waiting for the entry", runs=runs)
     assert [r.finish() for r in runs] == [0, 0], "\n".join(r.stderr for r in runs)
 
-    # One recorded it, the other waited for it and reused it.
-    assert sorted(p.name for p in (cache / "datasets").glob("*.json")) == [entry.name]
-    assert sum(f"reusing {entry}" in r.stderr for r in runs) == 1
-    assert temporaries(entry) == []
+    # One recorded it, the other waited for it and reused it; the cache holds that entry only.
+    reused = [r for r in runs if f"reusing {entry}" in r.stderr]
+    assert len(reused) == 1
+    recorder = next(r for r in runs if r is not reused[0])
+    assert f"recorded meanwhile by pid {recorder.pid}" in reused[0].stderr
+    assert sorted(p.name for p in (cache / "datasets").iterdir()) == [entry.name]
     recorded = Dataset.load(entry)
     assert len(recorded) + len(recorded.dropped) == DEMOS
     for k in (1, 2):

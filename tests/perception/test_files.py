@@ -5,7 +5,12 @@ import stat
 
 import pytest
 
-from perception.files import remove_stale_temporaries, write_bytes_atomic, write_json_atomic, write_text_atomic
+from perception.files import (
+    remove_stale_temporaries,
+    write_bytes_atomic,
+    write_json_atomic,
+    write_text_atomic,
+)
 
 
 def _mode(path) -> int:

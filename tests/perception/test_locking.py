@@ -73,12 +73,10 @@ def test_acquiring_a_lock_this_thread_holds_is_an_error_not_a_deadlock(tmp_path)
 
 def test_a_holder_killed_with_sigkill_blocks_nobody_and_is_named(tmp_path):
     path = tmp_path / "lib.json.lock"
-    holder = subprocess.Popen(
-        [sys.executable, "-c",
-         "import sys, time; from perception.locking import FileLock; FileLock(sys.argv[1]).acquire(); "
-         "print('held', flush=True); time.sleep(600)", str(path)],
-        stdout=subprocess.PIPE, text=True, env={**os.environ, "PYTHONPATH": ROOT},
-    )
+    code = ("import sys, time; from perception.locking import FileLock; FileLock(sys.argv[1]).acquire(); "
+            "print('held', flush=True); time.sleep(600)")
+    holder = subprocess.Popen([sys.executable, "-c", code, str(path)], stdout=subprocess.PIPE, text=True,
+                              env={**os.environ, "PYTHONPATH": ROOT})
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(LockTimeout):
@@ -116,3 +114,26 @@ def test_a_claim_that_changed_nothing_puts_the_old_record_back(tmp_path):
     fresh = FileLock(tmp_path / "new.lock").acquire()
     fresh.release_restoring()
     assert not (tmp_path / "new.lock").exists()
+
+
+def test_a_lock_file_removed_as_it_is_released_still_lets_one_holder_in_at_a_time(tmp_path):
+    path = tmp_path / "entry.json.lock"
+    counter = tmp_path / "counter"
+    counter.write_text("0")
+
+    def work() -> None:
+        for _ in range(40):
+            lock = FileLock(path).acquire()
+            try:
+                value = int(counter.read_text())
+                time.sleep(0.001)
+                counter.write_text(str(value + 1))
+            finally:
+                lock.release(remove=True)
+
+    threads = [threading.Thread(target=work) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(PATIENCE_S)
+    assert int(counter.read_text()) == 4 * 40 and not path.exists()
