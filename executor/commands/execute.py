@@ -113,19 +113,23 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
             )
         return goal, {"goal": str(args.goal)}
     from executor.progress import progress_bar
+    from executor.run_folder import claim_out
     from executor.teaching import source_library, teach_task
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
 
     sources = scenario.tasks[args.task].transfer_from
-    if args.library:
-        library, where = ConceptLibrary.load(args.library), str(args.library)
+    library = ConceptLibrary.load(args.library) if args.library else None
+    # The --out folder is claimed before teaching, which takes a while (see executor.run_folder).
+    claim_out(args)
+    if library is not None:
+        where = str(args.library)
     elif sources and not args.no_transfer:
         with progress_bar(f"teaching {', '.join(sources)} for their concepts") as update:
             library = source_library(scenario, args.task, seed=args.seed, progress=update)
         where = f"the concepts of {', '.join(sources)}, taught now (seed {args.seed})"
     else:
-        library, where = None, None
+        where = None
     try:
         with progress_bar(f"teaching {args.task}") as update:
             result = teach_task(args.task, scenario=scenario, seed=args.seed, library=library,
@@ -143,10 +147,12 @@ def run(args: argparse.Namespace) -> int:
     from executor.evaluation import run_scene
     from executor.goal_reach import UnreachableGoalError
     from executor.layout import LayoutError
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     goal, source = load_goal(args, scenario)
+    claim_out(args)
     try:
         scene = run_scene(
             scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,

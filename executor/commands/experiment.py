@@ -111,6 +111,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.cli import UserError
     from executor.experiment import ExperimentConfig, run_experiment
     from executor.recording import DEFAULT_CACHE
+    from executor.run_folder import claim_out
     from executor.scenario import load_scenario
     from executor.teachers import load_teachers
 
@@ -133,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
             config = dataclasses.replace(config, **{"per_teacher" if name == "demos" else name: value})
     if args.workers < 1:
         raise UserError(f"--workers {args.workers} must be at least 1")
+    claim_out(args)
     start = time.perf_counter()
     try:
         results = run_experiment(scenario, args.out, config=config, teachers=teachers,
@@ -197,8 +199,11 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     except ValueError as err:
         raise UserError(str(err)) from None
     params = ExecutionParams(make_room=0) if args.leave_others else ExecutionParams()
-    start = time.perf_counter()
     from executor.progress import progress_bar
+    from executor.run_folder import claim_out
+
+    claim_out(args)
+    start = time.perf_counter()
 
     try:
         with progress_bar("teach-execute", enabled=True) as update:
