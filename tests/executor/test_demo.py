@@ -26,8 +26,18 @@ def test_a_small_demo_writes_everything_and_its_replay_opens(tmp_path, capsys):
         assert (out / name).is_file(), name
     report = json.loads((out / "report.json").read_text())
     assert report["task"] == "T5" and report["goal"] == str(out / "goal_T5.json")
-    # The exit code says whether every selected object succeeded.
-    assert code == (0 if all(o["verdict_true"] in ("clearly", "barely") for o in report["objects"]) else 1)
+    # The robot did part of the task at least: something it selected ended in the true target.
+    assert report["true_work"] >= 1 and report["completed_true"] >= 1, report["objects"]
+    # The exit code says whether the whole task was done, selected or not.
+    assert code == (0 if report["succeeded"] else 1)
+    assert report["succeeded"] == (report["completed_true"] == report["true_work"] and report["wrong_moves"] == 0
+                                   and all(o["stage"] == "done" for o in report["objects"]))
+    # The printed table shows the whole task: every object the task wanted moved, selected
+    # or not, and the figures.
+    for o in report["objects"]:
+        if o["wanted"]:
+            assert o["truth"] in printed
+    assert f"whole task: {report['completed_true']} of the {report['true_work']} objects" in printed
     assert f"Open: {out / 'replay.html'}" in printed
     library = json.loads((out / "concepts.json").read_text())
     assert {c["task"] for c in library["concepts"]} >= {"T1", "T2"}

@@ -55,7 +55,7 @@ def _scene(seed: int, verdicts: list[str], room: Room | None) -> ExecutionReport
                            bystanders=5, issues=(), timing=ExecutionTiming(1.0, 10.0, 5.0, 8.0), room=room)
 
 
-def test_an_evaluation_sums_the_room_and_rates_the_scenes_with_room_apart():
+def test_an_evaluation_sums_the_room():
     evaluation = EvaluationReport("T1", 0, 0.005, (
         _scene(0, ["clearly", "failed"], Room(objects=2, learned_region=2, true_region=2)),
         _scene(1, ["failed", "failed"], Room(objects=2, learned_region=0, true_region=1)),
@@ -63,8 +63,7 @@ def test_an_evaluation_sums_the_room_and_rates_the_scenes_with_room_apart():
     ))
     document = evaluation.to_json()
     assert document["room"] == {"objects": 4, "learned_region": 2, "true_region": 3}
-    assert document["success_rate_true"] == 0.4
-    assert document["scenes_with_room"] == 1 and document["success_rate_true_with_room"] == 0.5
+    assert document["success_rate_selected"] == 0.4
 
 
 def test_an_evaluation_counts_the_objects_moved_aside_and_their_planning():
@@ -105,28 +104,28 @@ def test_the_ground_truth_room_counts_the_true_work(world_t3):
     assert room.objects == 1 and room.true_region == 0
 
 
-def test_a_layout_without_room_is_set_aside_and_the_seed_draws_the_next(world_t3):
+def test_with_scenes_with_room_a_layout_without_room_is_set_aside_and_the_seed_draws_the_next(world_t3):
     scenario, rules, full_seed = world_t3
-    layout, redrawn = scene_layout(scenario, "T3", full_seed)
+    layout, redrawn = scene_layout(scenario, "T3", full_seed, scenes_with_room=True)
     assert redrawn >= 1
     room = scene_room(rules, layout, "T3")
     assert room.objects >= 1 and room.true_region == room.objects
-    # The same seed draws the same scene; --full-scenes keeps the first layout.
-    again, redrawn_again = scene_layout(scenario, "T3", full_seed)
+    # The same seed draws the same scene; without --scenes-with-room it is the first layout.
+    again, redrawn_again = scene_layout(scenario, "T3", full_seed, scenes_with_room=True)
     assert redrawn_again == redrawn and again.to_json() == layout.to_json()
-    first, none = scene_layout(scenario, "T3", full_seed, full_scenes=True)
+    first, none = scene_layout(scenario, "T3", full_seed)
     assert none == 0
     assert first.to_json() == sample_layout(scenario, np.random.default_rng(full_seed), task="T3").to_json()
     # A scene with room is its seed's first layout, as before the check.
-    kept, zero = scene_layout(scenario, "T3", 0)
+    kept, zero = scene_layout(scenario, "T3", 0, scenes_with_room=True)
     assert zero == 0 and kept.to_json() == sample_layout(scenario, np.random.default_rng(0), task="T3").to_json()
 
 
 def test_no_layout_with_room_is_bad_input_that_names_the_way_out(world_t3, monkeypatch):
     scenario, _, full_seed = world_t3
     monkeypatch.setattr(evaluation, "SCENE_DRAWS", 1)
-    with pytest.raises(LayoutError, match=r"none of 1 layouts for T3 .* has room .* --full-scenes"):
-        scene_layout(scenario, "T3", full_seed)
+    with pytest.raises(LayoutError, match=r"none of 1 layouts for T3 .* has room .* leave out --scenes-with-room"):
+        scene_layout(scenario, "T3", full_seed, scenes_with_room=True)
     # A target filled on purpose is executed as it is drawn.
     filled = load_scenario(overrides="faults: {fill_target: true}")
-    assert scene_layout(filled, "T3", full_seed)[1] == 0
+    assert scene_layout(filled, "T3", full_seed, scenes_with_room=True)[1] == 0
