@@ -217,7 +217,7 @@ class Scenario:
     # A name and a sentence for people.
     name: str = "default"
     description: str = ""
-    # Physics: MultibodyPlant + SceneGraph settings (DESIGN §6).
+    # Physics: MultibodyPlant + SceneGraph settings (docs/design.md §8).
     plant_config: MultibodyPlantConfig = dc.field(
         default_factory=lambda: MultibodyPlantConfig(
             time_step=0.002,

@@ -542,7 +542,7 @@ def build_world(scenario: Scenario, *, meshcat: Meshcat | None = None, time_step
         ScenarioError: the models do not match the scenario's geometry.
     """
     builder = DiagramBuilder()
-    # MultibodyPlant and SceneGraph, configured as the scenario says (DESIGN §6).
+    # MultibodyPlant and SceneGraph, configured as the scenario says (docs/design.md §8).
     plant_config = copy.deepcopy(scenario.plant_config)
     if time_step is not None:
         plant_config.time_step = time_step
