@@ -1,9 +1,11 @@
 """Recording demonstrations: simulated teachers, observed through the camera and perception.
 
 One demonstration: a seeded random layout; the robot takes a background frame of the
-fixtures and observes W(tS); the teacher picks an object and carries it to its spot (set
-down just above it, as a hand lets go) and physics lets it settle; the robot observes
-W(tE). What perception cannot use (an object hidden or merged with a neighbour, no change
+fixtures; the teacher picks an object (and, finding no free spot for it in the target,
+first moves objects the task does not concern out of the target, as people do); the robot
+observes W(tS); the teacher carries the object to its spot (set down just above it, as a
+hand lets go) and physics lets it settle; the robot observes W(tE). A layout that cannot
+be drawn loses that one demonstration, with the reason. What perception cannot use (an object hidden or merged with a neighbour, no change
 seen, a frame the camera lost) is dropped with the reason, as the paper's experimenters
 dropped examples.
 
@@ -27,7 +29,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 
-from executor.layout import sample_layout
+from executor.layout import LayoutError, sample_layout
 from executor.perception_eval import Camera, calibrate, make_perceiver, match_beliefs
 from executor.parallel import cached, run_jobs
 from executor.scenario import PROJECT_ROOT, Scenario, scenario_from_yaml, scenario_to_yaml
@@ -38,6 +40,7 @@ from executor.teachers import (
     choose_object,
     choose_target,
     load_teachers,
+    make_room,
 )
 from executor.world import World, build_world
 from learning.demonstration import analyse_demonstration
@@ -50,6 +53,8 @@ RECORDER_VERSION = 1
 DEFAULT_CACHE = Path(os.environ.get("GROUNDED_CACHE", PROJECT_ROOT / ".cache"))
 # How high above its spot the teacher lets go of the object (m).
 RELEASE_HEIGHT = 0.005
+# Objects a teacher moves out of the target region, at most, to make room for a demonstration.
+MAX_CLEARED = 4
 
 Progress = Callable[[int, int, str], None]
 
@@ -110,7 +115,15 @@ class Recorder:
                 `demo_id`); unused without faults.
         """
         world, scenario = self.world, self.world.scenario
-        layout = sample_layout(scenario, rng, task=task, satisfied_share=satisfied_share)
+
+        def dropped(reason: str) -> DroppedDemonstration:
+            return DroppedDemonstration(demo_id, reason, teacher=teacher.name, task=task)
+
+        try:
+            layout = sample_layout(scenario, rng, task=task, satisfied_share=satisfied_share)
+        except LayoutError as err:
+            # One scene that cannot be drawn is one demonstration lost, not the teacher's set.
+            return dropped(f"the layout could not be drawn: {err}")
         context = world.create_context()
         world.apply_layout(context, layout)
         simulator = world.make_simulator(context)
@@ -118,24 +131,38 @@ class Recorder:
             camera_rng = np.random.default_rng([_stable_hash(demo_id), 1])
         camera = Camera(world, camera_rng)
         perceiver = make_perceiver(world, context, calibration=self.calibration, camera=camera)
-        start = self.observe(context, perceiver, time=context.get_time(), camera=camera)
         objects = world.object_truths(context)
+        plant_context = world.plant.GetMyMutableContextFromRoot(context)
 
-        def dropped(reason: str) -> DroppedDemonstration:
-            return DroppedDemonstration(demo_id, reason, teacher=teacher.name, task=task)
+        def put(name: str, X: np.ndarray) -> None:
+            X = X.copy()
+            X[2, 3] += RELEASE_HEIGHT
+            body = world.object_body(name)
+            world.plant.SetFreeBodyPose(plant_context, body, RigidTransform(X))
+            world.plant.SetFreeBodySpatialVelocity(plant_context, body, SpatialVelocity(np.zeros(3), np.zeros(3)))
 
         try:
             moved = choose_object(objects, task, scenario, layout.shelf, teacher, rng)
             others = [o for o in objects if o.name != moved.name]
-            X_WO = choose_target(moved, others, task, scenario, layout.shelf, teacher, rng)
+            try:
+                X_WO = choose_target(moved, others, task, scenario, layout.shelf, teacher, rng)
+            except NothingToDemonstrate:
+                # As a person would: with no free spot in the target, first move objects the
+                # task does not concern out of it, then demonstrate in the scene as it is now.
+                for name, spot in make_room(moved, objects, task, scenario, layout.shelf, teacher, rng,
+                                            max_moves=MAX_CLEARED):
+                    put(name, spot)
+                if not world.settle(simulator, max_time=1.5).settled:
+                    return dropped(f"the scene did not come to rest after {teacher.name} cleared the target")
+                objects = world.object_truths(context)
+                moved = next(o for o in objects if o.name == moved.name)
+                others = [o for o in objects if o.name != moved.name]
+                X_WO = choose_target(moved, others, task, scenario, layout.shelf, teacher, rng)
         except NothingToDemonstrate as err:
             return dropped(str(err))
-        X_WO = X_WO.copy()
-        X_WO[2, 3] += RELEASE_HEIGHT
-        plant_context = world.plant.GetMyMutableContextFromRoot(context)
-        body = world.object_body(moved.name)
-        world.plant.SetFreeBodyPose(plant_context, body, RigidTransform(X_WO))
-        world.plant.SetFreeBodySpatialVelocity(plant_context, body, SpatialVelocity(np.zeros(3), np.zeros(3)))
+        # W(tS) is the scene the teacher demonstrates in: after any clearing.
+        start = self.observe(context, perceiver, time=context.get_time(), camera=camera)
+        put(moved.name, X_WO)
         settled = world.settle(simulator, max_time=1.5)
         if not settled.settled:
             return dropped(f"the scene did not come to rest after {teacher.name} set {moved.name} down")

@@ -26,6 +26,7 @@ from executor.tasks import (
     marker_polygon,
     qualifies,
     region,
+    rests_in,
     satisfies,
     shelf_polygon,
     table_polygon,
@@ -216,3 +217,119 @@ def choose_target(
         X[:3, 3] = [p[0], p[1], target.surface_z + 0.5 * kind.size[2]]
         return X
     raise NothingToDemonstrate(f"{profile.name} found no free spot for {obj.name} in {spec.target}")
+
+
+def blocking_objects(
+    others: list[ObjectTruth], task: str, scenario: Scenario, shelf: ShelfPose, profile: TeacherProfile
+) -> list[ObjectTruth]:
+    """The objects in the task's target region that the task does not concern (they do not
+    qualify), nearest the teacher's preferred spot first: what a person clears away when
+    there is no room to set the task's object down."""
+    spec = scenario.tasks[task]
+    target = true_region(spec, scenario, shelf)
+    centre, half, frame_yaw = _region_frame(task, scenario, shelf)
+    c, s = math.cos(frame_yaw), math.sin(frame_yaw)
+    preferred = centre + np.array([[c, -s], [s, c]]) @ (np.asarray(profile.bias) * half * 0.85)
+    inside = [o for o in others if not qualifies(o, spec) and rests_in(o, target, scenario)]
+    return sorted(inside, key=lambda o: (float(np.linalg.norm(o.X_WO[:2, 3] - preferred)), o.name))
+
+
+def spot_outside_target(
+    obj: ObjectTruth,
+    others: list[ObjectTruth],
+    task: str,
+    scenario: Scenario,
+    shelf: ShelfPose,
+    rng: np.random.Generator,
+    *,
+    attempts: int = 1000,
+) -> npt.NDArray[np.float64] | None:
+    """A resting pose X_WO for `obj` outside the task's target region, clear of the other
+    objects: on the table (clear of the shelf) or else on the shelf top (off its marker),
+    nearest where it lies first (a person moves a blocking object aside, not across the
+    room); None when there is none."""
+    spec = scenario.tasks[task]
+    kind = scenario.kinds[obj.kind]
+    target = true_region(spec, scenario, shelf)
+    outlines = [footprint(scenario.kinds[o.kind], o.X_WO[:2, 3], math.atan2(o.X_WO[1, 0], o.X_WO[0, 0])) for o in others]
+    lay = scenario.layout
+    surfaces = [
+        (region("table", scenario, shelf), table_polygon(scenario), lay.table_margin, shelf_polygon(scenario, shelf), SHELF_CLEARANCE),
+        (region("shelf_top", scenario, shelf), shelf_polygon(scenario, shelf), lay.shelf_margin, marker_polygon(scenario, shelf), HAND_CLEARANCE),
+    ]
+    for area, support, margin, fixture, clearance in surfaces:
+        if area.name == spec.target:
+            continue
+        lo, hi = area.bounds()
+        candidates = rng.uniform(lo, hi, (attempts, 2))
+        yaws = rng.uniform(-math.pi, math.pi, attempts)
+        order = np.argsort(np.linalg.norm(candidates - obj.X_WO[:2, 3], axis=1), kind="stable")
+        for k in order:
+            p, yaw = candidates[k], float(yaws[k])
+            # Clearly outside the target (and its margin), so the region has room afterwards.
+            if target.signed_distance(p) > -lay.region_margin or not area.contains(p):
+                continue
+            outline = footprint(kind, p, yaw)
+            if not polygon_inside(outline, support, margin) or convex_distance(outline, fixture) < clearance:
+                continue
+            if any(convex_distance(outline, o) < HAND_CLEARANCE for o in outlines):
+                continue
+            X = np.eye(4)
+            X[:2, :2] = [[math.cos(yaw), -math.sin(yaw)], [math.sin(yaw), math.cos(yaw)]]
+            X[:3, 3] = [p[0], p[1], area.surface_z + 0.5 * kind.size[2]]
+            return X
+    return None
+
+
+def make_room(
+    obj: ObjectTruth,
+    objects: list[ObjectTruth],
+    task: str,
+    scenario: Scenario,
+    shelf: ShelfPose,
+    profile: TeacherProfile,
+    rng: np.random.Generator,
+    *,
+    max_moves: int = 4,
+) -> list[tuple[str, npt.NDArray[np.float64]]]:
+    """What a person who finds no free spot for `obj` in the target does first: move objects
+    the task does not concern out of the target region, one at a time, until there is room.
+
+    Of the blocking objects (`blocking_objects`), the first whose removal alone leaves a
+    free spot goes first; when none does, the one nearest the preferred spot. Each goes to
+    the nearest free spot on the table outside the target (`spot_outside_target`).
+
+    Returns:
+        The moves (object name, new resting pose X_WO), in order; empty when there was room.
+
+    Raises:
+        NothingToDemonstrate: `max_moves` moves, or no blocking object left, and still no room.
+    """
+    scene = {o.name: o for o in objects}
+    moves: list[tuple[str, npt.NDArray[np.float64]]] = []
+
+    def fits(without: str | None) -> bool:
+        # Tried on a generator of its own, so that a look does not change the teacher's stream.
+        look = np.random.default_rng(rng.integers(2**63))
+        others = [o for n, o in scene.items() if n not in (obj.name, without)]
+        try:
+            choose_target(obj, others, task, scenario, shelf, profile, look, attempts=200)
+            return True
+        except NothingToDemonstrate:
+            return False
+
+    while not fits(None):
+        others = [o for n, o in scene.items() if n != obj.name]
+        blockers = blocking_objects(others, task, scenario, shelf, profile)
+        if len(moves) >= max_moves or not blockers:
+            raise NothingToDemonstrate(
+                f"{profile.name} found no free spot for {obj.name} in {scenario.tasks[task].target}"
+                + (f", even after moving {', '.join(n for n, _ in moves)} aside" if moves else "")
+            )
+        blocker = next((b for b in blockers if fits(b.name)), blockers[0])
+        spot = spot_outside_target(blocker, [o for n, o in scene.items() if n != blocker.name], task, scenario, shelf, rng)
+        if spot is None:
+            raise NothingToDemonstrate(f"{profile.name} found no spot outside {scenario.tasks[task].target} for {blocker.name}")
+        scene[blocker.name] = dc.replace(blocker, X_WO=spot)
+        moves.append((blocker.name, spot))
+    return moves
