@@ -4,7 +4,8 @@
 - `learning.demonstration.analyse_demonstration`: B_delta, the C and E sets.
 - `learning.goal.TaskGoal`: hC and hE.
 - `learning.concepts.ConceptLibrary`: grounded concepts, their hierarchy and informativeness.
-- `learning.learner.GoalLearner`: learning a goal, with a library (eq. 5) or without.
+- `learning.learner.GoalLearner`: learning a goal, with a library or without (`paper=True`: eq. 5).
+- `learning.choice`: the one model choice per percept and role (size principle, prequential).
 - `learning.metrics`: coverage (Table I) and learning curves (Fig. 5).
 
 It reads world states from any source and imports neither Drake nor OpenCV.

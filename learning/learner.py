@@ -1,38 +1,22 @@
-"""Learning a task goal from demonstrations, with or without a concept library (eq. 5).
+"""Learning a task goal from demonstrations, with or without a concept library.
 
 Without a library, hC is the conjunction of PCA models of every percept of B_delta at tS
-and hE of the percepts that changed. With a library, each base percept p_j of C or E is
-first offered the grounded concepts derived from it (any earlier task, any role):
+and hE of the percepts that changed (the paper's continuous models). With a library, each
+base percept p_j of C or E is modelled by ONE choice among the grounded concepts of p_j,
+the extension of one of them, the percept's general concept ("any") and a new continuous
+model, scored by one criterion that weighs how well a model predicts the values against
+how much it could have fitted: the size principle with an outlier share, fitted models
+scored prequentially (`learning.choice`, docs/learner.md). The ranked candidates, each
+with its log score and normalised posterior, are exposed per percept and role
+(`selections_`). The continuous models, and the extensions, are grounded as new concepts
+after the task.
 
-- likelihood P(D|p'): the fraction of this task's demonstrations consistent with p'
-  (criterion: the start belief activates p'; expectation: the end belief does);
-- version space V: the candidates whose likelihood reaches `consistency_tolerance`
-  (1.0, the paper's "maximal consistency", by default);
-- prior P(p') proportional to 1 / volume(p'): the more specific concept is preferred,
-  being the most conservative;
-- posterior P(p'|D) proportional to P(D|p') P(p') over V, ranked and exposed.
-
-The top-ranked p' in V replaces p_j in the hypothesis; when V is empty, the continuous
-model of p_j is the fallback and is grounded as a new concept after the task.
-
-Beyond the paper, when V is empty but a concept holds most of the task's values (at
-least `extension_support` of them), that concept is extended to hold them all: the
-smallest box in its own PCA frame around its region and the new values (the minimal
-generalisation of version-space learning, `PerceptModel.extended`). Of several such
-concepts the extension with the smallest region wins, as the prior prefers; for an
-expectation it must stay informative. T2's "left side of the table", learned from where
-its tea bags started, ends 6 cm short of the shelf; T5's teachers set objects down
-nearer, and with the extension one such spot grows the concept instead of replacing it
-with a continuous model of the first few spots. The extension is grounded as a new
-concept, a generalisation of the one it grew from.
-
-Beyond the paper, each percept's general concept ("any width", "any colour": every value
-the library has observed) is a candidate too. Being the least specific, it wins only when
-no grounded concept holds the task's values, as for T5's objects of every kind, whose
-sizes and colours no single earlier concept spans; the paper would fit a continuous model
-to the first few values instead, which rejects the kinds not yet demonstrated. A grounded
-concept that rejects almost nothing observed gives way to it as a criterion too (see
-`min_informativeness`).
+`GoalLearner(paper=True)` learns exactly as the paper did (Chao, Cakmak & Thomaz 2011,
+eq. 5): likelihood P(D|p') the fraction of this task's demonstrations consistent with p';
+the version space V of the candidates whose likelihood reaches `consistency_tolerance`
+(1.0, "maximal consistency"); prior P(p') proportional to 1 / volume(p'), the more
+specific concept preferred; the top-ranked p' in V replaces p_j, and when V is empty the
+continuous model of p_j is the fallback.
 """
 
 import dataclasses
@@ -44,52 +28,86 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from learning.concepts import DEFAULT_UNINFORMATIVE, GENERAL_PREFIX, Concept, ConceptLibrary
+from learning.choice import (
+    CONCEPT,
+    CRITERIA,
+    EXTENSION,
+    GENERAL,
+    KINDS,
+    NEW,
+    PREQUENTIAL,
+    Universe,
+    canonical,
+    extension_score,
+    fixed_score,
+    log_density,
+    new_model_score,
+    softmax,
+)
+from learning.concepts import GENERAL_PREFIX, Concept, ConceptLibrary
 from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
 from learning.model import DEFAULT_C, PerceptModel
+
+# rho: one value in a hundred may come from anywhere (a teacher's slip, a perception error);
+# chosen on the generalisation suite among 0.005, 0.01, 0.02 and 0.05 (docs/learner.md).
+DEFAULT_OUTLIER_SHARE = 0.01
 from perception.percepts import BASE_PERCEPTS, PerceptSet
 from perception.state import Demonstration
 
 
 @dataclasses.dataclass(frozen=True)
 class CandidateScore:
-    """One library concept scored as a candidate for a percept of the task.
+    """One candidate model of a percept of the task, scored.
 
     Attributes:
-        concept_id: the concept.
-        name: its label (or id).
-        likelihood: P(D|p'), the fraction of demonstrations consistent with it.
-        log_prior: log P(p') (normalised over the candidates; larger = more specific).
-        posterior: P(p'|D) within the version space (0 outside it).
-        in_version_space: whether it reached the consistency tolerance (and is informative
-            enough).
-        informativeness: the share of observed values the concept rejects (None when the
-            library has observed nothing).
+        concept_id: the library concept (a grounded one, or the general concept "any:p");
+            None for a new continuous model and for an extension.
+        name: its label (or id); for an extension "<name>, extended", for a new model
+            "new model".
+        kind: "concept", "extension", "general" or "new".
+        log_score: the criterion's log score (see `learning.choice`); in the paper's
+            mode log P(D|p') + log P(p').
+        posterior: exp(log_score) normalised over every candidate of the percept and role
+            (in the paper's mode: P(p'|D) within the version space, 0 outside it).
+        likelihood: the share of the values the candidate's region holds (the paper's
+            P(D|p'): the fraction of demonstrations consistent with it).
+        log_share: log |h|, the share of the percept's observed range the region takes
+            (0: as broad as everything observed).
+        extends: for an extension, the concept it grew from.
+        log_prior: the paper's log P(p') (normalised over the concepts; larger = more
+            specific); None outside the paper's mode.
+        in_version_space: the paper's version space (likelihood reached the consistency
+            tolerance); None outside the paper's mode.
+        informativeness: the share of the observed values the region rejects (None when
+            the library has observed nothing).
     """
 
-    concept_id: str
+    concept_id: str | None
     name: str
-    likelihood: float
-    log_prior: float
+    kind: str
+    log_score: float
     posterior: float
-    in_version_space: bool
+    likelihood: float
+    log_share: float | None = None
+    extends: str | None = None
+    log_prior: float | None = None
+    in_version_space: bool | None = None
     informativeness: float | None = None
 
 
 @dataclasses.dataclass(frozen=True)
 class Selection:
-    """How one percept of the task was modelled.
+    """How one percept of the task was modelled: the ranked posterior over its candidates.
 
     Attributes:
         percept: the base percept.
         role: "criterion" or "expectation".
-        candidates: the library's candidates, best first (version space first, by
-            posterior; then the rest by likelihood).
-        chosen: the concept used, or None when none was consistent.
+        candidates: every candidate, best first (the chosen one first).
+        chosen: the library concept used (a grounded one or the general concept), or None
+            when a new continuous model or an extension was.
         n_values: how many demonstration values the choice was made on.
-        extended: when no concept was consistent, the one extended to hold the values
-            (None: the continuous model was the fallback).
+        extended: when an extension was chosen, the concept it grew from.
     """
 
     percept: str
@@ -101,8 +119,17 @@ class Selection:
 
     @property
     def fallback(self) -> bool:
-        """Whether the continuous model of the percept was used."""
+        """Whether a new continuous model of the percept was used."""
         return self.chosen is None and self.extended is None
+
+    @property
+    def kind(self) -> str:
+        """The chosen candidate's kind: "concept", "general", "extension" or "new"."""
+        if self.extended is not None:
+            return EXTENSION
+        if self.chosen is None:
+            return NEW
+        return GENERAL if self.chosen.startswith(GENERAL_PREFIX) else CONCEPT
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -181,26 +208,25 @@ class GoalLearner:
         c: tau_i = c * sigma_i (the paper's 2.5).
         sigma_floor_scale: sigma_i >= sigma_floor_scale * eps_j / c (1.0: the tolerance
             along a degenerate direction is the noise threshold eps_j).
-        consistency_tolerance: a candidate is in the version space when P(D|p') reaches
-            this (1.0: consistent with every demonstration, as in the paper).
         expectation_support: a percept enters E when it changed in at least this share of
             the usable demonstrations.
-        min_informativeness: as an expectation, a concept that rejects less than this share
-            of the values the library has observed ("anywhere on the table") stays out of
-            the version space: objects satisfy it before they are moved, so it cannot be
-            what a demonstration changed (the paper's stated future work on concepts that
-            are matched too easily). As a criterion "objects anywhere" is fine, but such a
-            concept says it less plainly than its percept's general concept ("anywhere"),
-            and where it does reject, it rejects what the earlier task happened not to show
-            (T1's markers came in "green or red or blue": T5's orange pill bottle is no
-            less an object); it gives way to the general concept, or, without general
-            concepts, is kept. 0 keeps every concept, as the paper did.
         ambiguity_ratio: see `analyse_demonstration`.
-        general_concepts: also offer each percept's general concept (`ConceptLibrary.general`)
-            as a candidate; False learns as the paper did.
-        extension_support: when no concept is consistent, extend one that holds at least
-            this share of the values (see the module docstring); None never extends, as
-            the paper did.
+        paper: learn exactly as the paper did (eq. 5: the version space of the concepts
+            consistent with the demonstrations, the prior for the more specific, the
+            continuous fallback); False makes one choice per percept and role by
+            `criterion`.
+        consistency_tolerance: the paper's mode only: a concept is in the version space
+            when P(D|p') reaches this (1.0: consistent with every demonstration, as in the
+            paper).
+        criterion: how the candidates are scored: "prequential" (fitted models predict
+            each value from the values before it) or "occam" (fitted models score the
+            values at their fit times an Occam factor); see `learning.choice`.
+        outlier_share: rho, the share of values that may come from anywhere (a teacher's
+            slip, a perception error): a concept that misses one value of many is not
+            thereby ruled out.
+        orderings: the orderings a prequential score averages over for more than 4 values
+            (all of them up to 4).
+        seed: seeds those orderings.
 
     Attributes (after `fit`):
         goal_: the learned TaskGoal.
@@ -218,23 +244,27 @@ class GoalLearner:
         library: ConceptLibrary | None = None,
         c: float = DEFAULT_C,
         sigma_floor_scale: float = 1.0,
-        consistency_tolerance: float = 1.0,
         expectation_support: float = 0.5,
-        min_informativeness: float = DEFAULT_UNINFORMATIVE,
         ambiguity_ratio: float = 0.8,
-        general_concepts: bool = True,
-        extension_support: float | None = 0.5,
+        paper: bool = False,
+        consistency_tolerance: float = 1.0,
+        criterion: str = PREQUENTIAL,
+        outlier_share: float = DEFAULT_OUTLIER_SHARE,
+        orderings: int = 12,
+        seed: int = 0,
     ) -> None:
         self.percepts = percepts
         self.library = library
         self.c = c
         self.sigma_floor_scale = sigma_floor_scale
-        self.consistency_tolerance = consistency_tolerance
         self.expectation_support = expectation_support
-        self.min_informativeness = min_informativeness
         self.ambiguity_ratio = ambiguity_ratio
-        self.general_concepts = general_concepts
-        self.extension_support = extension_support
+        self.paper = paper
+        self.consistency_tolerance = consistency_tolerance
+        self.criterion = criterion
+        self.outlier_share = outlier_share
+        self.orderings = orderings
+        self.seed = seed
 
     def clone(self, **changes: object) -> "GoalLearner":
         """An unfitted learner with this one's parameters, `changes` applied."""
@@ -245,11 +275,11 @@ class GoalLearner:
         return GoalLearner(**{**{n: getattr(self, n) for n in names}, **changes})
 
     def _validate_params(self) -> None:
-        def positive(name: str, value: object, *, upper: float | None = None, allow_zero: bool = False) -> None:
+        def positive(name: str, value: object, *, upper: float | None = None, open_upper: bool = False) -> None:
             ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
-            ok = ok and (value >= 0 if allow_zero else value > 0) and (upper is None or value <= upper)
+            ok = ok and value > 0 and (upper is None or (value < upper if open_upper else value <= upper))
             if not ok:
-                bound = f"in {'[0' if allow_zero else '(0'}, {upper}]" if upper is not None else "> 0"
+                bound = f"in (0, {upper}{')' if open_upper else ']'}" if upper is not None else "> 0"
                 raise ValueError(f"{name}={value!r} must be a finite number {bound}")
 
         positive("c", self.c)
@@ -257,11 +287,15 @@ class GoalLearner:
         positive("consistency_tolerance", self.consistency_tolerance, upper=1.0)
         positive("expectation_support", self.expectation_support, upper=1.0)
         positive("ambiguity_ratio", self.ambiguity_ratio, upper=1.0)
-        positive("min_informativeness", self.min_informativeness, upper=1.0, allow_zero=True)
-        if self.extension_support is not None:
-            positive("extension_support", self.extension_support, upper=1.0)
-        if not isinstance(self.general_concepts, bool):
-            raise ValueError(f"general_concepts={self.general_concepts!r} must be True or False")
+        positive("outlier_share", self.outlier_share, upper=1.0, open_upper=True)
+        if not isinstance(self.paper, bool):
+            raise ValueError(f"paper={self.paper!r} must be True or False")
+        if self.criterion not in CRITERIA:
+            raise ValueError(f"criterion={self.criterion!r} must be one of {CRITERIA}")
+        for name in ("orderings", "seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < (1 if name == "orderings" else 0):
+                raise ValueError(f"{name}={value!r} must be an integer >= {1 if name == 'orderings' else 0}")
         if not isinstance(self.percepts, PerceptSet):
             raise ValueError(f"percepts={self.percepts!r} must be a PerceptSet")
         if self.library is not None:
@@ -307,17 +341,20 @@ class GoalLearner:
         return self
 
     def _prepare(self) -> None:
-        """Per-fit state: each percept's candidates and each candidate's informativeness
-        (computed once, since neither depends on the task's demonstrations)."""
+        """Per-fit state that does not depend on the task's demonstrations: each percept's
+        grounded concepts, their informativeness, the general concept and the observed
+        values."""
         library = self.library
         self._candidates: dict[str, list[Concept]] = {}
+        self._general: dict[str, Concept | None] = {}
         self._informativeness: dict[str, float | None] = {}
+        self._reference: dict[str, npt.NDArray[np.float64] | None] = {}
         if library is None:
             return
         for name in self.percepts:
-            found = library.candidates(name)
-            general = library.general(name) if self.general_concepts else None
-            self._candidates[name] = found + ([general] if general is not None else [])
+            self._candidates[name] = library.candidates(name)
+            self._general[name] = None if self.paper else library.general(name)
+            self._reference[name] = library.reference.get(name)
             self._informativeness.update({c.id: library.informativeness(c) for c in self._candidates[name]})
 
     def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
@@ -332,83 +369,131 @@ class GoalLearner:
             mask = table.changed[name]
             if mask.sum() == 0 or mask.sum() < self.expectation_support * n:
                 continue
-            term, sel = self._model_term(name, EXPECTATION, table.end[name][mask])
+            term, sel = self._model_term(name, EXPECTATION, table.end[name][mask], before=table.start[name][mask])
             expectations.append(term)
             selections.append(sel)
         teachers = tuple(sorted({a.teacher for a in table.analyses if a.teacher}))
         goal = TaskGoal(self.task_, tuple(criteria), tuple(expectations), n_demonstrations=n, teachers=teachers)
         return goal, selections
 
-    def _model_term(self, percept: str, role: str, X: npt.NDArray[np.float64]) -> tuple[GoalTerm, Selection]:
+    def _new_model(self, percept: str, X: npt.NDArray[np.float64]) -> PerceptModel:
+        eps = self.percepts[percept].eps
+        return PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
+
+    def _model_term(
+        self, percept: str, role: str, X: npt.NDArray[np.float64], *, before: npt.NDArray[np.float64] | None = None
+    ) -> tuple[GoalTerm, Selection]:
+        """The term for values X of `percept` in `role`; for an expectation, `before` are
+        the same demonstrations' start values."""
         candidates = self._candidates.get(percept, [])
-        scores = self._score_candidates(candidates, X, role=role) if candidates else []
+        if self.paper or self.library is None:
+            return self._paper_term(percept, role, X, candidates)
+        scored = self._choose(percept, X, candidates, before=before)
+        best, model = scored[0]
+        selection = Selection(
+            percept, role, tuple(s for s, _ in scored),
+            best.concept_id, len(X), best.extends,
+        )
+        if best.kind == CONCEPT:
+            # The values refine the concept's estimate (see `PerceptModel.pooled`): the
+            # term still names the concept.
+            return GoalTerm(percept, role, model.pooled(X), best.concept_id, best.name), selection
+        if best.kind == GENERAL:
+            return GoalTerm(percept, role, model, best.concept_id, best.name), selection
+        return GoalTerm(percept, role, model), selection
+
+    def _choose(
+        self,
+        percept: str,
+        X: npt.NDArray[np.float64],
+        candidates: Sequence[Concept],
+        *,
+        before: npt.NDArray[np.float64] | None = None,
+    ) -> list[tuple[CandidateScore, PerceptModel]]:
+        """Every candidate for the values X, scored and ranked (best first), each with the
+        model it would use.
+
+        For an expectation, `before` holds the changed objects' start values: a teacher
+        moves an object that does not satisfy the task yet, so a region that held an
+        object before it was moved is charged log(rho) for it, as an outlier, and
+        log(1 - rho) for each that it did not hold (a region that holds everything, "any"
+        or "on the table", cannot be what the demonstrations changed)."""
+        eps = self.percepts[percept].eps
+        rho = self.outlier_share
+        Xs = canonical(np.asarray(X, dtype=np.float64))
+        universe = Universe.of(self._reference.get(percept), Xs, eps)
+        before = None if before is None or len(before) == 0 else np.asarray(before, dtype=np.float64)
+
+        def unmoved(model: PerceptModel) -> float:
+            if before is None:
+                return 0.0
+            held = int(np.sum(model.membership(before)))
+            return held * math.log(rho) + (len(before) - held) * math.log1p(-rho)
+
+        opts = {"outlier_share": rho, "criterion": self.criterion, "count": self.orderings, "seed": self.seed}
+        rows: list[tuple[CandidateScore, PerceptModel]] = []
+        for concept in candidates:
+            inside = concept.model.membership(Xs).astype(bool)
+            share = universe.model_log_share(concept.model)
+            score = float(np.sum(log_density(inside, share, rho))) + unmoved(concept.model)
+            info = self._informativeness.get(concept.id)
+            rows.append((CandidateScore(concept.id, concept.name, CONCEPT, score, 0.0, float(np.mean(inside)), share,
+                                        informativeness=info), concept.model))
+            if not inside.all():
+                grown = concept.model.extended(Xs, pad=eps)
+                rows.append((CandidateScore(
+                    None, f"{concept.name}, extended", EXTENSION,
+                    extension_score(concept.model, Xs, universe, pad=eps, **opts) + unmoved(grown), 0.0, 1.0,
+                    universe.model_log_share(grown), extends=concept.id,
+                ), grown))
+        general = self._general.get(percept)
+        if general is not None:
+            outside = ~general.model.membership(Xs).astype(bool)
+            model = general.model.extended(Xs[outside], pad=eps) if outside.any() else general.model
+            rows.append((CandidateScore(general.id, general.name, GENERAL, fixed_score(model, Xs, universe, rho) + unmoved(model), 0.0,
+                                        1.0, universe.model_log_share(model)), model))
+        new = self._new_model(percept, Xs)
+        rows.append((CandidateScore(
+            None, "new model", NEW,
+            new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, **opts)
+            + unmoved(new), 0.0,
+            float(np.mean(new.membership(Xs))), universe.model_log_share(new),
+        ), new))
+        # Best score first. A tie (no evidence either way, as with one value, which every
+        # fitted model predicts from the universe) goes to what the library holds over a
+        # model made for these values, then to the smaller region (the more specific, as
+        # the paper's prior would have it). Scores are compared to 1e-9 nats: "any" scores
+        # log((1 - rho) + rho) = 0 up to rounding, and must tie exactly with a score of 0.
+        rows.sort(key=lambda r: (-round(r[0].log_score, 9), r[0].kind in (EXTENSION, NEW), round(r[0].log_share, 9),
+                                 KINDS.index(r[0].kind), r[0].concept_id or r[0].extends or ""))
+        posterior = softmax([r[0].log_score for r in rows])
+        return [(dataclasses.replace(r[0], posterior=float(p)), r[1]) for r, p in zip(rows, posterior)]
+
+    def _paper_term(
+        self, percept: str, role: str, X: npt.NDArray[np.float64], candidates: Sequence[Concept]
+    ) -> tuple[GoalTerm, Selection]:
+        """The paper's eq. 5: the top of the version space, else the continuous model."""
+        scores = self._score_candidates(candidates, X) if candidates else []
         chosen = next((s for s in scores if s.in_version_space), None)
         selection = Selection(percept, role, tuple(scores), None if chosen is None else chosen.concept_id, len(X))
         if chosen is not None:
             concept = next(c for c in candidates if c.id == chosen.concept_id)
             return GoalTerm(percept, role, concept.model, concept.id, concept.name), selection
-        eps = self.percepts[percept].eps
-        extension = self._extension(candidates, scores, X, role=role, pad=eps)
-        if extension is not None:
-            concept, model = extension
-            return GoalTerm(percept, role, model), dataclasses.replace(selection, extended=concept.id)
-        model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
-        return GoalTerm(percept, role, model), selection
+        return GoalTerm(percept, role, self._new_model(percept, X)), selection
 
-    def _extension(
-        self,
-        candidates: Sequence[Concept],
-        scores: Sequence[CandidateScore],
-        X: npt.NDArray[np.float64],
-        *,
-        role: str,
-        pad: float,
-    ) -> tuple[Concept, PerceptModel] | None:
-        """The concept to extend and its extension to the values X, or None."""
-        if self.extension_support is None or self.library is None:
-            return None
-        by_id = {c.id: c for c in candidates}
-        best: tuple[Concept, PerceptModel] | None = None
-        for score in scores:
-            concept = by_id[score.concept_id]
-            if score.likelihood < self.extension_support - 1e-12 or concept.id.startswith(GENERAL_PREFIX):
-                continue
-            # What would give way to the general concept, or stay out of the version space,
-            # is not grown either.
-            info = score.informativeness
-            if info is not None and info < self.min_informativeness and (role == EXPECTATION or self.general_concepts):
-                continue
-            model = concept.model.extended(X, pad=pad)
-            if role == EXPECTATION:
-                # An extension that holds nearly everything cannot be what a
-                # demonstration changed, whatever it grew from.
-                rejected = self.library.rejected_share(concept.base_percept, model)
-                if rejected is not None and rejected < self.min_informativeness:
-                    continue
-            if best is None or model.log_volume() < best[1].log_volume():
-                best = (concept, model)
-        return best
-
-    def _score_candidates(
-        self, candidates: Sequence[Concept], X: npt.NDArray[np.float64], *, role: str = CRITERION
-    ) -> list[CandidateScore]:
+    def _score_candidates(self, candidates: Sequence[Concept], X: npt.NDArray[np.float64]) -> list[CandidateScore]:
+        """The paper's scores: likelihood the fraction of consistent values, prior
+        1 / volume normalised over the candidates, posterior over the version space."""
         likelihood = np.array([np.mean(c.model.membership(X)) for c in candidates])
         log_volume = np.array([c.model.log_volume() for c in candidates])
         log_prior = -log_volume - _logsumexp(-log_volume)
         known = getattr(self, "_informativeness", {})
-        informativeness = [known.get(c.id) for c in candidates]
-        # As a criterion, an uninformative concept gives way to the general one (see
-        # `min_informativeness`), which is itself always a criterion candidate.
-        informative = np.array([
-            i is None or i >= self.min_informativeness
-            or (role == CRITERION and (not self.general_concepts or c.id.startswith(GENERAL_PREFIX)))
-            for c, i in zip(candidates, informativeness)
-        ])
-        in_v = (likelihood >= self.consistency_tolerance - 1e-12) & informative
+        in_v = likelihood >= self.consistency_tolerance - 1e-12
         posterior = np.zeros(len(candidates))
+        log_post = np.where(likelihood > 0, np.log(np.maximum(likelihood, 1e-300)), -np.inf) + log_prior
         if in_v.any():
-            log_post = np.where(in_v, np.log(np.maximum(likelihood, 1e-300)) + log_prior, -np.inf)
-            posterior = np.exp(log_post - _logsumexp(log_post[in_v]))
+            inside = np.where(in_v, log_post, -np.inf)
+            posterior = np.exp(inside - _logsumexp(inside[in_v]))
         # Rank: the version space by posterior (ties: the smaller region), then the rest by
         # likelihood and specificity.
         order = sorted(
@@ -419,11 +504,13 @@ class GoalLearner:
             CandidateScore(
                 candidates[k].id,
                 candidates[k].name,
-                float(likelihood[k]),
-                float(log_prior[k]),
+                CONCEPT,
+                float(log_post[k]),
                 float(posterior[k]),
-                bool(in_v[k]),
-                informativeness[k],
+                float(likelihood[k]),
+                log_prior=float(log_prior[k]),
+                in_version_space=bool(in_v[k]),
+                informativeness=known.get(candidates[k].id),
             )
             for k in order
         ]
@@ -488,29 +575,28 @@ class GoalLearner:
         for role, title in ((CRITERION, "criteria hC (which objects)"), (EXPECTATION, "expectations hE (what must hold at the end)")):
             lines.append(f"  {title}:")
             for sel in (s for s in self.selections_ if s.role == role):
+                best = sel.candidates[0] if sel.candidates else None
+                others = ", ".join(f"{c.name} ({c.posterior:.2f})" for c in sel.candidates[1:4])
+                beat = f"; beat {others}" if others else ""
                 if sel.extended is not None:
                     grown = next(c for c in sel.candidates if c.concept_id == sel.extended)
                     lines.append(
                         f"    - {sel.percept:15s} concept {grown.concept_id} {grown.name!r} extended to hold all "
-                        f"{sel.n_values} values (it held {grown.likelihood:.0%}; no concept held them all)"
+                        f"{sel.n_values} values (it held {grown.likelihood:.0%}), posterior {best.posterior:.2f}{beat}"
                     )
-                    continue
-                if sel.chosen is None:
-                    beaten = ""
-                    if sel.candidates:
-                        best = sel.candidates[0]
-                        holding = [c.name for c in sel.candidates if c.likelihood >= self.consistency_tolerance - 1e-12]
-                        beaten = (f"; the concepts that hold its values ({', '.join(holding)}) reject almost nothing, "
-                                  "so none can be what a demonstration changed" if holding else
-                                  f"; no concept fit all data (best {best.name} at {best.likelihood:.0%})")
-                    lines.append(f"    - {sel.percept:15s} continuous model of {sel.n_values} values{beaten}")
-                    continue
-                best = sel.candidates[0]
-                others = ", ".join(f"{c.name} (P(D)={c.likelihood:.2f})" for c in sel.candidates[1:4])
-                lines.append(
-                    f"    - {sel.percept:15s} concept {best.concept_id} {best.name!r}, posterior {best.posterior:.2f}"
-                    + (f"; beat {others}" if others else "")
-                )
+                elif sel.chosen is None:
+                    if best is None:
+                        lines.append(f"    - {sel.percept:15s} continuous model of {sel.n_values} values")
+                    elif self.paper:
+                        lines.append(f"    - {sel.percept:15s} continuous model of {sel.n_values} values; no concept "
+                                     f"fit all data (best {best.name} at {best.likelihood:.0%})")
+                    else:
+                        lines.append(f"    - {sel.percept:15s} new model of {sel.n_values} values, posterior "
+                                     f"{best.posterior:.2f}{beat}")
+                else:
+                    lines.append(
+                        f"    - {sel.percept:15s} concept {sel.chosen} {best.name!r}, posterior {best.posterior:.2f}{beat}"
+                    )
         for a in self.rejected_:
             lines.append(f"  rejected {a.demo_id or '?'}: {a.reason}")
         return "\n".join(lines)

@@ -196,6 +196,41 @@ class PerceptModel:
         model.n_features_in_ = self.n_features_in_
         return model
 
+    def pooled(self, X: npt.ArrayLike) -> "PerceptModel":
+        """The model of this model's values and the values X together: its moments (the
+        mean, the covariance as its sigma_ states it, n_samples_ values) pooled with X's,
+        refitted (the same c and floor).
+
+        A concept that explains a later task's values is, by that, estimated from more of
+        its own examples: its prototype and extent are refined by them, without its
+        original values (a library keeps only the model).
+        """
+        self._check_fitted()
+        Q, _ = self._as_queries(X)
+        if len(Q) == 0 or not np.all(np.isfinite(Q)):
+            raise ValueError("X must hold at least one value, all finite")
+        n_self, n = self.n_samples_, len(Q)
+        covariance = self.components_.T @ np.diag(self.sigma_**2) @ self.components_
+        second = n_self * (covariance + np.outer(self.mean_, self.mean_)) + Q.T @ Q
+        mean = (n_self * self.mean_ + Q.sum(axis=0)) / (n_self + n)
+        covariance = second / (n_self + n) - np.outer(mean, mean)
+        eigenvalues, vectors = np.linalg.eigh((covariance + covariance.T) / 2)
+        order = np.argsort(eigenvalues)[::-1]
+        eigenvalues = np.clip(eigenvalues[order], 0.0, None)
+        components = vectors[:, order].T
+        m = self.n_features_in_
+        signs = np.sign(components[np.arange(m), np.argmax(np.abs(components), axis=1)])
+        components *= np.where(signs == 0, 1.0, signs)[:, None]
+        model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor)
+        model.mean_ = mean
+        model.components_ = components
+        model.eigenvalues_ = eigenvalues
+        model.sigma_ = np.maximum(np.sqrt(eigenvalues), max(self.sigma_floor, 1e-12))
+        model.tau_ = self.c * model.sigma_
+        model.n_samples_ = n_self + n
+        model.n_features_in_ = m
+        return model
+
     def log_volume(self) -> float:
         """log of prod_i (2 tau_i): the model region's volume (a box in PCA space)."""
         self._check_fitted()

@@ -1,5 +1,7 @@
 """Goal learning with and without a concept library (eq. 5), grounding, and transfer."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -108,9 +110,11 @@ def test_version_space_prior_prefers_the_more_specific_concept():
 
 
 def test_fallback_when_no_concept_explains_the_data(library):
-    # Green objects to Z1: no colour concept covers green, so colour falls back (as in the
-    # paper, without the general concepts).
-    learner = GoalLearner(percepts=PERCEPTS, library=library, general_concepts=False).fit(_green_demos())
+    # Green objects to Z1: no colour concept covers green, so colour falls back to a
+    # continuous model, in the paper's mode and in the choice alike.
+    assert {(s.role, s.percept): s.kind for s in GoalLearner(percepts=PERCEPTS, library=library).fit(
+        _green_demos()).selections_}["criterion", "colour"] == "new"
+    learner = GoalLearner(percepts=PERCEPTS, library=library, paper=True).fit(_green_demos())
     sel = {(s.role, s.percept): s for s in learner.selections_}
     assert sel["criterion", "colour"].fallback and sel["criterion", "colour"].candidates[0].likelihood == 0.0
     assert not sel["expectation", "location"].fallback
@@ -122,24 +126,26 @@ def test_fallback_when_no_concept_explains_the_data(library):
     library.remove(new[0].id)
 
 
-def test_general_concept_serves_when_no_grounded_concept_holds_the_values(library):
+def test_general_concept_serves_when_the_values_span_several_concepts(library):
     general = library.general("colour")
     assert general.id == "any:colour" and general.id in library and library["any:colour"] is general
     assert general not in list(library) and general.task == "observed"
     # It holds every colour the library has seen (red, blue and green distractors included).
     assert np.all(general.model.membership(library.reference["colour"]))
     assert library.informativeness(general) == 0.0
-    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_green_demos())
+    # Red, blue and green objects moved to Z1: no colour concept holds them all, a new
+    # model of the first few would miss the next colour; "any colour" explains them.
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_recoloured(["red", "blue", "green"] * 2))
     sel = {(s.role, s.percept): s for s in learner.selections_}
-    assert sel["criterion", "colour"].chosen == "any:colour"
+    assert sel["criterion", "colour"].chosen == "any:colour" and sel["criterion", "colour"].kind == "general"
     assert learner.goal_.term("criterion", "colour").label == "any colour"
     # Grounding adds nothing for it: the observed values define it.
     before = len(library)
-    assert learner.ground(library) == [] and len(library) == before
-    # As an expectation it rejects nothing, so it never explains what a demonstration changed.
-    X = library.reference["location"][:5]
-    scored = learner._score_candidates([library.general("location")], X, role="expectation")[0]
-    assert scored.likelihood == 1.0 and not scored.in_version_space
+    new = learner.ground(library)
+    assert all(c.base_percept != "colour" for c in new)
+    for c in new:
+        library.remove(c.id)
+    assert len(library) == before
     # Not stored: a library read back rebuilds the same general concept from its values.
     # (Grounding observed the new demonstrations' values: the general concept was rebuilt.)
     now = library.general("colour")
@@ -148,16 +154,20 @@ def test_general_concept_serves_when_no_grounded_concept_holds_the_values(librar
     assert np.allclose(again.model.tau_, now.model.tau_) and np.allclose(again.model.mean_, now.model.mean_)
 
 
-def _green_demos():
-    demos = _demos("A", 6, seed=11)
+def _recoloured(colours):
+    demos = _demos("A", len(colours), seed=11)
     out = []
-    for d in demos:
-        def recolour(state):
+    for d, colour in zip(demos, colours):
+        def recolour(state, colour=colour):
             beliefs = list(state.beliefs)
-            beliefs[0] = beliefs[0].replace(values={**beliefs[0].values, "colour": COLOURS["green"]})
+            beliefs[0] = beliefs[0].replace(values={**beliefs[0].values, "colour": COLOURS[colour]})
             return WorldState(tuple(beliefs))
         out.append(Demonstration(recolour(d.start), recolour(d.end), teacher="t2", task="G", id=d.id))
     return out
+
+
+def _green_demos():
+    return _recoloured(["green"] * 6)
 
 
 def test_goal_evaluation_names_the_failing_model(library):
@@ -201,7 +211,7 @@ def test_rejected_demonstrations_are_kept_with_reasons():
         ({"c": -1}, "c=-1"),
         ({"consistency_tolerance": 1.5}, r"consistency_tolerance=1.5 must be a finite number in \(0, 1.0\]"),
         ({"expectation_support": 0}, "expectation_support=0"),
-        ({"extension_support": 1.5}, r"extension_support=1.5 must be a finite number in \(0, 1.0\]"),
+        ({"outlier_share": 0}, r"outlier_share=0 must be a finite number in \(0, 1.0\)"),
         ({"library": "lib.json"}, "library='lib.json' must be a ConceptLibrary"),
     ],
 )
@@ -229,7 +239,7 @@ def test_the_synthetic_paper_tasks_transfer():
     assert all(len(c.n) == 8 for c in curves.values())
 
 
-def test_uninformative_concepts_are_no_expectation_and_as_criteria_give_way_to_the_general_one():
+def test_a_region_that_held_the_objects_before_they_moved_is_no_expectation():
     lib = ConceptLibrary(PERCEPTS)
     rng = np.random.default_rng(0)
     everywhere = rng.uniform([0.0, -0.5], [0.7, 0.5], (400, 2))
@@ -237,29 +247,19 @@ def test_uninformative_concepts_are_no_expectation_and_as_criteria_give_way_to_t
     anywhere = lib.add("location", PerceptModel(sigma_floor=1e-3).fit(everywhere), task="A", role="criterion",
                        n_demonstrations=400)
     assert lib.informativeness(anywhere) < 0.05
-    X = np.array([[0.5, 0.1], [0.3, -0.2]])
+    ends = np.array([[0.55, 0.25], [0.56, 0.24], [0.54, 0.26]])
+    starts = np.array([[0.2, -0.3], [0.25, 0.1], [0.15, 0.3]])
     learner = GoalLearner(percepts=PERCEPTS, library=lib)
     learner._prepare()
-    as_expectation = learner._score_candidates([anywhere], X, role="expectation")[0]
-    assert as_expectation.likelihood == 1.0 and not as_expectation.in_version_space
-    assert as_expectation.informativeness == pytest.approx(lib.informativeness(anywhere))
-    general = lib.general("location")
-    as_criterion = learner._score_candidates([anywhere, general], X, role="criterion")
-    assert [(c.concept_id, c.in_version_space) for c in as_criterion] == [("any:location", True), (anywhere.id, False)]
-    assert as_criterion[0].posterior == pytest.approx(1.0)
-    # Without general concepts it stays a criterion, as in the paper.
-    plain = learner.clone(general_concepts=False)
-    plain._prepare()
-    assert plain._score_candidates([anywhere], X, role="criterion")[0].in_version_space
-    # Nor is it grown to hold a value beyond it, unless it is kept.
-    beyond = np.vstack([X, [[0.9, 0.9]]])
-    for fitted, grown in ((learner, False), (plain, True)):
-        scores = fitted._score_candidates([anywhere], beyond, role="criterion")
-        assert scores[0].likelihood == pytest.approx(2 / 3)
-        assert (fitted._extension([anywhere], scores, beyond, role="criterion", pad=0.02) is not None) == grown
-    paper = learner.clone(min_informativeness=0.0)
-    paper._prepare()
-    assert paper._score_candidates([anywhere], X, role="expectation")[0].in_version_space
+    X = ends
+    as_criterion = learner._choose("location", X, [anywhere])
+    as_expectation = learner._choose("location", X, [anywhere], before=starts)
+    by_kind = {s.kind: s for s, _ in as_expectation}
+    # Each start it held costs log(rho): "anywhere" (and "any") cannot be what moved them.
+    for kind in ("concept", "general"):
+        criterion_score = next(s for s, _ in as_criterion if s.kind == kind).log_score
+        assert by_kind[kind].log_score == pytest.approx(criterion_score + 3 * math.log(learner.outlier_share))
+    assert as_expectation[0][0].kind == "new"
     with pytest.raises(TypeError, match="no parameters"):
         learner.clone(tolerance=0.5)
 
@@ -279,42 +279,59 @@ def test_a_concept_that_holds_most_values_is_extended_to_hold_them_all(library):
     z1 = next(c for c in library if (c.task, c.role, c.base_percept) == ("A", "expectation", "location"))
     lo, hi = z1.model.mean_ - z1.model.tau_, z1.model.mean_ + z1.model.tau_  # Z1's model is ~axis-aligned
     inside = [z1.model.mean_, z1.model.mean_ + [0.01, 0.01]]
-    beyond = [hi[0] + 0.03, z1.model.mean_[1]]  # 3 cm past Z1's far edge
-    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(inside + [beyond], seed=3))
+    # Two spots 3 cm past Z1's far edge: the first is an outlier to every box that has not
+    # seen it; after it, the extended box holds the second.
+    beyond = [[hi[0] + 0.03, z1.model.mean_[1]], [hi[0] + 0.03, z1.model.mean_[1] + 0.005]]
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(inside + beyond, seed=3))
     sel = {(s.role, s.percept): s for s in learner.selections_}["expectation", "location"]
-    assert sel.chosen is None and sel.extended == z1.id and not sel.fallback
+    assert sel.chosen is None and sel.extended == z1.id and sel.kind == "extension" and not sel.fallback
+    scores = {c.kind: c for c in sel.candidates if c.concept_id == z1.id or c.extends == z1.id}
+    assert scores["extension"].log_score > scores["concept"].log_score
     term = learner.goal_.term("expectation", "location")
     assert term.concept_id is None
-    assert np.all(term.model.membership(np.array(inside + [beyond])) == 1)
+    assert np.all(term.model.membership(np.array(inside + beyond)) == 1)
     assert region_contains(term.model, z1.model, tol=1e-9)
     # Only the far side grew (by the 3 cm and the percept's noise threshold, 2 cm).
     assert term.model.log_volume() > z1.model.log_volume()
     grown_hi = np.max(np.abs(term.model.components_ @ [1.0, 0.0])) * term.model.tau_[0]
-    assert float(term.model.mean_ @ [1.0, 0.0]) + grown_hi == pytest.approx(beyond[0] + 0.02, abs=2e-3)
+    assert float(term.model.mean_ @ [1.0, 0.0]) + grown_hi == pytest.approx(beyond[0][0] + 0.02, abs=2e-3)
     assert float(term.model.mean_ @ [1.0, 0.0]) - grown_hi == pytest.approx(lo[0], abs=2e-3)
-    assert f"concept {z1.id} {z1.name!r} extended to hold all 3 values (it held 67%" in learner.summary()
+    assert f"concept {z1.id} {z1.name!r} extended to hold all 4 values (it held 50%)" in learner.summary()
     # Grounded, the extension is a new concept that generalises the one it grew from.
     scratch = ConceptLibrary.from_json(library.to_json(), percepts=PERCEPTS)
     new = learner.ground(scratch)
     assert [(c.base_percept, c.role, c.task) for c in new] == [("location", "expectation", "D")]
     assert new[0].id in [p.id for p in scratch.parents(scratch[z1.id])]
-    # The paper's learner, or a concept that holds too few of the values, falls back.
-    paper = GoalLearner(percepts=PERCEPTS, library=library, extension_support=None).fit(_red_to(inside + [beyond], 3))
+    # One spot beyond is an outlier, not a reason to grow: Z1 itself is kept.
+    one = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(inside + beyond[:1], seed=3))
+    assert {(s.role, s.percept): s for s in one.selections_}["expectation", "location"].chosen == z1.id
+    # The paper's learner falls back to a continuous model.
+    paper = GoalLearner(percepts=PERCEPTS, library=library, paper=True).fit(_red_to(inside + beyond, 3))
     assert {(s.role, s.percept): s for s in paper.selections_}["expectation", "location"].fallback
-    few = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(inside[:1] + [beyond] * 2, seed=3))
-    assert {(s.role, s.percept): s for s in few.selections_}["expectation", "location"].fallback
 
 
-def test_an_extension_that_holds_nearly_everything_is_no_expectation(library):
+def test_a_concept_chosen_is_refined_by_the_values_it_explains(library):
     z1 = next(c for c in library if (c.task, c.role, c.base_percept) == ("A", "expectation", "location"))
-    # Two spots in Z1 and one at the start band's far corner: the box would span the band.
+    # Spots spread over Z1 (along its axes, within 0.8 of its half-widths).
+    offsets = [(-0.8, -0.8), (0.8, 0.8), (0.8, -0.8), (-0.8, 0.8), (0.0, 0.0)]
+    ends = [z1.model.mean_ + (a * z1.model.tau_[0]) * z1.model.components_[0] + (b * z1.model.tau_[1]) * z1.model.components_[1]
+            for a, b in offsets]
+    learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(ends, seed=5))
+    term = learner.goal_.term("expectation", "location")
+    assert term.concept_id == z1.id
+    # The pooled model: the concept's 40 values (as its mean and sigma state them) and 5 more.
+    expected = (40 * z1.model.mean_ + np.sum(ends, axis=0)) / 45
+    assert term.model.n_samples_ == 45 and term.model.mean_ == pytest.approx(expected)
+    assert np.all(term.model.membership(np.array(ends)) == 1)
+
+
+def test_a_far_end_spot_is_an_outlier_and_grows_nothing(library):
+    z1 = next(c for c in library if (c.task, c.role, c.base_percept) == ("A", "expectation", "location"))
+    # Two spots in Z1 and one at the start band's far corner: a box grown to it would span
+    # the band, where the objects lay before they were moved.
     ends = [z1.model.mean_, z1.model.mean_, [0.10, -0.40]]
-    share = library.rejected_share("location", z1.model.extended(np.array(ends), pad=0.02))
-    assert share < 0.2  # it would reject only 12 % of the values observed
     learner = GoalLearner(percepts=PERCEPTS, library=library).fit(_red_to(ends, seed=4))
-    assert {(s.role, s.percept): s for s in learner.selections_}["expectation", "location"].fallback
-    # Without the informativeness threshold (nor "anywhere", which it would let in) the same
-    # extension is used.
-    lax = GoalLearner(percepts=PERCEPTS, library=library, min_informativeness=0.0, general_concepts=False)
-    lax.fit(_red_to(ends, seed=4))
-    assert {(s.role, s.percept): s for s in lax.selections_}["expectation", "location"].extended == z1.id
+    sel = {(s.role, s.percept): s for s in learner.selections_}["expectation", "location"]
+    assert sel.chosen == z1.id
+    grown = next(c for c in sel.candidates if c.extends == z1.id)
+    assert grown.log_score < sel.candidates[0].log_score

@@ -1,0 +1,206 @@
+"""One model choice per percept and role, by one stated criterion (see docs/learner.md).
+
+For a percept p_j and a role (criterion: the start values of B_delta; expectation: the end
+values of the percepts that changed), the candidates are
+
+- every grounded concept of p_j in the library (a fixed region),
+- the percept's general concept, "any" (the region of every value observed, grown to hold
+  the task's values: the universe),
+- the extension of each grounded concept that does not hold all the values (the concept
+  grown, in its own PCA frame, to hold them: `PerceptModel.extended`),
+- a new continuous model of the values (the paper's fallback, `PerceptModel.fit`).
+
+Each is scored by how well it predicts the values under strong sampling (the size
+principle): a value drawn from region h has density (1 - rho) / |h| inside it, and with
+the outlier share rho it may be drawn from the whole universe instead (density 1: sizes are
+measured as shares of the universe, so "any" has |h| = 1). A fixed region scores
+sum_k log p(x_k | h). A model fitted to the values would score them too well, so the
+fitted candidates are scored prequentially: each value is predicted from the model fitted
+to the values before it (the first from the universe), and since that depends on the
+order, the score is averaged over orderings (all of them for n <= 4, else `orderings`
+seeded ones), taken of the values in a canonical (sorted) order: the score, and so the
+choice, does not depend on the order of the demonstrations.
+
+|h| is the share of the universe a box takes, measured in one frame for every candidate:
+the principal axes of the observed values (the library's reference). Along each axis k the
+universe spans the observed values' range plus the percept's noise threshold on either
+side, U_k, and a box with half-widths tau_i along its own axes e_i spans
+w_k = 2 sum_i tau_i |e_i . u_k|; log |h| = sum_k log min(1, w_k / U_k). An axis along which
+the observed values do not vary beyond noise (most of the hue histogram's 16) has U_k at the
+noise floor, where every box reaches it: it counts for no candidate. That is the model's
+effective dimensionality, and it keeps the volume of a 16-dimensional box from
+dominating the score.
+
+The alternative criterion "occam" scores a fitted model on the values at its fit, times
+an Occam factor: |h| for each of the two numbers fitted per axis (centre and width, each
+known to about the box's width out of the universe's), so |h|^2 for a new model, and
+|h|^(g/m) for an extension that grew g of its 2m sides. It was measured against "prequential" on the
+generalisation suite (README, "Generalisation") and is kept for that comparison.
+"""
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import numpy.typing as npt
+
+from learning.model import PerceptModel
+
+FloatArray = npt.NDArray[np.float64]
+
+PREQUENTIAL = "prequential"
+OCCAM = "occam"
+CRITERIA = (PREQUENTIAL, OCCAM)
+# Candidate kinds, in the order a tie is broken in when their sizes are equal too.
+CONCEPT, EXTENSION, NEW, GENERAL = "concept", "extension", "new", "general"
+KINDS = (CONCEPT, EXTENSION, NEW, GENERAL)
+# Orderings averaged exactly below this many values (4! = 24), sampled above.
+_EXACT_UP_TO = 4
+
+
+@dataclasses.dataclass(frozen=True)
+class Universe:
+    """The range of a percept's observed values, in one frame, against which every
+    candidate's size is measured.
+
+    Attributes:
+        components: (m, m) the frame's axes u_k as rows.
+        extent: (m,) U_k, the range of the observed values along u_k plus 2 eps.
+    """
+
+    components: FloatArray
+    extent: FloatArray
+
+    @classmethod
+    def of(cls, reference: FloatArray | None, X: FloatArray, eps: float) -> "Universe":
+        """The universe of the reference values (the library's observed values) and X.
+
+        The frame is the principal axes of the reference (of X when there is none).
+        """
+        base = X if reference is None or len(reference) == 0 else reference
+        centred = base - base.mean(axis=0)
+        _, vectors = np.linalg.eigh(centred.T @ centred / len(base))
+        components = vectors[:, ::-1].T
+        values = X if base is X else np.vstack([base, X])
+        P = values @ components.T
+        return cls(components, P.max(axis=0) - P.min(axis=0) + 2.0 * eps)
+
+    def log_share(self, components: FloatArray, widths: FloatArray) -> FloatArray:
+        """log |h| of boxes with full widths `widths` (..., m) along axes `components`
+        (..., m, m): sum_k log min(1, w_k / U_k)."""
+        overlap = np.abs(np.einsum("km,...im->...ki", self.components, components))
+        w = np.einsum("...ki,...i->...k", overlap, widths)
+        return np.sum(np.log(np.minimum(1.0, w / self.extent)), axis=-1)
+
+    def model_log_share(self, model: PerceptModel) -> float:
+        return float(self.log_share(model.components_, 2.0 * model.tau_))
+
+
+def canonical(X: FloatArray) -> FloatArray:
+    """The rows of X in lexicographic order: a function of the set of values only."""
+    return X[np.lexsort(X.T[::-1])] if len(X) > 1 else X
+
+
+def orderings(n: int, *, count: int, seed: int) -> npt.NDArray[np.int_]:
+    """The orderings a prequential score averages over: all n! for small n, else `count`
+    drawn from `seed` (shape (k, n))."""
+    if n <= _EXACT_UP_TO:
+        return np.array(list(itertools.permutations(range(n))), dtype=int).reshape(-1, n)
+    rng = np.random.default_rng([seed, n])
+    return np.array([rng.permutation(n) for _ in range(count)], dtype=int)
+
+
+def log_density(inside: npt.ArrayLike, log_share: npt.ArrayLike, outlier_share: float) -> FloatArray:
+    """log p(x | h) = log((1 - rho) [x in h] / |h| + rho), elementwise."""
+    inside = np.asarray(inside, dtype=bool)
+    log_share = np.asarray(log_share, dtype=np.float64)
+    hit = np.logaddexp(math.log1p(-outlier_share) - log_share, math.log(outlier_share))
+    return np.where(inside, hit, math.log(outlier_share))
+
+
+def fixed_score(model: PerceptModel, X: FloatArray, universe: Universe, outlier_share: float) -> float:
+    """sum_k log p(x_k | h) of a region that was not fitted to X."""
+    return float(np.sum(log_density(model.membership(X).astype(bool), universe.model_log_share(model), outlier_share)))
+
+
+def new_model_score(
+    X: FloatArray,
+    universe: Universe,
+    *,
+    c: float,
+    sigma_floor: float,
+    outlier_share: float,
+    criterion: str,
+    count: int,
+    seed: int,
+) -> float:
+    """The score of a new continuous model of X (X in canonical order): each value
+    predicted from the model of the values before it, the first by the universe (log 0)."""
+    n = len(X)
+    if criterion == OCCAM:
+        model = PerceptModel(c=c, sigma_floor=sigma_floor).fit(X)
+        share = universe.model_log_share(model)
+        fit = float(np.sum(log_density(model.membership(X).astype(bool), share, outlier_share)))
+        # Two numbers fitted per axis (centre and width), each known to about the box's width.
+        return fit + 2.0 * share
+    if n == 1:
+        return 0.0
+    perms = orderings(n, count=count, seed=seed)
+    Xp = X[perms]  # (p, n, m)
+    k = np.arange(1, n)[None, :, None]
+    S1 = np.cumsum(Xp, axis=1)[:, :-1]  # sums of the first 1..n-1 values
+    S2 = np.cumsum(Xp[..., :, None] * Xp[..., None, :], axis=1)[:, :-1]
+    mean = S1 / k
+    cov = S2 / k[..., None] - mean[..., :, None] * mean[..., None, :]
+    eigenvalues, vectors = np.linalg.eigh(cov)  # vectors: columns are the axes
+    sigma = np.maximum(np.sqrt(np.clip(eigenvalues, 0.0, None)), sigma_floor)
+    tau = c * sigma
+    nxt = Xp[:, 1:]
+    proj = np.einsum("pkm,pkmi->pki", nxt - mean, vectors)
+    inside = np.all(np.abs(proj) < tau, axis=-1)
+    share = universe.log_share(np.swapaxes(vectors, -1, -2), 2.0 * tau)
+    return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
+
+
+def extension_score(
+    model: PerceptModel,
+    X: FloatArray,
+    universe: Universe,
+    *,
+    pad: float,
+    outlier_share: float,
+    criterion: str,
+    count: int,
+    seed: int,
+) -> float:
+    """The score of `model` extended to hold X (X in canonical order)."""
+    n, _ = X.shape
+    P = (X - model.mean_) @ model.components_.T  # (n, m) in the concept's frame
+    if criterion == OCCAM:
+        lo = np.minimum(-model.tau_, P.min(axis=0) - pad)
+        hi = np.maximum(model.tau_, P.max(axis=0) + pad)
+        share = float(universe.log_share(model.components_, hi - lo))
+        # Of the box's 2m numbers (a bound per side), those the values moved were fitted.
+        grown = int(np.sum(lo < -model.tau_) + np.sum(hi > model.tau_))
+        fit = float(np.sum(log_density(np.ones(n, dtype=bool), share, outlier_share)))
+        return fit + grown / len(model.tau_) * share
+    perms = orderings(n, count=count, seed=seed)
+    Pp = P[perms]  # (p, n, m)
+    # The box before value k: the concept's, grown to hold values 0..k-1 (padded).
+    lo = np.minimum.accumulate(np.concatenate([np.broadcast_to(-model.tau_, Pp[:, :1].shape), Pp[:, :-1] - pad], axis=1), axis=1)
+    hi = np.maximum.accumulate(np.concatenate([np.broadcast_to(model.tau_, Pp[:, :1].shape), Pp[:, :-1] + pad], axis=1), axis=1)
+    lo = np.minimum(lo, -model.tau_)
+    hi = np.maximum(hi, model.tau_)
+    inside = np.all((Pp > lo) & (Pp < hi), axis=-1)
+    share = universe.log_share(model.components_, hi - lo)
+    return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
+
+
+def softmax(scores: Sequence[float]) -> FloatArray:
+    """Normalised posterior weights of log scores."""
+    s = np.asarray(scores, dtype=np.float64)
+    top = np.max(s)
+    w = np.exp(s - top)
+    return w / w.sum()

@@ -1,0 +1,171 @@
+"""One model choice per percept and role: the size principle, prequential scoring, the
+paper's mode unchanged."""
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from learning import ConceptLibrary, GoalLearner, coverage, learning_curve
+from learning.choice import Universe, canonical, fixed_score, log_density, new_model_score, orderings
+from learning.model import PerceptModel
+from learning.synthetic import make_demonstrations
+from perception.percepts import PerceptSet, PerceptSpec
+from perception.state import Belief, WorldState
+
+EPS = 0.008
+PERCEPTS = PerceptSet([PerceptSpec("width", 1, EPS)])
+# Three kinds of object, as their widths (m): what the library has seen, and a concept of each.
+KINDS = {"marker": 0.021, "teabag": 0.075, "book": 0.098}
+UNSEEN_KIND = 0.042  # a pill bottle: no concept holds it
+RHO = 0.01  # the learner's default outlier share
+
+
+@pytest.fixture(scope="module")
+def library() -> ConceptLibrary:
+    lib = ConceptLibrary(PERCEPTS)
+    widths = [w for w in KINDS.values() for _ in range(20)] + [UNSEEN_KIND] * 5
+    lib.observe([WorldState(tuple(Belief(f"b{i}", {"width": [w]}) for i, w in enumerate(widths)))])
+    for kind, w in KINDS.items():
+        model = PerceptModel.for_percept(EPS).fit(np.full((20, 1), w))
+        lib.add("width", model, task=kind, role="criterion", n_demonstrations=20, label=kind)
+    return lib
+
+
+def _choose(library: ConceptLibrary, values, **params):
+    learner = GoalLearner(percepts=PERCEPTS, library=library, **params)
+    learner._validate_params()
+    learner._prepare()
+    return learner._choose("width", np.asarray(values, dtype=float).reshape(-1, 1), library.candidates("width"))
+
+
+def test_the_universe_and_a_concepts_share_of_it_hand_computed(library):
+    universe = Universe.of(library.reference["width"], np.array([[0.05]]), EPS)
+    # The observed widths span 0.021 .. 0.098, plus the noise threshold on either side.
+    assert universe.extent == pytest.approx([0.098 - 0.021 + 2 * EPS])
+    teabag = library.candidates("width")[1].model
+    assert teabag.tau_ == pytest.approx([EPS])  # identical widths: the noise floor
+    share = 2 * EPS / (0.077 + 2 * EPS)
+    assert universe.model_log_share(teabag) == pytest.approx(math.log(share))
+    # Inside: (1 - rho) / |h| + rho; outside: rho.
+    X = np.array([[0.075], [0.076], [0.021]])
+    expected = 2 * math.log((1 - RHO) / share + RHO) + math.log(RHO)
+    assert fixed_score(teabag, X, universe, RHO) == pytest.approx(expected)
+    assert log_density([True, False], [0.0, 0.0], RHO) == pytest.approx([0.0, math.log(RHO)])
+
+
+def test_identical_values_of_an_unseen_kind_favour_a_new_concept_over_any_from_two_on(library):
+    # One value: nothing tells a new model from "any" (every fitted model predicts its
+    # first value from the universe, log 0): the tie goes to what the library holds.
+    ranked = _choose(library, [UNSEEN_KIND])
+    assert [s.kind for s, _ in ranked[:2]] == ["general", "new"]
+    assert ranked[0][0].log_score == pytest.approx(0.0, abs=1e-12) and ranked[1][0].log_score == 0.0
+    for n in (2, 3, 5):
+        assert _choose(library, [UNSEEN_KIND] * n)[0][0].kind == "new", n
+    # From two on the new model wins on evidence, not on the tie: the second value falls in
+    # the box of the first (the noise floor), hand-computed.
+    universe = Universe.of(library.reference["width"], np.full((2, 1), UNSEEN_KIND), EPS)
+    share = 2 * EPS / universe.extent[0]
+    two = new_model_score(np.full((2, 1), UNSEEN_KIND), universe, c=2.5, sigma_floor=EPS / 2.5,
+                          outlier_share=RHO, criterion="prequential", count=12, seed=0)
+    assert two == pytest.approx(math.log((1 - RHO) / share + RHO))
+    ranked = _choose(library, [UNSEEN_KIND] * 2)
+    assert ranked[0][0].log_score == pytest.approx(two) and two > 1.0
+    assert ranked[0][0].posterior > 0.5
+    # The posterior is normalised over every candidate, concepts, extensions, "any", new.
+    assert sum(s.posterior for s, _ in ranked) == pytest.approx(1.0)
+    assert {s.kind for s, _ in ranked} == {"concept", "extension", "general", "new"}
+
+
+def test_values_of_one_grounded_kind_choose_its_concept(library):
+    ranked = _choose(library, [0.075, 0.0752, 0.0749])
+    assert (ranked[0][0].kind, ranked[0][0].name) == ("concept", "teabag")
+
+
+def test_values_spread_over_three_grounded_concepts_favour_any(library):
+    values = [KINDS["marker"], KINDS["teabag"], KINDS["book"], KINDS["teabag"], KINDS["marker"], KINDS["book"]]
+    ranked = _choose(library, values)
+    best = ranked[0][0]
+    assert best.kind == "general" and best.concept_id == "any:width"
+    # Each kind's concept misses two thirds of the values; the new model's prequential
+    # predictions miss every new kind it meets.
+    scores = {s.name: s.log_score for s, _ in ranked}
+    assert scores["new model"] < 0.0 and scores["teabag"] < scores["new model"]
+
+
+def test_a_noisy_value_does_not_rule_a_concept_out(library):
+    # Nine teabags and one value off by a perception error: "teabag" still wins.
+    values = [KINDS["teabag"]] * 9 + [0.05]
+    assert _choose(library, values)[0][0].name == "teabag"
+
+
+def test_canonical_order_and_orderings_are_deterministic():
+    X = np.array([[0.3, 1.0], [0.1, 2.0], [0.1, 1.0]])
+    assert canonical(X).tolist() == [[0.1, 1.0], [0.1, 2.0], [0.3, 1.0]]
+    assert orderings(3, count=5, seed=0).shape == (6, 3)  # all 3! for small n
+    big = orderings(7, count=5, seed=0)
+    assert big.shape == (5, 7) and np.array_equal(big, orderings(7, count=5, seed=0))
+    assert not np.array_equal(big, orderings(7, count=5, seed=1))
+
+
+values_st = st.lists(
+    st.one_of(st.sampled_from([KINDS["teabag"], KINDS["marker"], UNSEEN_KIND, KINDS["book"]]),
+              st.floats(0.015, 0.105)),
+    min_size=1, max_size=8,
+)
+
+
+@settings(max_examples=40, deadline=None)
+@given(values=values_st, seed=st.integers(0, 2**16))
+def test_the_choice_does_not_depend_on_the_order_of_the_demonstrations(library, values, seed):
+    shuffled = list(np.random.default_rng(seed).permutation(values))
+    first, second = _choose(library, values), _choose(library, shuffled)
+    assert [(s.kind, s.concept_id, s.extends) for s, _ in first] == [(s.kind, s.concept_id, s.extends) for s, _ in second]
+    assert [s.log_score for s, _ in first] == [s.log_score for s, _ in second]
+
+
+@settings(max_examples=40, deadline=None)
+@given(values=values_st, where=st.floats(-0.9, 0.9))
+def test_adding_a_value_inside_the_chosen_model_never_switches_to_a_broader_one(library, values, where):
+    best, model = _choose(library, values)[0]
+    # A value inside the chosen region: along its axis, `where` of the way to its edge.
+    inside = model.mean_ + where * model.tau_[0] * model.components_[0]
+    assert model.membership(inside) == 1
+    after, _ = _choose(library, values + [float(inside[0])])[0]
+    assert round(after.log_share, 9) <= round(best.log_share, 9) or (after.kind, after.concept_id) == (best.kind, best.concept_id)
+
+
+def test_parameters_are_validated(library):
+    X = [[0.05]]
+    for kwargs, message in (
+        ({"criterion": "bayes"}, r"criterion='bayes' must be one of \('prequential', 'occam'\)"),
+        ({"outlier_share": 1.0}, r"outlier_share=1.0 must be a finite number in \(0, 1.0\)"),
+        ({"orderings": 0}, "orderings=0 must be an integer >= 1"),
+        ({"paper": "yes"}, "paper='yes' must be True or False"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            _choose(library, X, **kwargs)
+
+
+def test_the_paper_mode_learns_exactly_as_the_paper_did_on_the_paper_tasks():
+    # Recorded from the learner before this change, with its beyond-the-paper rules off
+    # (general concepts, extensions and the informativeness rule): eq. 5 on the synthetic T1-T5.
+    golden = json.loads((Path(__file__).parent / "data" / "paper_mode_synthetic.json").read_text())
+    library = ConceptLibrary()
+    for task, seed in (("T1", 1), ("T2", 2)):
+        GoalLearner().fit(make_demonstrations(task, seed=seed)).ground(library)
+    for task in ("T3", "T4", "T5"):
+        data = make_demonstrations(task, seed=10)
+        fitted = GoalLearner(library=library, paper=True).fit(data)
+        assert coverage(fitted.goal_, data) == golden[task]["coverage"], task
+        assert [[s.role, s.percept, s.chosen] for s in fitted.selections_] == golden[task]["chosen"], task
+        posterior = [round(s.candidates[0].posterior, 6) if s.candidates else None for s in fitted.selections_]
+        assert posterior == golden[task]["posterior"], task
+        assert all(s.kind in ("concept", "new") for s in fitted.selections_)
+    curve = learning_curve(make_demonstrations("T5", seed=4), library=library, orderings=3,
+                           learner=GoalLearner(paper=True))
+    assert [round(v, 6) for v in curve.coverage.tolist()] == golden["curve"]
