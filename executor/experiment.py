@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from executor.layout import sample_layout
+from executor.layout import LayoutError, sample_layout
 from executor.perception_eval import make_perceiver
 from executor.progress import progress_bar
 from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
@@ -37,6 +37,7 @@ from learning.goal import TaskGoal
 from learning.learner import GoalLearner, Selection
 from learning.metrics import coverage, learning_curve, learning_curves_by_teacher
 from perception.files import write_json_atomic, write_text_atomic
+from perception.percepts import BASE_PERCEPTS
 from perception.state import Dataset
 
 SOURCE_TASKS = ("T1", "T2")
@@ -138,14 +139,18 @@ def run_experiment(
             row["grounded"] = coverage(grounded.goal_, grounded.analyses_, learner=grounded)
             row["grounded_concepts"] = _concept_names(grounded.selections_, library)
             goals[task]["grounded"] = grounded.goal_
+            # The paper's own rule (eq. 5) with the same library, for comparison.
+            paper = GoalLearner(library=library, paper=True).fit(demos, task=task)
+            row["grounded_paper"] = coverage(paper.goal_, paper.analyses_, learner=paper)
+            goals[task]["grounded_paper"] = paper.goal_
         table1[task] = row
 
-    # Beyond the paper: how the choice of concepts depends on the version space's tolerance.
+    # The paper's rule: how its choice of concepts depends on the version space's tolerance.
     sensitivity: dict[str, Any] = {}
     for tolerance in config.tolerances:
         rows = {}
         for task in TRANSFER_TASKS:
-            fitted = GoalLearner(library=library, consistency_tolerance=tolerance).fit(
+            fitted = GoalLearner(library=library, paper=True, consistency_tolerance=tolerance).fit(
                 list(datasets[task].demonstrations), task=task
             )
             rows[task] = {
@@ -160,6 +165,8 @@ def run_experiment(
         curve = {
             "continuous": learning_curve(curve_demos, orderings=config.orderings, seed=config.seed),
             "grounded": learning_curve(curve_demos, library=library, orderings=config.orderings, seed=config.seed),
+            "grounded_paper": learning_curve(curve_demos, library=library, orderings=config.orderings,
+                                             seed=config.seed, learner=GoalLearner(paper=True)),
         }
         per_teacher = {
             kind: learning_curves_by_teacher(
@@ -208,9 +215,9 @@ def run_experiment(
     results = {
         "protocol": {
             "seed": config.seed,
-            "version_space_tolerance": GoalLearner().consistency_tolerance,
-            "min_informativeness": GoalLearner().min_informativeness,
-            "extension_support": GoalLearner().extension_support,
+            "criterion": GoalLearner().criterion,
+            "outlier_share": GoalLearner().outlier_share,
+            "paper_version_space_tolerance": GoalLearner().consistency_tolerance,
             "orderings": config.orderings,
             "heldout_scenes": config.heldout_scenes,
             "teachers": list(config.teacher_names or [t.name for t in teachers.teachers]),
@@ -225,6 +232,7 @@ def run_experiment(
             "n": curve["continuous"].n.tolist(),
             "continuous": curve["continuous"].coverage.tolist(),
             "grounded": curve["grounded"].coverage.tolist(),
+            "grounded_paper": curve["grounded_paper"].coverage.tolist(),
             "per_teacher": {
                 t: {
                     "n": per_teacher["continuous"][t].n.tolist(),
@@ -251,13 +259,178 @@ def run_experiment(
 
 
 def _concept_names(selections: Sequence[Selection], library: ConceptLibrary) -> dict[str, str | None]:
-    """role:percept -> the concept used ("..., extended" when it grew; None: continuous)."""
+    """role:percept -> the concept used ("..., extended" when it grew; None: a new
+    continuous model)."""
     names: dict[str, str | None] = {}
     for s in selections:
         key = f"{s.role}:{s.percept}"
         names[key] = (library[s.chosen].name if s.chosen else
                       f"{library[s.extended].name}, extended" if s.extended else None)
     return names
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class HeldoutObjects:
+    """The objects of fresh scenes as the robot saw them, with the truth about each.
+
+    Attributes:
+        values: percept -> (k, m) values of the k objects perception saw (one belief each).
+        work: (k,) whether each seen object is the task's work (in the task, not yet done).
+        done: (k,) whether each seen object already satisfies the task.
+        unseen_work, unseen_done: objects of the scenes that no belief matched, or that
+            perception merged with a neighbour, and that are work / are done: they count
+            against recall, since no goal can select what perception missed.
+        unseen: how many objects perception missed or merged, in all.
+        scenes: the number of scenes; objects: every object in them.
+        skipped: scenes whose layout could not be drawn (each with its reason).
+    """
+
+    values: dict[str, np.ndarray]
+    work: np.ndarray
+    done: np.ndarray
+    unseen_work: int
+    unseen_done: int
+    unseen: int
+    scenes: int
+    objects: int
+    skipped: tuple[str, ...] = ()
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "values": {k: v.tolist() for k, v in self.values.items()},
+            "work": self.work.tolist(),
+            "done": self.done.tolist(),
+            "unseen_work": self.unseen_work,
+            "unseen_done": self.unseen_done,
+            "unseen": self.unseen,
+            "scenes": self.scenes,
+            "objects": self.objects,
+            "skipped": list(self.skipped),
+        }
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> "HeldoutObjects":
+        return cls(
+            {k: np.asarray(v, dtype=np.float64) for k, v in data["values"].items()},
+            np.asarray(data["work"], dtype=bool),
+            np.asarray(data["done"], dtype=bool),
+            int(data["unseen_work"]),
+            int(data["unseen_done"]),
+            int(data["unseen"]),
+            int(data["scenes"]),
+            int(data["objects"]),
+            tuple(data.get("skipped", ())),
+        )
+
+
+def observe_heldout(
+    recorder: Recorder,
+    task: str,
+    *,
+    scenes: int,
+    seed: int,
+    progress: Callable[[int, int, str], None] | None = None,
+) -> HeldoutObjects:
+    """Render and perceive `scenes` fresh random scenes of `task` and record, for every
+    object, what the robot saw and what is true."""
+    world, scenario = recorder.world, recorder.world.scenario
+    spec = scenario.tasks[task]
+    percepts = list(BASE_PERCEPTS)
+    rng = np.random.default_rng([seed, sum(map(ord, task))])
+    values: dict[str, list[np.ndarray]] = {p: [] for p in percepts}
+    work_seen: list[bool] = []
+    done_seen: list[bool] = []
+    unseen_work = unseen_done = unseen = objects = 0
+    skipped: list[str] = []
+    for k in range(scenes):
+        try:
+            layout = sample_layout(scenario, rng, task=task, satisfied_share=0.5)
+        except LayoutError as err:
+            skipped.append(f"scene {k + 1}: {err}")
+            continue
+        context = world.create_context()
+        world.apply_layout(context, layout)
+        perceiver = make_perceiver(world, context, calibration=recorder.calibration)
+        state = recorder.observe(context, perceiver)
+        seen = {b.truth: b for b in state.beliefs if b.truth is not None and not b.merged}
+        for obj in world.object_truths(context):
+            objects += 1
+            done = satisfies(obj, spec, scenario, layout.shelf)
+            work = in_task(obj, spec, scenario, layout.shelf) and not done
+            belief = seen.get(obj.name)
+            if belief is None:
+                unseen += 1
+                unseen_work += work
+                unseen_done += done
+                continue
+            for p in percepts:
+                values[p].append(np.asarray(belief.values[p], dtype=np.float64))
+            work_seen.append(work)
+            done_seen.append(done)
+        if progress is not None:
+            progress(k + 1, scenes, f"{task} scene {k + 1}")
+    dims = {p: BASE_PERCEPTS[p].dim for p in percepts}
+    return HeldoutObjects(
+        {p: np.array(v, dtype=np.float64).reshape(-1, dims[p]) for p, v in values.items()},
+        np.array(work_seen, dtype=bool),
+        np.array(done_seen, dtype=bool),
+        unseen_work,
+        unseen_done,
+        unseen,
+        scenes - len(skipped),
+        objects,
+        tuple(skipped),
+    )
+
+
+def score_heldout(observed: HeldoutObjects, goal: TaskGoal) -> dict[str, Any]:
+    """Criteria and goal precision and recall of `goal` on held-out objects.
+
+    criteria: the objects hC selects and hE does not hold for, against the task's work;
+    goal: the objects hE holds for, against those in the true region. Objects perception
+    missed or merged are predicted neither (they count against recall as `unseen`).
+
+    Returns:
+        criteria_precision, criteria_recall, goal_precision, goal_recall (None when there
+        was nothing to divide by), `unseen`, `accuracy` (the share of objects decided
+        right: selected or not as the truth says, and done or not) and the counts.
+    """
+    if len(observed.work):
+        achieved = goal.expectation_members(observed.values)
+        selected = goal.criteria_members(observed.values) & ~achieved
+    else:
+        achieved = selected = np.zeros(0, dtype=bool)
+    work, done = observed.work, observed.done
+    wtp, wfp = int(np.sum(selected & work)), int(np.sum(selected & ~work))
+    wfn = int(np.sum(~selected & work)) + observed.unseen_work
+    gtp, gfp = int(np.sum(achieved & done)), int(np.sum(achieved & ~done))
+    gfn = int(np.sum(~achieved & done)) + observed.unseen_done
+    right = int(np.sum((selected == work) & (achieved == done)))
+    # An object perception missed is selected by no goal and held done by none: decided
+    # right only when it is neither work nor done (an object cannot be both).
+    unseen_right = observed.unseen - observed.unseen_work - observed.unseen_done
+
+    def ratio(a: int, b: int) -> float | None:
+        return None if b == 0 else a / b
+
+    return {
+        "criteria_precision": ratio(wtp, wtp + wfp),
+        "criteria_recall": ratio(wtp, wtp + wfn),
+        "goal_precision": ratio(gtp, gtp + gfp),
+        "goal_recall": ratio(gtp, gtp + gfn),
+        "unseen": observed.unseen,
+        "accuracy": ratio(right + unseen_right, observed.objects),
+        "counts": {"criteria": {"tp": wtp, "fp": wfp, "fn": wfn}, "goal": {"tp": gtp, "fp": gfp, "fn": gfn}},
+    }
+
+
+def heldout_score(figures: dict[str, Any]) -> float:
+    """The held-out score: the mean of criteria precision, criteria recall, goal precision
+    and goal recall, a precision with nothing predicted counting 0 (a recall with nothing
+    to find is left out of the mean)."""
+    parts = [figures["criteria_precision"] or 0.0, figures["goal_precision"] or 0.0]
+    parts += [figures[k] for k in ("criteria_recall", "goal_recall") if figures[k] is not None]
+    return float(np.mean(parts))
 
 
 def heldout_accuracy(
@@ -271,55 +444,21 @@ def heldout_accuracy(
 ) -> dict[str, Any]:
     """Precision and recall of learned goals on fresh random scenes, seen by the camera.
 
+    An object of a scene that perception missed or merged counts against recall (criteria
+    and goal) when it is work or done, as `unseen`: no goal selects what the robot did
+    not see.
+
     Returns:
         For each goal (e.g. "continuous", "grounded"): criteria_precision,
-        criteria_recall, goal_precision, goal_recall and the counts behind them; plus the
-        number of scenes and objects. The figures of the goal the product would use
-        (grounded where there is one) are repeated at the top level.
+        criteria_recall, goal_precision, goal_recall, unseen, accuracy and the counts
+        behind them; plus the number of scenes, objects and unseen objects. The figures of
+        the goal the product would use (grounded where there is one) are repeated at the
+        top level.
     """
-    world, scenario = recorder.world, recorder.world.scenario
-    spec = scenario.tasks[task]
-    rng = np.random.default_rng([seed, sum(map(ord, task))])
-    counts = {kind: {"work": [0, 0, 0], "goal": [0, 0, 0]} for kind in goals}  # tp, fp, fn
-    objects = 0
-    for k in range(scenes):
-        layout = sample_layout(scenario, rng, task=task, satisfied_share=0.5)
-        context = world.create_context()
-        world.apply_layout(context, layout)
-        perceiver = make_perceiver(world, context, calibration=recorder.calibration)
-        state = recorder.observe(context, perceiver)
-        truth = {o.name: o for o in world.object_truths(context)}
-        for b in state.beliefs:
-            if b.truth is None or b.merged:
-                continue
-            obj = truth[b.truth]
-            done = satisfies(obj, spec, scenario, layout.shelf)
-            work = in_task(obj, spec, scenario, layout.shelf) and not done
-            objects += 1
-            for kind, goal in goals.items():
-                achieved = goal.evaluate_expectations(b).satisfied
-                selected = goal.evaluate_criteria(b).satisfied and not achieved
-                for key, predicted, actual in (("work", selected, work), ("goal", achieved, done)):
-                    c = counts[kind][key]
-                    c[0] += predicted and actual
-                    c[1] += predicted and not actual
-                    c[2] += actual and not predicted
-        if progress is not None:
-            progress(k + 1, scenes, f"{task} scene {k + 1}")
-
-    def ratio(a: int, b: int) -> float | None:
-        return None if b == 0 else a / b
-
-    result: dict[str, Any] = {"scenes": scenes, "objects": objects}
-    for kind, c in counts.items():
-        (wtp, wfp, wfn), (gtp, gfp, gfn) = c["work"], c["goal"]
-        result[kind] = {
-            "criteria_precision": ratio(wtp, wtp + wfp),
-            "criteria_recall": ratio(wtp, wtp + wfn),
-            "goal_precision": ratio(gtp, gtp + gfp),
-            "goal_recall": ratio(gtp, gtp + gfn),
-            "counts": {"criteria": {"tp": wtp, "fp": wfp, "fn": wfn}, "goal": {"tp": gtp, "fp": gfp, "fn": gfn}},
-        }
+    observed = observe_heldout(recorder, task, scenes=scenes, seed=seed, progress=progress)
+    result: dict[str, Any] = {"scenes": observed.scenes, "objects": observed.objects, "unseen": observed.unseen}
+    for kind, goal in goals.items():
+        result[kind] = score_heldout(observed, goal)
     result["goal_used"] = "grounded" if "grounded" in goals else "continuous"
     result.update({k: v for k, v in result[result["goal_used"]].items() if k != "counts"})
     return result
@@ -342,10 +481,12 @@ def table1_markdown(results: dict[str, Any]) -> str:
         "",
         "Coverage: the share of a task's usable demonstrations whose start belief satisfies hC and whose "
         "end belief satisfies hE, learned from all of them. Grounded: with the concepts grounded from "
-        f"{' and '.join(SOURCE_TASKS)}.",
+        f"{' and '.join(SOURCE_TASKS)}, one choice per percept and role; the paper's rule: eq. 5 with the "
+        "same concepts.",
         "",
-        "| task | paper continuous | paper grounded | ours continuous | ours grounded | demonstrations (paper) | ours kept / recorded |",
-        "|---|---|---|---|---|---|---|",
+        "| task | paper continuous | paper grounded | ours continuous | ours grounded | ours grounded, the paper's rule "
+        "| demonstrations (paper) | ours kept / recorded |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for task, row in results["table1"].items():
         paper = PAPER_TABLE1.get(task, {})
@@ -353,6 +494,7 @@ def table1_markdown(results: dict[str, Any]) -> str:
         p_grnd = f"{paper['grounded']:.2f}%" if paper.get("grounded") is not None else "–"
         lines.append(
             f"| {task} | {p_cont} | {p_grnd} | {_percent(row['continuous'])} | {_percent(row.get('grounded'))} "
+            f"| {_percent(row.get('grounded_paper'))} "
             f"| {paper.get('examples', '–')} | {row['demonstrations']} / {row['recorded']} |"
         )
     lines.append("")

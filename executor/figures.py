@@ -43,6 +43,8 @@ def learning_curve_figure(results: Mapping[str, Any], path: str | os.PathLike, *
         n = data["n"]
         ax.plot(n, data["continuous"], "r--", marker=".", label="continuous models only")
         ax.plot(n, data["grounded"], "b-", marker=".", label="with grounded concepts")
+        if "grounded_paper" in data:
+            ax.plot(n, data["grounded_paper"], "g:", marker=".", label="with grounded concepts, the paper's rule")
         ax.set_title(f"{curve['task']}: {title}")
         ax.set_xlabel("number of demonstrations n")
         ax.set_ylabel("coverage of all the data")
@@ -152,4 +154,34 @@ def concept_figure(
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     if locations:
         fig.legend(handles, labels, loc="upper right", ncol=len(labels), fontsize=8, frameon=False)
+    _save(fig, path)
+
+
+def generalisation_figure(document: Mapping[str, Any], path: str | os.PathLike) -> None:
+    """The held-out score against n, a panel per task: grounded (solid) and continuous
+    (dashed), a colour per teacher set."""
+    tasks = document["tasks"]
+    cols = min(4, len(tasks))
+    rows = math.ceil(len(tasks) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.0 * rows), squeeze=False)
+    sets = list(next(iter(tasks.values())))
+    for ax, (task, by_set) in zip(axes.flat, tasks.items()):
+        for k, name in enumerate(sets):
+            row = by_set.get(name)
+            if not row or not row["n"]:
+                continue
+            colour = TEACHER_COLOURS[k % len(TEACHER_COLOURS)]
+            ax.plot(row["n"], row["grounded"], "-", color=colour, marker=".", label=f"{name}: grounded")
+            ax.plot(row["n"], row["continuous"], "--", color=colour, marker=".", label=f"{name}: continuous")
+        ax.set_title(task)
+        ax.set_xscale("log")
+        ax.set_xlabel("demonstrations n")
+        ax.set_ylabel("held-out score")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(tasks):]:
+        ax.axis("off")
+    axes.flat[0].legend(loc="lower right", fontsize=7)
+    fig.suptitle(f"Held-out score against n (mean over {document['protocol']['orderings']} orderings)")
+    fig.tight_layout()
     _save(fig, path)
