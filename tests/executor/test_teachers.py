@@ -120,3 +120,46 @@ def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
     goal = TaskGoal.load(paths["goal"])
     assert goal.term("expectation", "shelf_location").label == "on the shelf"
     assert "on the shelf" in paths["summary"].read_text()
+
+
+def test_a_teacher_with_no_free_spot_first_clears_objects_the_task_does_not_concern():
+    from executor.tasks import qualifies, rests_in, true_region
+    from executor.teachers import make_room
+
+    scenario = load_scenario(SCENARIOS_DIR / "generalisation.scenario.yaml")
+    hugger = next(t for t in load_teachers(SCENARIOS_DIR / "unusual_teachers.yaml").teachers if t.name == "hugger")
+    spec = scenario.tasks["T11"]  # the book to the left side, which other objects fill
+    rng = np.random.default_rng(3)
+    layout = sample_layout(scenario, rng, task="T11", satisfied_share=0.3)
+    objects = layout.truths(scenario)
+    book = choose_object(objects, "T11", scenario, layout.shelf, hugger, rng)
+    others = [o for o in objects if o.name != book.name]
+    with pytest.raises(NothingToDemonstrate, match="no free spot"):
+        choose_target(book, others, "T11", scenario, layout.shelf, hugger, np.random.default_rng(1))
+    moves = make_room(book, objects, "T11", scenario, layout.shelf, hugger, np.random.default_rng(2))
+    assert 1 <= len(moves) <= 4
+    target = true_region(spec, scenario, layout.shelf)
+    by_name = {o.name: o for o in objects}
+    for name, X in moves:
+        assert not qualifies(by_name[name], spec) and rests_in(by_name[name], target, scenario)
+        assert target.signed_distance(X[:2, 3]) < 0  # moved out of the target
+    moved = {name: X for name, X in moves}
+    cleared = [o if o.name not in moved else type(o)(o.name, o.kind, o.colour, moved[o.name]) for o in others]
+    X = choose_target(book, cleared, "T11", scenario, layout.shelf, hugger, np.random.default_rng(3))
+    assert target.signed_distance(X[:2, 3]) > 0
+
+
+def test_a_layout_that_cannot_be_drawn_drops_one_demonstration(scenario, recorder, monkeypatch):
+    import executor.recording as recording
+    from executor.layout import LayoutError
+    from perception.state import DroppedDemonstration
+
+    def undrawable(*args, **kwargs):
+        raise LayoutError("no layout of 5 objects found in 50 restarts")
+
+    monkeypatch.setattr(recording, "sample_layout", undrawable)
+    result = recorder.demonstrate("T1", TeacherProfile(name="ann"), np.random.default_rng(0), demo_id="T1-ann-1",
+                                  satisfied_share=0.3)
+    assert isinstance(result, DroppedDemonstration)
+    assert result.reason == "the layout could not be drawn: no layout of 5 objects found in 50 restarts"
+    assert (result.teacher, result.task) == ("ann", "T1")
