@@ -65,8 +65,8 @@ class ExperimentConfig:
         teacher_names: which teachers demonstrate (default: all in the teachers file).
         per_teacher: demonstrations per teacher and task (default: the file's, 8).
         curve_teachers: how many individual teachers' curves to draw (the paper: 3).
-        tolerances: version-space tolerances also reported for T3-T5 (the protocol's own
-            is the learner's default, the paper's 1.0).
+        tolerances: version-space tolerances of the paper's rule also reported for T3-T5
+            (the paper's own is 1.0).
     """
 
     seed: int = 0

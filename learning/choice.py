@@ -13,7 +13,7 @@ values of the percepts that changed), the candidates are
 Each is scored by how well it predicts the values under strong sampling (the size
 principle): a value drawn from region h has density (1 - rho) / |h| inside it, and with
 the outlier share rho it may be drawn from the whole universe instead (density 1: sizes are
-measured as shares of the universe, so "any" has |h| = 1). A fixed region scores
+measured as shares of what was seen, so "any" has |h| = 1). A fixed region scores
 sum_k log p(x_k | h). A model fitted to the values would score them too well, so the
 fitted candidates are scored prequentially: each value is predicted from the model fitted
 to the values before it (the first from the universe), and since that depends on the
@@ -21,21 +21,23 @@ order, the score is averaged over orderings (all of them for n <= 4, else `order
 seeded ones), taken of the values in a canonical (sorted) order: the score, and so the
 choice, does not depend on the order of the demonstrations.
 
-|h| is the share of the universe a box takes, measured in one frame for every candidate:
-the principal axes of the observed values (the library's reference). Along each axis k the
-universe spans the observed values' range plus the percept's noise threshold on either
-side, U_k, and a box with half-widths tau_i along its own axes e_i spans
-w_k = 2 sum_i tau_i |e_i . u_k|; log |h| = sum_k log min(1, w_k / U_k). An axis along which
-the observed values do not vary beyond noise (most of the hue histogram's 16) has U_k at the
-noise floor, where every box reaches it: it counts for no candidate. That is the model's
-effective dimensionality, and it keeps the volume of a 16-dimensional box from
-dominating the score.
+|h| is the share of what the robot has seen of the percept that the region holds: the
+library's observed values (every object of the scenes its tasks were taught in, thinned to
+`REFERENCE_POINTS`) and the task's values. That is the region's informativeness made
+into its size: "marker or tea bag or book" holds 89 % of the objects seen and gains little
+by holding a task's values, however narrow its box. It needs no volume, so the
+16-dimensional hue histogram is measured as the width is, by the objects it holds, and no
+axis counts along which the objects seen do not differ.
+
+For an expectation the learner also charges each candidate log(rho) for every start value
+it holds (a teacher moves an object that does not satisfy the task yet), see
+`GoalLearner._choose`.
 
 The alternative criterion "occam" scores a fitted model on the values at its fit, times
-an Occam factor: |h| for each of the two numbers fitted per axis (centre and width, each
-known to about the box's width out of the universe's), so |h|^2 for a new model, and
-|h|^(g/m) for an extension that grew g of its 2m sides. It was measured against "prequential" on the
-generalisation suite (README, "Generalisation") and is kept for that comparison.
+an Occam factor: |h| for each of the two numbers fitted (centre and width, each known to
+about the box's size), so |h|^2 for a new model, and |h|^(g/m) for an extension that grew
+g of its 2m sides. It was measured against "prequential" on the generalisation suite
+(docs/learner.md) and is kept for that comparison.
 """
 
 import dataclasses
@@ -58,44 +60,54 @@ CONCEPT, EXTENSION, NEW, GENERAL = "concept", "extension", "new", "general"
 KINDS = (CONCEPT, EXTENSION, NEW, GENERAL)
 # Orderings averaged exactly below this many values (4! = 24), sampled above.
 _EXACT_UP_TO = 4
+# The library's observed values a universe keeps (enough for a share to 0.3 %).
+REFERENCE_POINTS = 300
 
 
 @dataclasses.dataclass(frozen=True)
 class Universe:
-    """The range of a percept's observed values, in one frame, against which every
-    candidate's size is measured.
+    """What the robot has seen of a percept: the library's observed values and the task's,
+    the measure of every candidate's size.
 
     Attributes:
-        components: (m, m) the frame's axes u_k as rows.
-        extent: (m,) U_k, the range of the observed values along u_k plus 2 eps.
+        points: (N, m) the observed values (the library's reference, thinned to at most
+            `REFERENCE_POINTS`, and the task's values).
     """
 
-    components: FloatArray
-    extent: FloatArray
+    points: FloatArray
 
     @classmethod
-    def of(cls, reference: FloatArray | None, X: FloatArray, eps: float) -> "Universe":
-        """The universe of the reference values (the library's observed values) and X.
+    def of(cls, reference: FloatArray | None, X: FloatArray) -> "Universe":
+        """The universe of the library's observed values and the task's values X."""
+        if reference is None or len(reference) == 0:
+            return cls(np.asarray(X, dtype=np.float64))
+        if len(reference) > REFERENCE_POINTS:
+            # Deterministic thinning that keeps old and new values alike.
+            reference = reference[np.linspace(0, len(reference) - 1, REFERENCE_POINTS).round().astype(int)]
+        return cls(np.vstack([reference, X]))
 
-        The frame is the principal axes of the reference (of X when there is none).
-        """
-        base = X if reference is None or len(reference) == 0 else reference
-        centred = base - base.mean(axis=0)
-        _, vectors = np.linalg.eigh(centred.T @ centred / len(base))
-        components = vectors[:, ::-1].T
-        values = X if base is X else np.vstack([base, X])
-        P = values @ components.T
-        return cls(components, P.max(axis=0) - P.min(axis=0) + 2.0 * eps)
-
-    def log_share(self, components: FloatArray, widths: FloatArray) -> FloatArray:
-        """log |h| of boxes with full widths `widths` (..., m) along axes `components`
-        (..., m, m): sum_k log min(1, w_k / U_k)."""
-        overlap = np.abs(np.einsum("km,...im->...ki", self.components, components))
-        w = np.einsum("...ki,...i->...k", overlap, widths)
-        return np.sum(np.log(np.minimum(1.0, w / self.extent)), axis=-1)
+    def _log_count(self, inside: npt.NDArray[np.bool_]) -> FloatArray:
+        # A region that holds none of the values seen is given half of one: its share is
+        # small, not zero.
+        count = np.maximum(inside.sum(axis=-1), 0.5)
+        return np.log(count / len(self.points))
 
     def model_log_share(self, model: PerceptModel) -> float:
-        return float(self.log_share(model.components_, 2.0 * model.tau_))
+        """log |h| of a model's region: the log share of the observed values it holds."""
+        return float(self._log_count(model.membership(self.points).astype(bool)))
+
+    def boxes_log_share(self, mean: FloatArray, components: FloatArray, tau: FloatArray) -> FloatArray:
+        """log |h| of boxes centred at `mean` (..., m), axes `components` (..., m, m) as
+        rows, half-widths `tau` (..., m)."""
+        centred = self.points - mean[..., None, :]  # (..., N, m)
+        proj = np.einsum("...nm,...im->...ni", centred, components)
+        return self._log_count(np.all(np.abs(proj) < tau[..., None, :], axis=-1))
+
+    def frame_log_share(self, model: PerceptModel, lo: FloatArray, hi: FloatArray) -> FloatArray:
+        """log |h| of boxes lo < v' < hi (..., m) in `model`'s own PCA frame."""
+        P = (self.points - model.mean_) @ model.components_.T  # (N, m)
+        inside = np.all((P > lo[..., None, :]) & (P < hi[..., None, :]), axis=-1)
+        return self._log_count(inside)
 
 
 def canonical(X: FloatArray) -> FloatArray:
@@ -160,7 +172,7 @@ def new_model_score(
     nxt = Xp[:, 1:]
     proj = np.einsum("pkm,pkmi->pki", nxt - mean, vectors)
     inside = np.all(np.abs(proj) < tau, axis=-1)
-    share = universe.log_share(np.swapaxes(vectors, -1, -2), 2.0 * tau)
+    share = universe.boxes_log_share(mean, np.swapaxes(vectors, -1, -2), tau)
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
 
 
@@ -181,7 +193,7 @@ def extension_score(
     if criterion == OCCAM:
         lo = np.minimum(-model.tau_, P.min(axis=0) - pad)
         hi = np.maximum(model.tau_, P.max(axis=0) + pad)
-        share = float(universe.log_share(model.components_, hi - lo))
+        share = float(universe.frame_log_share(model, lo, hi))
         # Of the box's 2m numbers (a bound per side), those the values moved were fitted.
         grown = int(np.sum(lo < -model.tau_) + np.sum(hi > model.tau_))
         fit = float(np.sum(log_density(np.ones(n, dtype=bool), share, outlier_share)))
@@ -194,7 +206,7 @@ def extension_score(
     lo = np.minimum(lo, -model.tau_)
     hi = np.maximum(hi, model.tau_)
     inside = np.all((Pp > lo) & (Pp < hi), axis=-1)
-    share = universe.log_share(model.components_, hi - lo)
+    share = universe.frame_log_share(model, lo, hi)
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
 
 

@@ -195,8 +195,9 @@ class ConceptLibrary:
 
     def general(self, percept: str) -> Concept | None:
         """The general concept of `percept`: it accepts every value the library has observed
-        (None before any was). Its informativeness is 0 by construction, so it never
-        serves as an expectation while `min_informativeness` > 0."""
+        (None before any was). Its informativeness is 0 by construction: as an expectation
+        it holds where the objects were before they were moved too, which the learner's
+        choice charges for (`learning.choice`)."""
         if percept not in self._general:
             self._general[percept] = self._fit_general(percept)
         return self._general[percept]

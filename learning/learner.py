@@ -421,7 +421,7 @@ class GoalLearner:
         eps = self.percepts[percept].eps
         rho = self.outlier_share
         Xs = canonical(np.asarray(X, dtype=np.float64))
-        universe = Universe.of(self._reference.get(percept), Xs, eps)
+        universe = Universe.of(self._reference.get(percept), Xs)
         before = None if before is None or len(before) == 0 else np.asarray(before, dtype=np.float64)
 
         def unmoved(model: PerceptModel) -> float:

@@ -11,7 +11,14 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from learning import ConceptLibrary, GoalLearner, coverage, learning_curve
-from learning.choice import Universe, canonical, fixed_score, log_density, new_model_score, orderings
+from learning.choice import (
+    Universe,
+    canonical,
+    fixed_score,
+    log_density,
+    new_model_score,
+    orderings,
+)
 from learning.model import PerceptModel
 from learning.synthetic import make_demonstrations
 from perception.percepts import PerceptSet, PerceptSpec
@@ -43,19 +50,23 @@ def _choose(library: ConceptLibrary, values, **params):
     return learner._choose("width", np.asarray(values, dtype=float).reshape(-1, 1), library.candidates("width"))
 
 
-def test_the_universe_and_a_concepts_share_of_it_hand_computed(library):
-    universe = Universe.of(library.reference["width"], np.array([[0.05]]), EPS)
-    # The observed widths span 0.021 .. 0.098, plus the noise threshold on either side.
-    assert universe.extent == pytest.approx([0.098 - 0.021 + 2 * EPS])
+def test_a_concepts_share_of_what_was_seen_and_its_score_hand_computed(library):
+    X = np.array([[0.075], [0.076], [0.021]])
+    universe = Universe.of(library.reference["width"], X)
+    # What was seen: the library's 65 widths and the task's 3.
+    assert len(universe.points) == 68
     teabag = library.candidates("width")[1].model
     assert teabag.tau_ == pytest.approx([EPS])  # identical widths: the noise floor
-    share = 2 * EPS / (0.077 + 2 * EPS)
+    # It holds the 20 tea bags seen and two of the three values.
+    share = 22 / 68
     assert universe.model_log_share(teabag) == pytest.approx(math.log(share))
     # Inside: (1 - rho) / |h| + rho; outside: rho.
-    X = np.array([[0.075], [0.076], [0.021]])
     expected = 2 * math.log((1 - RHO) / share + RHO) + math.log(RHO)
     assert fixed_score(teabag, X, universe, RHO) == pytest.approx(expected)
     assert log_density([True, False], [0.0, 0.0], RHO) == pytest.approx([0.0, math.log(RHO)])
+    # "Any width" holds everything seen: |h| = 1, a value earns log 1 = 0.
+    general = library.general("width").model
+    assert universe.model_log_share(general) == 0.0
 
 
 def test_identical_values_of_an_unseen_kind_favour_a_new_concept_over_any_from_two_on(library):
@@ -68,8 +79,9 @@ def test_identical_values_of_an_unseen_kind_favour_a_new_concept_over_any_from_t
         assert _choose(library, [UNSEEN_KIND] * n)[0][0].kind == "new", n
     # From two on the new model wins on evidence, not on the tie: the second value falls in
     # the box of the first (the noise floor), hand-computed.
-    universe = Universe.of(library.reference["width"], np.full((2, 1), UNSEEN_KIND), EPS)
-    share = 2 * EPS / universe.extent[0]
+    universe = Universe.of(library.reference["width"], np.full((2, 1), UNSEEN_KIND))
+    # The box of the first value (the noise floor) holds the 5 pill bottles seen and the 2 values.
+    share = 7 / 67
     two = new_model_score(np.full((2, 1), UNSEEN_KIND), universe, c=2.5, sigma_floor=EPS / 2.5,
                           outlier_share=RHO, criterion="prequential", count=12, seed=0)
     assert two == pytest.approx(math.log((1 - RHO) / share + RHO))
