@@ -99,9 +99,26 @@ class Universe:
     def boxes_log_share(self, mean: FloatArray, components: FloatArray, tau: FloatArray) -> FloatArray:
         """log |h| of boxes centred at `mean` (..., m), axes `components` (..., m, m) as
         rows, half-widths `tau` (..., m)."""
-        centred = self.points - mean[..., None, :]  # (..., N, m)
-        proj = np.einsum("...nm,...im->...ni", centred, components)
-        return self._log_count(np.all(np.abs(proj) < tau[..., None, :], axis=-1))
+        # v' = (v - mu) . e_i, as v . e_i - mu . e_i: one batched product (BLAS).
+        proj = np.matmul(self.points, np.swapaxes(components, -1, -2))  # (..., N, m)
+        offset = np.matmul(components, mean[..., :, None])[..., None, :, 0]  # (..., 1, m)
+        return self._log_count(np.all(np.abs(proj - offset) < tau[..., None, :], axis=-1))
+
+    def growing_log_share(self, model: PerceptModel, lo: FloatArray, hi: FloatArray) -> FloatArray:
+        """`frame_log_share` of boxes (p, n, m) that grow along axis 1 (lo never rises, hi
+        never falls): a value once inside stays inside, so each value's first box is
+        found by bisection instead of testing every box."""
+        P = (self.points - model.mean_) @ model.components_.T  # (N, m)
+        p, n, m = lo.shape
+        first = np.zeros((p, len(P)), dtype=int)
+        for a in range(p):
+            for i in range(m):
+                # lo_k < v' from k = #(lo_k >= v') on; v' < hi_k from k = #(hi_k <= v') on.
+                below = np.searchsorted(-lo[a, :, i], -P[:, i], side="right")
+                above = np.searchsorted(hi[a, :, i], P[:, i], side="right")
+                np.maximum(first[a], np.maximum(below, above), out=first[a])
+        counts = np.stack([np.cumsum(np.bincount(f, minlength=n + 1))[:n] for f in first])
+        return np.log(np.maximum(counts, 0.5) / len(self.points))
 
     def frame_log_share(self, model: PerceptModel, lo: FloatArray, hi: FloatArray) -> FloatArray:
         """log |h| of boxes lo < v' < hi (..., m) in `model`'s own PCA frame."""
@@ -206,7 +223,7 @@ def extension_score(
     lo = np.minimum(lo, -model.tau_)
     hi = np.maximum(hi, model.tau_)
     inside = np.all((Pp > lo) & (Pp < hi), axis=-1)
-    share = universe.frame_log_share(model, lo, hi)
+    share = universe.growing_log_share(model, lo, hi)
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
 
 
