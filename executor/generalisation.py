@@ -20,7 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from executor.experiment import SOURCE_TASKS, HeldoutObjects, heldout_score, observe_heldout, score_heldout
+from executor.experiment import (
+    SOURCE_TASKS,
+    HeldoutObjects,
+    heldout_score,
+    observe_heldout,
+    score_heldout,
+)
 from executor.parallel import cached, run_jobs
 from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.scenario import Scenario, scenario_from_yaml, scenario_to_yaml

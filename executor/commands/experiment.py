@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
               f"informativeness {'-' if info is None else f'{info:.2f}'}")
     print("\nHeld-out accuracy (criteria P/R, goal P/R):")
     for task, h in results["heldout"].items():
-        fmt = lambda v: " -  " if v is None else f"{v:.2f}"  # noqa: E731
+        fmt = lambda v: " -  " if v is None else f"{v:.2f}"
         print(f"  {task} ({h['goal_used']:10s}, {h['objects']} objects): {fmt(h['criteria_precision'])} "
               f"{fmt(h['criteria_recall'])}  {fmt(h['goal_precision'])} {fmt(h['goal_recall'])}")
     print(f"\nwrote {out}/results.json, table1.md, fig5_learning_curve.png, fig4_concepts.png, concepts.json "
