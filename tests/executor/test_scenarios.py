@@ -20,7 +20,7 @@ def test_every_scenario_file_loads_and_builds(path):
     world = build_world(scenario)
     context = world.create_context()
     assert len(world.object_names) == len(scenario.objects) >= 1
-    assert set(scenario.tasks) == {"T1", "T2", "T3", "T4", "T5"}
+    assert {"T1", "T2", "T3", "T4", "T5"} <= set(scenario.tasks)  # the paper's, and maybe more
     rgb, depth = world.render(context)
     assert rgb.shape == (scenario.camera.height, scenario.camera.width, 3)
     assert np.isfinite(depth).mean() > 0.5
