@@ -50,6 +50,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         options.add_parallel(paper)
         paper.set_defaults(run=run, protocol=protocol)
     _register_teach_execute(which)
+    _register_generalisation(which)
 
 
 # The teach-execute protocol's defaults, as its help states them (executor.teach_execute
@@ -101,6 +102,41 @@ def _register_teach_execute(which: argparse._SubParsersAction) -> None:
                         help="move only the objects the goals select (default: others may be moved out of the way)")
     options.add_parallel(parser)
     parser.set_defaults(run=run_teach_execute_command)
+
+
+def _register_generalisation(which: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
+    parser = which.add_parser(
+        "generalisation",
+        help="the learner on tasks it was not tuned on: held-out scores against n, grounded and continuous",
+        description=(
+            "Every task of the scenario that names transfer_from tasks (default scenario: "
+            "scenarios/generalisation.scenario.yaml, T3-T11) is learned from the first n demonstrations of "
+            "--orderings random orderings, with the library its transfer_from tasks ground (taught by the "
+            "default teachers) and without, for the default teachers and for --teachers-file's (default: "
+            "scenarios/unusual_teachers.yaml); every goal is scored on fresh scenes (the mean of criteria "
+            "precision and recall and goal precision and recall against the true predicate). Writes "
+            "generalisation.json and generalisation.png. Demonstrations are cached (.cache/)."
+        ),
+        epilog="examples:\n  grounded experiment generalisation --out runs/gen --workers 2"
+               "\n  grounded experiment generalisation --out runs/gen --tasks T6,T7 --orderings 3",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    options.add_out(parser)
+    options.add_scenario(parser)
+    options.add_seed(parser, "demonstrations, orderings and held-out scenes")
+    parser.add_argument("--tasks", default=None, metavar="T6,T7,...",
+                        help="the tasks to measure (default: every task with transfer_from)")
+    parser.add_argument("--teachers-file", default=None, metavar="FILE",
+                        help="the second teacher set (default: scenarios/unusual_teachers.yaml)")
+    parser.add_argument("--demos", type=int, default=None, metavar="N",
+                        help="demonstrations per teacher (default: each teachers file's)")
+    parser.add_argument("--orderings", type=int, default=None, help="random orderings per curve (default 5)")
+    parser.add_argument("--heldout-scenes", type=int, default=None, help="fresh scenes per task for the score")
+    parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
+    options.add_parallel(parser)
+    parser.set_defaults(run=run_generalisation_command)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -221,3 +257,61 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     print(f"\nwrote {out / 'teach_execute.json'} and {out / 'fig_teach_execute.png'} ({document['executions']} "
           f"executions of {document['goals']} goals) in {time.perf_counter() - start:.0f} s")
     return 0
+
+
+def run_generalisation_command(args: argparse.Namespace) -> int:
+    """`grounded experiment generalisation`: the suite's table, figure and JSON."""
+    import dataclasses
+    import time
+    from pathlib import Path
+
+    from executor.cli import UserError
+    from executor.generalisation import GeneralisationConfig, run_generalisation
+    from executor.recording import DEFAULT_CACHE
+    from executor.scenario import SCENARIOS_DIR, load_scenario
+    from executor.teachers import load_teachers
+
+    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")
+    extra = Path(args.teachers_file) if args.teachers_file else SCENARIOS_DIR / "unusual_teachers.yaml"
+    sets = {"default": load_teachers(None), extra.name.split(".")[0]: load_teachers(extra)}
+    if len(sets) < 2:
+        raise UserError(f"--teachers-file {extra}: its name is the default set's; rename the file")
+    config = GeneralisationConfig(seed=args.seed)
+    for name, value in (("orderings", args.orderings), ("heldout_scenes", args.heldout_scenes), ("per_teacher", args.demos)):
+        if value is not None:
+            if value < 1:
+                raise UserError(f"--{'demos' if name == 'per_teacher' else name.replace('_', '-')} {value} must be at least 1")
+            config = dataclasses.replace(config, **{name: value})
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers} must be at least 1")
+    tasks = None
+    if args.tasks is not None:
+        tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+        unknown = [t for t in tasks if t not in scenario.tasks]
+        if unknown or not tasks:
+            raise UserError(f"--tasks {args.tasks}: unknown tasks {unknown}; the scenario's tasks are "
+                            f"{', '.join(scenario.tasks)}")
+    from executor.run_folder import claim_out
+
+    claim_out(args)
+    start = time.perf_counter()
+    document = run_generalisation(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config,
+                                  cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
+                                  ray_address=args.ray, progress=print)
+    print()
+    print(generalisation_table(document))
+    print(f"\nwrote {args.out}/generalisation.json and generalisation.png in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+def generalisation_table(document: dict) -> str:
+    """The held-out scores as a markdown table: task x teacher set x mode, a column per n."""
+    lines = ["| task | teachers | mode | held-out score at n = 1, 2, 3, 5, 10, all (n) | demonstrations kept / dropped |",
+             "|---|---|---|---|---|"]
+    for task, by_set in document["tasks"].items():
+        for name, row in by_set.items():
+            for mode in ("grounded", "continuous"):
+                cells = " / ".join(f"{v:.2f}" for v in row[mode])
+                ns = ", ".join(str(n) for n in row["n"])
+                lines.append(f"| {task} | {name} | {mode} | {cells} (n = {ns}) | {row['demonstrations']} / {row['dropped']} |")
+    return "\n".join(lines)
