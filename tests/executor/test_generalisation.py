@@ -106,5 +106,7 @@ def test_the_command_names_an_unknown_task(tmp_path, capsys):
     assert main(["experiment", "generalisation", "--out", str(tmp_path), "--tasks", "T6,T99"]) == 2
     err = capsys.readouterr().err
     assert "--tasks T6,T99: unknown tasks ['T99']" in err and "T11" in err
-    assert main(["experiment", "paper", "--out", str(tmp_path), "--tasks", "T6"]) == 2
-    assert "--tasks is for the generalisation protocol" in capsys.readouterr().err
+    # The paper's experiment has no --tasks: a usage error (exit code 2).
+    with pytest.raises(SystemExit) as exited:
+        main(["experiment", "paper", "--out", str(tmp_path), "--tasks", "T6"])
+    assert exited.value.code == 2 and "unrecognized arguments: --tasks" in capsys.readouterr().err
