@@ -175,7 +175,11 @@ def test_a_lost_first_perception_fails_explained_and_moves_nothing(goals):
     world.apply_layout(context, _left_teabag_layout(scenario))
     before = {n: X.translation().copy() for n, X in world.object_poses(context).items()}
     report = execute_task(world, context, goals["T2"], "T2", seed=3, params=ExecutionParams(capture_attempts=2))
-    assert not report.succeeded and report.objects == () and report.failure.startswith("perceive: ")
+    assert not report.succeeded and report.failure.startswith("perceive: ")
+    # The task's work is still counted, none of it done: the green tea bag to move.
+    (missed,) = report.objects
+    assert (missed.truth, missed.stage, missed.selected, missed.wanted) == ("teabag_green", "not_selected", False, True)
+    assert missed.reason.startswith("the scene was not seen") and report.figures["completion_true"] == 0.0
     assert "lost 2 frames in a row" in report.failure and "nothing was selected or moved" in report.failure
     assert report.to_json()["failure"] == report.failure
     after = world.object_poses(context)
@@ -312,8 +316,10 @@ def test_a_knocked_over_object_is_skipped_explained_or_picked_from_its_footprint
     context = world.create_context()
     world.apply_layout(context, layout)
     report = execute_task(world, context, goals["T2"], "T2", seed=3)
-    skipped = {s.truth: s.reason for s in report.skipped}
-    assert report.objects == () and "hC fails on width" in skipped["teabag_green"], skipped
+    # The true task still wants it moved: it is reported as the work the goal did not select.
+    (missed,) = report.objects
+    assert (missed.truth, missed.stage, missed.selected) == ("teabag_green", "not_selected", False), missed
+    assert "hC fails on width" in missed.reason and "width" in missed.rejected_by, missed
     # A goal fitted on scenes where it lies so: picked from its perceived footprint, placed.
     goal = ground_truth_goal_fixture(world, "T2", seed=1)
     context = world.create_context()

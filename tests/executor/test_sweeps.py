@@ -25,7 +25,7 @@ def _evaluate(sweep, **where) -> dict:
 
 def test_workers_and_ray_give_the_same_evaluation(sweep):
     one = _evaluate(sweep)
-    assert one["objects"] >= 1 and one["pick_and_places"] >= 1
+    assert one["true_work"] >= 1 and one["pick_and_places"] >= 1
     two = _evaluate(sweep, workers=2)
     assert without_timing(two) == without_timing(one)
     on_ray = _evaluate(sweep, ray_address="local")
