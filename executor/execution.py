@@ -976,11 +976,12 @@ class _Execution(PlacementRules):
         others = [e for i, e in estimates.items() if i != target.belief_id]
         q_start = self.world.command_source.desired_state(self.context)[: len(self.q_home)]
         reasons = []
-        for blocker in self.blockers(target, bystanders, others, failure.stage, shelf, q_start):
+        for blocker, freed in self.blockers(target, bystanders, others, failure.stage, shelf, q_start):
             aside = by_id[blocker.belief_id]
-            keeps = None
             if failure.stage == "ik":
                 keeps = self.keeps_grasp(target, blocker, others, shelf, q_start)
+            else:
+                keeps = self.keeps_spot(freed)
             t_plan = time.perf_counter()
             try:
                 to_place = (track.belief.id,) + tuple(t.belief.id for t in self.pending if t.belief is not None)
@@ -1005,6 +1006,17 @@ class _Execution(PlacementRules):
         if reasons:
             self.issues.append(f"no bystander could be moved out of {track.id}'s way: " + "; ".join(reasons))
         return None
+
+    def keeps_spot(self, freed: Placement) -> Callable[[Footprint, Support], bool]:
+        """Whether a bystander put down at a spot keeps clear of the spot its removal freed
+        for the selected object (with the fingers' room): else it would be put back in the
+        way, as near where it lay as it can be."""
+        margin = self.params.placement.aside_margin
+
+        def keeps(placed: Footprint, support: Support) -> bool:
+            return support.name != freed.support.name or not placed.overlaps(freed.footprint, clearance=margin)
+
+        return keeps
 
     def keeps_grasp(self, target: ObjectEstimate, blocker: ObjectEstimate, others: list[ObjectEstimate],
                     shelf: ShelfPose, q_start: FloatArray) -> Callable[[Footprint, Support], bool]:
@@ -1031,13 +1043,14 @@ class _Execution(PlacementRules):
         stage: str,
         shelf: ShelfPose,
         q_start: FloatArray,
-    ) -> list[ObjectEstimate]:
-        """The bystanders without which `target` would have what it lacked, best first: for
-        "place", a free spot in the goal's region where the bystander lies (the first in
-        activation order first); for "ik", a grasp that an arm reaches (the nearest first).
-        At most `PlacementParams.aside_candidates` are checked."""
+    ) -> list[tuple[ObjectEstimate, Placement | None]]:
+        """The bystanders without which `target` would have what it lacked, best first, each
+        with the spot its removal frees: for "place", a free spot in the goal's region where
+        the bystander lies (the first in activation order first); for "ik", a grasp that an
+        arm reaches (the nearest first; no spot). At most
+        `PlacementParams.aside_candidates` are checked."""
         pp = self.params.placement
-        found: list[tuple[float, ObjectEstimate]] = []
+        found: list[tuple[float, ObjectEstimate, Placement | None]] = []
         if stage == "place":
             support = self.target_support(shelf)
             candidates = self.goal_candidates(shelf)
@@ -1066,7 +1079,7 @@ class _Execution(PlacementRules):
                         **self.fit(hand, obstacles, support, shelf))
                 except PlanningError:
                     continue
-                found.append((next(k for k in near if candidates[k] is spot.candidate), bystander))
+                found.append((next(k for k in near if candidates[k] is spot.candidate), bystander, spot))
                 if len(found) >= pp.aside_candidates:
                     break
         elif stage == "ik":
@@ -1081,8 +1094,8 @@ class _Execution(PlacementRules):
                     self.arm_options(target, grasps, shelf, q_start, obstacles)
                 except ExecutionFailure:
                     continue
-                found.append((math.dist(bystander.p_W, target.p_W), bystander))
-        return [b for _, b in sorted(found, key=lambda f: f[0])]
+                found.append((math.dist(bystander.p_W, target.p_W), bystander, None))
+        return [(b, spot) for _, b, spot in sorted(found, key=lambda f: f[0])]
 
     def choose_aside(
         self,
@@ -1833,21 +1846,27 @@ def _attempt(
         ExecutionFailure: the stage and reason it could not be done.
     """
     moved: list[str] = []
+    # A bystander that slipped from the hand on its way out lies somewhere new: the object is
+    # tried again from a new perception, and that bystander may be moved again.
+    slipped: list[MovedAside] = []
     while True:
         try:
             _handle(run, track, tracks, state, outcome)
             return
         except ExecutionFailure as err:
-            if err.stage not in ("place", "ik") or len(moved) >= run.params.make_room:
-                raise
-            aside = run.make_room(track, tracks, work, err, tried=moved)
+            aside = None
+            if err.stage in ("place", "ik") and len(moved) + len(slipped) < run.params.make_room:
+                aside = run.make_room(track, tracks, work, err, tried=moved)
             if aside is None:
-                raise
+                if not slipped:
+                    raise
+                notes = "; ".join(f"moving {m.id} out of its way failed: {m.reason}" for m in slipped)
+                raise ExecutionFailure(err.stage, f"{err.reason}; {notes}") from None
             asides.append(aside)
-            moved.append(aside.id)
-            if aside.stage != "done":
-                raise ExecutionFailure(err.stage, f"{err.reason}; moving {aside.id} out of its way failed: "
-                                       f"{aside.reason}") from None
+            if aside.stage == "done":
+                moved.append(aside.id)
+            else:
+                slipped.append(aside)
         state = None
 
 

@@ -90,8 +90,10 @@ def test_a_bystander_on_the_goals_support_is_pushed_along_it_when_nothing_off_it
     context = world.create_context()
     world.apply_layout(context, scene_layout(scenario, "T1", 17)[0])
     report = execute_task(world, context, goal, "T1", seed=17)
-    (aside,) = [m for m in report.moved_aside if m.truth == "book_blue"]
-    assert aside.blocked == "place" and aside.stage == "done"
+    books = [m for m in report.moved_aside if m.truth == "book_blue"]
+    assert books and all(m.blocked == "place" for m in books), report.to_json()["moved_aside"]
+    aside = books[-1]
+    assert aside.stage == "done", aside
     # Still on the shelf top, now inside hE's region.
     shelf = world.shelf_pose(context)
     x, y, z = aside.target
