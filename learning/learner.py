@@ -385,6 +385,11 @@ class GoalLearner:
     ) -> tuple[GoalTerm, Selection]:
         """The term for values X of `percept` in `role`; for an expectation, `before` are
         the same demonstrations' start values."""
+        # Fitted in a canonical order, the term is a function of the set of demonstrations,
+        # to the last bit: any ordering of the same demonstrations learns the same goal.
+        X = canonical(np.asarray(X, dtype=np.float64))
+        if before is not None and len(before) > 0:
+            before = canonical(np.asarray(before, dtype=np.float64))
         candidates = self._candidates.get(percept, [])
         if self.paper or self.library is None:
             return self._paper_term(percept, role, X, candidates)

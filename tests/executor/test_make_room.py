@@ -80,13 +80,13 @@ def test_a_bystander_on_the_goals_support_is_pushed_along_it_when_nothing_off_it
     """T1 (markers onto the shelf) in the first layout of seed 17: a marker already on the
     shelf and the book in its middle leave no spot for the two markers still to do, and the
     table outside hE's region has no free spot for the book. It is moved along the shelf
-    instead, to a spot that leaves room for both markers, and the first is placed."""
+    instead, to a spot that leaves room for both markers, and the first is placed. The goal
+    is the true predicate's, so that the scene tests making room, not what was learned."""
     from executor.evaluation import scene_layout
-    from executor.teaching import teach_task
 
     scenario = load_scenario()
-    goal = teach_task("T1", scenario=scenario, seed=0, transfer=False).goal
     world = build_world(scenario, time_step=0.005)
+    goal = ground_truth_goal_fixture(world, "T1")
     context = world.create_context()
     world.apply_layout(context, scene_layout(scenario, "T1", 17)[0])
     report = execute_task(world, context, goal, "T1", seed=17)

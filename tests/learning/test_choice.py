@@ -181,3 +181,18 @@ def test_the_paper_mode_learns_exactly_as_the_paper_did_on_the_paper_tasks():
     curve = learning_curve(make_demonstrations("T5", seed=4), library=library, orderings=3,
                            learner=GoalLearner(paper=True))
     assert [round(v, 6) for v in curve.coverage.tolist()] == golden["curve"]
+
+
+@pytest.mark.parametrize("grounded", [True, False])
+def test_any_ordering_of_the_same_demonstrations_learns_the_identical_goal(grounded):
+    # Exactly, to the last bit: the teach-then-execute experiment runs one execution per
+    # distinct goal, and n = all of every ordering must be one goal.
+    library = ConceptLibrary()
+    for task, seed in (("T1", 1), ("T2", 2)):
+        GoalLearner().fit(make_demonstrations(task, seed=seed)).ground(library)
+    data = list(make_demonstrations("T5", seed=10))
+    terms = []
+    for order in (range(len(data)), reversed(range(len(data))), np.random.default_rng(3).permutation(len(data))):
+        goal = GoalLearner(library=library if grounded else None).fit([data[i] for i in order]).goal_.to_json()
+        terms.append(json.dumps([goal["criteria"], goal["expectations"]], sort_keys=True))
+    assert terms[0] == terms[1] == terms[2]
