@@ -3,7 +3,7 @@
 After a task is taught, every continuous criteria and expectation model becomes a
 grounded percept p': binary value M(v) (eq. 3) and graded activation a'(v) (eq. 4),
 pointing back to its base percept, with provenance (task, role, demonstrations,
-teachers) and an optional human label (DESIGN §2).
+teachers) and an optional human label (docs/design.md §2).
 
 Concepts on the same base percept form a hierarchy by containment. A model region is a
 box in its own PCA frame, {mu + sum_i t_i e_i : |t_i| < tau_i}, so A is contained in B

@@ -6,7 +6,7 @@ small term for how much they changed: the matching that explains the demonstrati
 the fewest changes wins, so unmoved look-alike objects stay matched to themselves. The
 changed belief B_delta is the matched pair whose percepts changed most (the sum of
 ||v_j(tE) - v_j(tS)|| / eps_j over changed percepts). For each changed percept its end
-value goes to E; every percept of B_delta at tS goes to C (DESIGN §2).
+value goes to E; every percept of B_delta at tS goes to C (docs/design.md §2).
 
 A demonstration is rejected, with its reason kept, when nothing changed, when two
 beliefs changed about equally (which one was demonstrated is ambiguous), when the belief

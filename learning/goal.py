@@ -1,7 +1,7 @@
 """The task goal: hC, the conjunction of criteria models, and hE, of expectation models.
 
 A belief is in the task iff it satisfies hC; a moved belief achieves the task iff it
-satisfies hE (DESIGN §2). Each term is a PCA model of one base percept: either a grounded
+satisfies hE (docs/design.md §2). Each term is a PCA model of one base percept: either a grounded
 concept from the library (`concept_id` set) or a continuous model learned for this task.
 """
 

@@ -1,6 +1,6 @@
 """Percept specifications: what a percept is called, its dimension and its noise threshold.
 
-A percept p_j has an m_j-dimensional value and an activation in [0, 1] (DESIGN §2). Base
+A percept p_j has an m_j-dimensional value and an activation in [0, 1] (docs/design.md §2). Base
 percepts are continuous with activation 1; grounded percepts (binary value, graded
 activation) are created by learning and refer back to the base percept they came from.
 """
@@ -126,7 +126,7 @@ class PerceptSet(Mapping[str, PerceptSpec]):
 
 HUE_BINS = 16
 
-# The seven base percepts of the tabletop experiment (DESIGN §2). The thresholds are the
+# The seven base percepts of the tabletop experiment (docs/design.md §2). The thresholds are the
 # perception noise measured on rendered scenes (`grounded perception-report`, with camera
 # noise), with headroom: a value that moves by less than eps is noise, not a change. An
 # unmoved pill bottle's corner count moved by 2 under camera noise; a marker's area by up

@@ -1,7 +1,7 @@
 """The state types every layer shares: belief, world state, demonstration, dataset.
 
 A belief is one object's activated percepts; a world state W(t) is a snapshot of all
-beliefs; a demonstration d_n = {W(tS_n), W(tE_n)} (DESIGN §2). These types are plain numpy
+beliefs; a demonstration d_n = {W(tS_n), W(tE_n)} (docs/design.md §2). These types are plain numpy
 and know nothing of where the data came from: our simulated camera, or a real robot.
 
 Files use JSON with a format name and version. Loading validates everything and raises
