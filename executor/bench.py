@@ -152,7 +152,7 @@ class Bench:
             context = self.world.create_context()
             layout = sample_layout(self.scenario, np.random.default_rng(self.seed + k))
             self.world.apply_layout(context, layout)
-            perceiver = make_perceiver(self.world, context)
+            perceiver = make_perceiver(self.world)
             rgb, depth = self.world.render(context)
             state = perceiver.perceive(rgb, depth)
             out.append({"layout": layout, "context": context, "perceiver": perceiver, "frame": (rgb, depth),

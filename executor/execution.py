@@ -512,7 +512,7 @@ class _Execution(PlacementRules):
         self.simulation_wall_s = 0.0
         # The camera's injected faults draw from their own stream of the seed.
         self.camera = Camera(world, np.random.default_rng([seed, CAMERA_STREAM]))
-        self.perceiver = make_perceiver(world, context, camera=self.camera)
+        self.perceiver = make_perceiver(world)
         if replay is not None:
             replay.start()
         self.simulator = world.make_simulator(context)

@@ -286,7 +286,7 @@ def heldout_accuracy(
         layout = sample_layout(scenario, rng, task=task, satisfied_share=0.5)
         context = world.create_context()
         world.apply_layout(context, layout)
-        perceiver = make_perceiver(world, context, calibration=recorder.calibration)
+        perceiver = make_perceiver(world, calibration=recorder.calibration)
         state = recorder.observe(context, perceiver)
         truth = {o.name: o for o in world.object_truths(context)}
         for b in state.beliefs:

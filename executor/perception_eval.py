@@ -1,9 +1,11 @@
 """Perception against the simulator's ground truth: set-up, matching, occlusion, metrics.
 
-`make_perceiver(world, context)` is how the rest of the executor gets a perception
-pipeline for a scene: it calibrates the overhead camera to the table (the homography of
-record, `perception.calibration`) and renders the background frame of the fixtures at
-the scene's shelf pose. `evaluate_perception(...)` renders seeded random layouts, runs
+`make_perceiver(world)` is how the rest of the executor gets a perception pipeline: it
+calibrates the overhead camera to the table (the homography of record, with the table
+top's outline and the shelf's known box, `perception.calibration`) once for the session.
+It takes no scene: the pipeline sees a scene only through the frames it is given, as a
+real robot's camera would (no frame rendered with objects hidden or the shelf where the
+simulator knows it stands). `evaluate_perception(...)` renders seeded random layouts, runs
 the pipeline on each, matches the beliefs to the objects' true poses and measures what
 `grounded perception-report` prints (DESIGN §3): recall, precision, location and size
 errors, corner counts, hue peaks, the pipeline's time per frame, and each percept's noise.
@@ -30,7 +32,7 @@ from executor.layout import Layout, sample_layout
 from executor.scenario import KindSpec, Scenario
 from executor.tasks import ShelfPose
 from executor.world import World
-from perception.calibration import Calibration, ShelfSpec
+from perception.calibration import Calibration, ShelfSpec, TableSpec
 from perception.camera import CameraModel
 from perception.features import polygon_shape
 from perception.percepts import BASE_PERCEPTS, PerceptSet
@@ -66,6 +68,12 @@ def shelf_spec(scenario: Scenario) -> ShelfSpec:
     )
 
 
+def table_spec(scenario: Scenario) -> TableSpec:
+    """What perception knows of the scenario's table: its top's outline."""
+    t = scenario.table
+    return TableSpec(centre=(float(t.center_xy[0]), float(t.center_xy[1])), size=(float(t.size[0]), float(t.size[1])))
+
+
 def opencv_hue(rgb: npt.ArrayLike) -> float:
     """OpenCV's hue (0-180) of an RGB colour given in [0, 1]."""
     pixel = np.clip(np.rint(np.asarray(rgb, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8).reshape(1, 1, 3)
@@ -82,43 +90,35 @@ def perception_params(scenario: Scenario) -> PerceptionParams:
 
 
 def calibrate(world: World) -> Calibration:
-    """The overhead camera's calibration to the table plane, from the world's camera."""
+    """The overhead camera's calibration to the table plane, from the world's camera, with
+    the fixtures' known dimensions (the table top, the shelf and its marker)."""
     return Calibration.from_camera(
         world.camera_model(),
         world.scenario.table.top_z,
         shelf=shelf_spec(world.scenario),
+        table=table_spec(world.scenario),
     )
 
 
 def make_perceiver(
     world: World,
-    context: Context,
     *,
     calibration: Calibration | None = None,
     percepts: PerceptSet = BASE_PERCEPTS,
     params: PerceptionParams | None = None,
-    camera: "Camera | None" = None,
 ) -> Perceiver:
-    """A perception pipeline for the scene in `context`: its background frame is the
-    fixtures alone at the context's shelf pose (rendered now, objects hidden).
+    """A perception pipeline for the world's camera. It is given the session's
+    calibration and nothing of any scene: every scene reaches it only as the frames the
+    camera captures (`Camera.capture`, `World.render`).
 
     Args:
         world: the simulated world.
-        context: a root context holding the scene (the shelf where it stands).
         calibration: the camera's calibration (default: `calibrate(world)`).
         percepts: the base percepts to compute.
         params: pipeline parameters (default: `perception_params(world.scenario)`).
-        camera: the camera that takes the background frame, with its injected faults
-            (default: the renderer's exact frame).
     """
-    if camera is None:
-        background_rgb, background_depth = world.render_background(context)
-    else:
-        background_rgb, background_depth = camera.background(context)
     return Perceiver(
         calibrate(world) if calibration is None else calibration,
-        background_rgb,
-        background_depth,
         percepts=percepts,
         params=perception_params(world.scenario) if params is None else params,
     )
@@ -272,11 +272,6 @@ class Camera:
             return None
         return self.noise.apply(*self.world.render(context), self.rng)
 
-    def background(self, context: Context) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
-        """The frame of the fixtures alone (see `World.render_background`), taken at
-        set-up: noisy like every frame, but never lost."""
-        return self.noise.apply(*self.world.render_background(context), self.rng)
-
 
 @dataclasses.dataclass(frozen=True)
 class ObjectRecord:
@@ -369,9 +364,9 @@ def evaluate_perception(
         seed: seed of the layouts (scene i uses the i-th draw of one seeded generator).
         world: a world built from `scenario` (default: built here).
         percepts: the base percepts to compute.
-        noise: sensor noise added to every rendered frame (background frames included), as
-            a real camera has; None for the scenario's injected noise (`faults.pixel_noise`,
-            `faults.depth_noise`: none by default, the renderer's exact images).
+        noise: sensor noise added to every rendered frame, as a real camera has; None for
+            the scenario's injected noise (`faults.pixel_noise`, `faults.depth_noise`:
+            none by default, the renderer's exact images).
         progress: called with (scenes done, scenes) after each scene.
 
     Returns:
@@ -396,8 +391,9 @@ def evaluate_perception(
     for scene in range(scenes):
         layout = sample_layout(scenario, rng)
         world.apply_layout(context, layout)
-        background_rgb, background_depth = sensor.apply(*world.render_background(context), noise_rng)
-        perceiver = Perceiver(calibration, background_rgb, background_depth, percepts=percepts, params=params)
+        # A new perceiver per scene, as a recording or an execution makes one; it gets the
+        # session's calibration and the scene's frames, nothing else.
+        perceiver = Perceiver(calibration, percepts=percepts, params=params)
         rgb, depth = sensor.apply(*world.render(context), noise_rng)
         labels = world.render_labels(context)
         # The pipeline's own time: the first run straight after the render (caches cold),

@@ -1,7 +1,7 @@
 """Recording demonstrations: simulated teachers, observed through the camera and perception.
 
-One demonstration: a seeded random layout; the robot takes a background frame of the
-fixtures and observes W(tS); the teacher picks an object and carries it to its spot (set
+One demonstration: a seeded random layout; the robot observes W(tS) through the camera
+(its perception has the session's calibration and nothing else of the scene); the teacher picks an object and carries it to its spot (set
 down just above it, as a hand lets go) and physics lets it settle; the robot observes
 W(tE). What perception cannot use (an object hidden or merged with a neighbour, no change
 seen, a frame the camera lost) is dropped with the reason, as the paper's experimenters
@@ -124,7 +124,7 @@ class Recorder:
         if camera_rng is None:
             camera_rng = np.random.default_rng([_stable_hash(demo_id), 1])
         camera = Camera(world, camera_rng)
-        perceiver = make_perceiver(world, context, calibration=self.calibration, camera=camera)
+        perceiver = make_perceiver(world, calibration=self.calibration)
         start = self.observe(context, perceiver, time=context.get_time(), camera=camera)
         objects = world.object_truths(context)
 

@@ -2,9 +2,10 @@
 the overhead RGB-D camera and a replaceable joint-command source.
 
 `build_world(scenario)` is the one factory. The `World` it returns is the handle that
-teachers, perception and execution use: apply a layout, render the camera (and a
-background frame of the fixtures alone), read the objects' true poses, command the arms
-and simulate until the objects rest.
+teachers, perception and execution use: apply a layout, render the camera, read the
+objects' true poses, command the arms and simulate until the objects rest. It renders
+only the scene as it is: perception gets no frame that shows the scene with knowledge the
+robot lacks (objects hidden, the shelf where the simulator knows it stands).
 
 The shelf is a rigid body on a planar joint (x, y, yaw) above the table top, so that a
 layout moves it without rebuilding the diagram; the joint is locked while simulating.
@@ -295,7 +296,6 @@ class World:
         self.models = models
         self.meshcat = meshcat
         self._bodies = {name: plant.GetBodyByName("body", inst) for name, inst in models.objects.items()}
-        self._scratch = self.create_context()
 
     # --- The robot.
 
@@ -484,15 +484,6 @@ class World:
     def object_label(self, name: str) -> int:
         """The label an object's pixels carry in `render_labels`."""
         return int(self.object_body(name).index())
-
-    def render_background(self, context: Context, shelf_pose: ShelfPose | None = None) -> tuple[
-        npt.NDArray[np.uint8], npt.NDArray[np.float32]
-    ]:
-        """The camera's view of the fixtures alone: the robot as in `context`, the shelf at
-        `shelf_pose` (default: as in `context`), every object hidden. `context` is unchanged."""
-        self.set_robot_positions(self._scratch, self.robot_positions(context), hold=False)
-        self.set_shelf_pose(self._scratch, self.shelf_pose(context) if shelf_pose is None else shelf_pose)
-        return self.render(self._scratch)
 
     # --- Simulation.
 

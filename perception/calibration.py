@@ -16,8 +16,11 @@ the camera's nadir. Two more numbers correct that:
   h = H * (1 - z / z_table(u, v)).
 
 `ShelfSpec` holds what is known of the shelf (its height, size and where its marker sits
-on it), which perception needs to turn the marker's pose into the shelf's pose. The whole
-calibration round-trips through JSON and is stored with the scenario's camera.
+on it), which perception needs to turn the marker's pose into the shelf's pose and to
+tell the shelf from what stands on it or beside it; `TableSpec` the table top's outline,
+which tells an object on the table from whatever else rises above the table's plane in
+view (the robot's torso, the room). Both are the fixtures' known dimensions, measured
+once, not seen per scene. The whole calibration round-trips through JSON.
 
 numpy and OpenCV only.
 """
@@ -142,6 +145,70 @@ class ShelfSpec:
             raise DataFormatError(where, str(err)) from None
 
 
+@dataclasses.dataclass(frozen=True)
+class TableSpec:
+    """The known outline of the table top (a rectangle in the table plane).
+
+    Attributes:
+        centre: (x, y) of the top's centre in W (m).
+        size: (extent along x_T, extent along y_T) of the top (m).
+        yaw: angle of the top's x_T axis in W (rad).
+    """
+
+    centre: tuple[float, float] = (0.0, 0.0)
+    size: tuple[float, float] = (1.0, 1.0)
+    yaw: float = 0.0
+
+    def __post_init__(self) -> None:
+        centre = tuple(float(v) for v in self.centre)
+        if len(centre) != 2 or not all(math.isfinite(v) for v in centre):
+            raise ValueError(f"table centre={self.centre!r} must be a finite (x, y) in W (m)")
+        size = tuple(float(v) for v in self.size)
+        if len(size) != 2 or not all(math.isfinite(v) and v > 0 for v in size):
+            raise ValueError(f"table size={self.size!r} must be two positive lengths (m)")
+        if not math.isfinite(self.yaw):
+            raise ValueError(f"table yaw={self.yaw!r} must be a finite angle (rad)")
+        object.__setattr__(self, "centre", centre)
+        object.__setattr__(self, "size", size)
+        object.__setattr__(self, "yaw", float(self.yaw))
+
+    def contains(self, x: npt.ArrayLike, y: npt.ArrayLike, *, margin: float = 0.0) -> npt.NDArray[np.bool_]:
+        """Whether points (x, y) in W lie on the top, grown by `margin` (m) on every side."""
+        c, s = math.cos(self.yaw), math.sin(self.yaw)
+        dx = np.asarray(x) - self.centre[0]
+        dy = np.asarray(y) - self.centre[1]
+        return (np.abs(c * dx + s * dy) <= 0.5 * self.size[0] + margin) & (
+            np.abs(-s * dx + c * dy) <= 0.5 * self.size[1] + margin
+        )
+
+    def corners(self) -> FloatArray:
+        """The top's four corners (4, 2) in W, counter-clockwise."""
+        return shelf_to_world((*self.centre, self.yaw), _rectangle(self.size))
+
+    def to_json(self) -> dict[str, Any]:
+        return {"centre": list(self.centre), "size": list(self.size), "yaw": self.yaw}
+
+    @classmethod
+    def from_json(cls, data: Any, *, where: str = "table") -> "TableSpec":
+        check_keys(data, where, required=("centre", "size", "yaw"))
+        try:
+            return cls(
+                centre=tuple(check_vector(data["centre"], f"{where}.centre", dim=2).tolist()),
+                size=tuple(check_vector(data["size"], f"{where}.size", dim=2).tolist()),
+                yaw=check_number(data["yaw"], f"{where}.yaw"),
+            )
+        except ValueError as err:
+            if isinstance(err, DataFormatError):
+                raise
+            raise DataFormatError(where, str(err)) from None
+
+
+def _rectangle(size: tuple[float, float]) -> FloatArray:
+    """Corners (4, 2) of a rectangle of `size` centred at the origin, counter-clockwise."""
+    hx, hy = 0.5 * size[0], 0.5 * size[1]
+    return np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
+
+
 def shelf_to_world(shelf_pose: tuple[float, float, float], p_S: npt.ArrayLike) -> FloatArray:
     """(x, y) in W of points (n, 2) (or (2,)) given in the shelf frame S."""
     x, y, yaw = shelf_pose
@@ -182,6 +249,8 @@ class Calibration:
         reprojection_rms_m: RMS residual (m, on the table) of the homography over the
             correspondences it was fitted to; a quality figure.
         shelf: the shelf's known geometry, or None for a scene without a shelf.
+        table: the table top's known outline, or None when unknown (then whatever rises
+            above the table plane anywhere in view may be taken for an object).
     """
 
     image_size: tuple[int, int]
@@ -191,6 +260,7 @@ class Calibration:
     inverse_depth_plane: FloatArray
     reprojection_rms_m: float = 0.0
     shelf: ShelfSpec | None = None
+    table: TableSpec | None = None
 
     def __post_init__(self) -> None:
         width, height = (int(v) for v in self.image_size)
@@ -227,6 +297,7 @@ class Calibration:
         table_z: float,
         *,
         shelf: ShelfSpec | None = None,
+        table: TableSpec | None = None,
         grid: int = 7,
         margin_px: float = 20.0,
         pixel_centre: float = 0.0,
@@ -240,6 +311,7 @@ class Calibration:
             camera: the overhead camera (its pose must look down at the table).
             table_z: height of the table plane in W (m).
             shelf: the shelf's known geometry, if the scene has one.
+            table: the table top's outline, if known.
             grid: points per image side in the correspondence grid (>= 2).
             margin_px: distance of the outermost grid points from the image border (px).
             pixel_centre: where the centre of pixel (0, 0) lies in the camera model's
@@ -267,6 +339,7 @@ class Calibration:
             depths=depths,
             image_size=(camera.width, camera.height),
             shelf=shelf,
+            table=table,
         )
 
     @classmethod
@@ -280,6 +353,7 @@ class Calibration:
         depths: npt.ArrayLike,
         image_size: tuple[int, int],
         shelf: ShelfSpec | None = None,
+        table: TableSpec | None = None,
     ) -> "Calibration":
         """Fit the calibration to measured correspondences.
 
@@ -291,6 +365,7 @@ class Calibration:
             depths: ndarray of shape (n,), the depth image's values at those pixels (m).
             image_size: (width, height) of the images (px).
             shelf: the shelf's known geometry, if the scene has one.
+            table: the table top's outline, if known.
         """
         UV = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
         P = np.asarray(p_table, dtype=np.float64).reshape(-1, 2)
@@ -324,6 +399,7 @@ class Calibration:
             inverse_depth_plane=plane,
             reprojection_rms_m=rms,
             shelf=shelf,
+            table=table,
         )
 
     @property
@@ -413,6 +489,7 @@ class Calibration:
             "inverse_depth_plane": self.inverse_depth_plane.tolist(),
             "reprojection_rms_m": self.reprojection_rms_m,
             "shelf": None if self.shelf is None else self.shelf.to_json(),
+            "table": None if self.table is None else self.table.to_json(),
         }
 
     @classmethod
@@ -421,7 +498,7 @@ class Calibration:
             data,
             where,
             required=("format", "version", "image_size", "H_WI", "table_z", "p_WC", "inverse_depth_plane"),
-            optional=("reprojection_rms_m", "shelf"),
+            optional=("reprojection_rms_m", "shelf", "table"),
         )
         if data["format"] != CALIBRATION_FORMAT:
             raise DataFormatError(f"{where}.format", f"expected {CALIBRATION_FORMAT!r}, got {data['format']!r}")
@@ -436,6 +513,7 @@ class Calibration:
         H_WI = np.array([check_vector(r, f"{where}.H_WI[{i}]", dim=3) for i, r in enumerate(H)])
         size = check_vector(data["image_size"], f"{where}.image_size", dim=2)
         shelf = data.get("shelf")
+        table = data.get("table")
         try:
             return cls(
                 image_size=(int(size[0]), int(size[1])),
@@ -445,6 +523,7 @@ class Calibration:
                 inverse_depth_plane=check_vector(data["inverse_depth_plane"], f"{where}.inverse_depth_plane", dim=3),
                 reprojection_rms_m=check_number(data.get("reprojection_rms_m", 0.0), f"{where}.reprojection_rms_m", lo=0.0),
                 shelf=None if shelf is None else ShelfSpec.from_json(shelf, where=f"{where}.shelf"),
+                table=None if table is None else TableSpec.from_json(table, where=f"{where}.table"),
             )
         except DataFormatError:
             raise

@@ -54,8 +54,6 @@ class FeatureParams:
             histogram, their hue being noise (0-255).
         value_min: ... and pixels darker than this (0-255).
         top_percentile: the top height is this percentile of the blob's pixel heights.
-        object_depth_margin_m: a blob's pixel shows the object, not the surface behind it,
-            when it is nearer the camera than the background by more than this (m).
     """
 
     cell_m: float = 0.0005
@@ -65,7 +63,6 @@ class FeatureParams:
     saturation_min: int = 60
     value_min: int = 40
     top_percentile: float = 95.0
-    object_depth_margin_m: float = 0.001
 
     def __post_init__(self) -> None:
         if not 0 < self.cell_m < 0.05:
@@ -379,7 +376,6 @@ def blob_features(
     hue_bins: int,
     depth: npt.NDArray[np.float32] | None,
     support_height: float,
-    background_depth: npt.NDArray[np.float32] | None,
     shelf_pose: tuple[float, float, float] | None,
     params: FeatureParams = FeatureParams(),
 ) -> BlobFeatures | None:
@@ -393,10 +389,6 @@ def blob_features(
         depth: ndarray of shape (H, W), the depth image (m), or None without depth.
         support_height: height of the surface under the blob (table 0, shelf top), used
             for pixels without a valid depth.
-        background_depth: ndarray of shape (H, W), the background frame's depth (m):
-            pixels whose depth is the background's (a colour edge the depth does not
-            share) are left out of the footprint, when most of the blob's pixels are not
-            such; None to use every pixel.
         shelf_pose: (x, y, yaw) of the shelf in W, or None when it was not found.
         params: how to compute.
 
@@ -417,14 +409,6 @@ def blob_features(
             k = min(len(finite) - 1, int(params.top_percentile / 100.0 * (len(finite) - 1) + 0.5))
             top_height = float(np.partition(finite, k)[k])
         heights[~known] = support_height
-    if depth is not None and background_depth is not None:
-        nearer = np.take(background_depth.reshape(-1), flat) - np.take(depth.reshape(-1), flat)
-        use = nearer > params.object_depth_margin_m
-        # Too few pixels with object depth (a depth/colour mismatch): the colour decides.
-        if np.count_nonzero(use) >= 0.5 * len(flat):
-            flat = flat[use]
-            if not np.isscalar(heights):
-                heights = heights[use]
     points = geometry.points(flat, heights)
     mean_height = float(np.mean(heights))
     spacing = geometry.pixel_size * (1.0 - mean_height / geometry.camera_height)

@@ -1,14 +1,18 @@
 """The overhead-camera pipeline: images in, a world state of base percepts out.
 
-    perceiver = Perceiver(calibration, background_rgb, background_depth)
+    perceiver = Perceiver(calibration)
     state = perceiver.perceive(rgb, depth, time=t, concepts=library)
 
-Per frame (paper §III, DESIGN §3): background subtraction against the fixtures-alone
-frame, blobs split where objects touch (`perception.segmentation`), the seven base
-percepts of each blob on the table plane (`perception.features`), the shelf's pose from
-its marker (in `WorldState.landmarks["shelf"]`), then the grounded percepts of a concept
-library evaluated on top. What went wrong and could not be fixed is said in
-`WorldState.issues`; bad inputs raise `PerceptionInputError` naming the problem and the fix.
+The pipeline works from what a camera gives (DESIGN §3, docs/perception.md): the scene's
+colour and depth frames, and a calibration taken once for the session (the homography,
+the table plane, the table top's outline and the shelf's known box and marker), with,
+optionally, frames of the empty table (no shelf, no objects). Per frame: the shelf's pose
+from its marker; the objects as what rises above the surface under it, the table or the
+shelf top (`perception.fixtures`); blobs split where objects touch, by colour and shape
+(`perception.segmentation`); the seven base percepts of each blob on the table plane
+(`perception.features`); then the grounded percepts of a concept library evaluated on
+top. What went wrong and could not be fixed is said in `WorldState.issues`; bad inputs
+raise `PerceptionInputError` naming the problem and the fix.
 
 numpy and OpenCV only.
 """
@@ -30,13 +34,13 @@ from perception.features import (
     blob_features,
     marker_pose,
 )
+from perception.fixtures import FixtureParams, Fixtures, colour_object_mask
 from perception.percepts import BASE_PERCEPTS, PerceptSet
 from perception.segmentation import (
     Blob,
     MarkerPixels,
     SegmentationParams,
     colour_foreground,
-    depth_foreground,
     find_marker,
     segment,
 )
@@ -55,17 +59,19 @@ class PerceptionParams:
     """Parameters of the whole pipeline.
 
     Attributes:
-        segmentation: background subtraction and blob splitting.
+        segmentation: blob clean-up and splitting, the marker's colour.
+        fixtures: how objects are told from the table and the shelf.
         features: metric features.
         min_object_area_m2: footprints smaller than this are specks, not objects (m^2).
         max_object_area_m2: a footprint larger than this is more than one object (the
             largest object of the set, a book, is ~0.011 m^2) and is flagged merged (m^2).
-        marker_search_margin_px: the marker is searched for within this distance of
-            where the background frame shows it (px).
         marker_area_tolerance: the marker is seen whole when its area is within this
-            fraction of the shelf spec's; otherwise it is partly covered.
-        shelf_moved_m: a marker found this far from its place in the background frame
-            means the shelf moved since that frame (m).
+            fraction of the shelf spec's ...
+        marker_size_tolerance_m: ... and its length and width within this of the spec's
+            (m); otherwise it is partly covered, and its centre and axis are not the
+            marker's.
+        marker_memory_m: a partly covered marker whose centre lies within the marker
+            last seen whole (grown by this, m) shows the shelf where it was then.
         hidden_share: a blob whose surroundings are nearer the camera than its top along
             at least this share of its outline is partly hidden (say, by the shelf's edge).
         max_object_top_m: regions whose top (from depth) is higher than this above the
@@ -74,12 +80,13 @@ class PerceptionParams:
     """
 
     segmentation: SegmentationParams = SegmentationParams()
+    fixtures: FixtureParams = FixtureParams()
     features: FeatureParams = FeatureParams()
     min_object_area_m2: float = 1.5e-4
     max_object_area_m2: float = 0.016
-    marker_search_margin_px: int = 40
-    marker_area_tolerance: float = 0.35
-    shelf_moved_m: float = 0.01
+    marker_area_tolerance: float = 0.15
+    marker_size_tolerance_m: float = 0.003
+    marker_memory_m: float = 0.005
     hidden_share: float = 0.05
     max_object_top_m: float = 0.35
 
@@ -91,39 +98,58 @@ class PerceptionParams:
             )
         if not 0 < self.marker_area_tolerance < 1:
             raise ValueError(f"marker_area_tolerance={self.marker_area_tolerance!r} must lie in (0, 1)")
+        if not (math.isfinite(self.marker_memory_m) and self.marker_memory_m >= 0):
+            raise ValueError(f"marker_memory_m={self.marker_memory_m!r} must be a finite length >= 0 (m)")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class EmptyTable:
+    """Frames of the empty table taken once at calibration: no shelf, no objects, the
+    robot at home. Optional: without them the calibrated table plane stands in.
+
+    Attributes:
+        rgb: ndarray of shape (H, W, 3), uint8: its colour image.
+        depth: ndarray of shape (H, W), float (m): its depth image, or None.
+    """
+
+    rgb: npt.NDArray[np.uint8]
+    depth: npt.NDArray[np.floating] | None = None
 
 
 @dataclasses.dataclass(frozen=True)
 class _ShelfSighting:
     pose: tuple[float, float, float]
     marker: MarkerPose
-    bbox: tuple[int, int, int, int]
     whole: bool
 
 
 class Perceiver:
-    """Turns overhead RGB(-D) frames of one scene set-up into world states.
+    """Turns overhead RGB(-D) frames into world states.
+
+    It is given nothing of a scene but the scene's own frames: one perceiver may serve a
+    whole session. It remembers only the shelf's marker as last seen whole, so that an
+    object partly covering the marker later does not lose the shelf.
 
     Args:
-        calibration: the camera's calibration to the table (and the shelf's geometry).
-        background_rgb: ndarray of shape (H, W, 3), uint8: the fixtures alone (table and
-            shelf, no objects), taken when the scene was set up.
-        background_depth: ndarray of shape (H, W), float (m): its depth, or None.
+        calibration: the camera's calibration to the table, with the table top's outline
+            and the shelf's geometry (`Calibration.table`, `Calibration.shelf`).
+        empty_table: frames of the empty table from the calibration (optional): its depth
+            is then the surface objects rise above, and its colour, in a frame without
+            depth, tells objects on the table from the table.
         percepts: the base percepts to compute (a subset of `COMPUTED_PERCEPTS`; the hue
             histogram has the `hue` percept's dimension).
         params: the pipeline's parameters.
 
     Raises:
-        PerceptionInputError: a background frame that is missing, of the wrong shape or
-            type, or black.
+        PerceptionInputError: a calibration or empty-table frame of the wrong type or
+            shape, or a black empty-table frame.
     """
 
     def __init__(
         self,
         calibration: Calibration,
-        background_rgb: npt.NDArray[np.uint8],
-        background_depth: npt.NDArray[np.floating] | None = None,
         *,
+        empty_table: EmptyTable | None = None,
         percepts: PerceptSet = BASE_PERCEPTS,
         params: PerceptionParams = PerceptionParams(),
     ) -> None:
@@ -137,34 +163,38 @@ class Perceiver:
             raise PerceptionInputError(
                 f"perception cannot compute percepts {unknown}; it computes {', '.join(COMPUTED_PERCEPTS)}"
             )
-        if background_rgb is None:
+        if empty_table is not None and not isinstance(empty_table, EmptyTable):
             raise PerceptionInputError(
-                "background_rgb is None: background subtraction needs a frame of the fixtures alone "
-                "(table and shelf, objects hidden), rendered or taken when the scene is set up"
+                f"empty_table must be a perception.pipeline.EmptyTable(rgb, depth), got {type(empty_table).__name__}"
             )
         self.calibration = calibration
         self.percepts = percepts
         self.params = params
-        self.background_rgb = _check_rgb(background_rgb, calibration.image_size, what="background_rgb")
-        if not self.background_rgb.any():
-            raise PerceptionInputError(
-                "background_rgb is all black: the camera saw nothing when the background was taken "
-                "(lights off, renderer not ready?); take it again"
-            )
-        self.background_depth = (
-            None
-            if background_depth is None
-            else _check_depth(background_depth, calibration.image_size, what="background_depth")
+        self.empty_rgb = None
+        empty_depth = None
+        if empty_table is not None:
+            self.empty_rgb = _check_rgb(empty_table.rgb, calibration.image_size, what="empty_table.rgb")
+            if not self.empty_rgb.any():
+                raise PerceptionInputError(
+                    "empty_table.rgb is all black: the camera saw nothing when the empty table was taken "
+                    "(lights off, renderer not ready?); take it again"
+                )
+            if empty_table.depth is not None:
+                empty_depth = _check_depth(empty_table.depth, calibration.image_size, what="empty_table.depth")
+        self.fixtures = Fixtures(calibration, reference_depth=empty_depth, params=params.fixtures)
+        self._geometry: PixelGeometry = self.fixtures.geometry
+        self._marker_roi = self._marker_search_roi()
+        # Rows of the image the table top (and what stands on it) may be seen in.
+        self._rows = None if self._marker_roi is None else (
+            max(0, self._marker_roi[1]), min(calibration.image_size[1], self._marker_roi[1] + self._marker_roi[3])
         )
-        self._geometry = PixelGeometry.from_calibration(calibration)
-        self._support = self._support_heights()
-        background_hsv = cv2.cvtColor(self.background_rgb, cv2.COLOR_RGB2HSV)
-        self._background_shelf = self._sight_shelf(background_hsv, self.background_depth, roi=None)
+        self._last_whole: _ShelfSighting | None = None
 
     @property
-    def background_shelf_pose(self) -> tuple[float, float, float] | None:
-        """The shelf's pose (x, y, yaw) as the background frame shows it, or None."""
-        return None if self._background_shelf is None else self._background_shelf.pose
+    def background(self) -> str:
+        """What the pipeline was given besides the scene's frames: "empty_table_capture"
+        (frames of the empty table from the calibration) or "none"."""
+        return "none" if self.empty_rgb is None else "empty_table_capture"
 
     def perceive(
         self,
@@ -199,26 +229,23 @@ class Perceiver:
         if depth is not None and not _has_valid_depth(depth):
             issues.append("the depth image has no valid pixel: perceived from colour alone")
             depth = None
-        hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-        shelf = self._locate_shelf(hsv, depth, issues)
+        hsv = self._hsv(rgb)
+        marker = find_marker(hsv, roi=self._marker_roi, params=self.params.segmentation)
+        shelf = self._locate_shelf(marker, depth, issues)
         shelf_pose = None if shelf is None else shelf.pose
-
-        seg = self.params.segmentation
-        with_depth = depth is not None and self.background_depth is not None
-        foreground = colour_foreground(rgb, self.background_rgb, params=seg)
-        if with_depth:
-            foreground |= depth_foreground(depth, self.background_depth, params=seg)
-        blobs = segment(foreground, hsv, params=seg)
+        if self.calibration.shelf is not None and shelf_pose is None and depth is not None:
+            issues.append("without the shelf's pose its top may be taken for an object")
+        if depth is not None:
+            mask = self.fixtures.object_mask(depth, shelf_pose)
+        else:
+            mask = self._colour_mask(rgb, hsv, marker, shelf_pose)
+        blobs = segment(mask, hsv, params=self.params.segmentation)
 
         beliefs: list[Belief] = []
         for blob in blobs:
             belief = self._belief(blob, hsv, depth, shelf_pose, f"b{len(beliefs)}", issues)
             if belief is not None:
                 beliefs.append(belief)
-        if not beliefs and not blobs:
-            difference = int(cv2.absdiff(rgb, self.background_rgb).max())
-            if difference == 0:
-                issues.append("the frame equals the background frame: no objects in view")
         state = WorldState(
             tuple(beliefs),
             time=time,
@@ -227,6 +254,45 @@ class Perceiver:
         )
         concepts = list(concepts)
         return state.with_grounded(concepts) if concepts else state
+
+    def _hsv(self, rgb: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
+        """The frame in OpenCV's HSV, converted only in the rows where the table top may be
+        seen (objects and the marker lie there; zero elsewhere): the conversion is a
+        large share of a frame's time."""
+        if self._rows is None:
+            return cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
+        r0, r1 = self._rows
+        hsv = np.zeros_like(rgb)
+        hsv[r0:r1] = cv2.cvtColor(rgb[r0:r1], cv2.COLOR_RGB2HSV)
+        return hsv
+
+    def _colour_mask(
+        self,
+        rgb: npt.NDArray[np.uint8],
+        hsv: npt.NDArray[np.uint8],
+        marker: MarkerPixels | None,
+        shelf_pose: tuple[float, float, float] | None,
+    ) -> npt.NDArray[np.bool_]:
+        """Objects in a frame without depth: saturated pixels over the table (not the
+        marker's), and with the empty table's colour, pixels unlike it off the shelf."""
+        seg = self.params.segmentation
+        exclude = None
+        if marker is not None:
+            exclude = np.zeros(hsv.shape[:2], np.uint8)
+            exclude[marker.rows, marker.cols] = 1
+            exclude = cv2.dilate(exclude, np.ones((5, 5), np.uint8)) > 0
+        region = self.fixtures.table_region()
+        mask = colour_object_mask(
+            hsv, saturation_min=seg.saturation_min, value_min=seg.value_min, region=region, exclude=exclude
+        )
+        if self.empty_rgb is not None:
+            unlike = colour_foreground(rgb, self.empty_rgb, params=seg)
+            if shelf_pose is not None and self.calibration.shelf is not None:
+                unlike &= ~self.fixtures.shelf_region(shelf_pose, grow_px=3)
+            if region is not None:
+                unlike &= region
+            mask |= unlike
+        return mask
 
     def _belief(
         self,
@@ -244,7 +310,6 @@ class Perceiver:
             hue_bins=self.percepts["hue"].dim if "hue" in self.percepts else 16,
             depth=depth,
             support_height=self._support_height(blob, shelf_pose),
-            background_depth=self.background_depth if depth is not None else None,
             shelf_pose=shelf_pose,
             params=self.params.features,
         )
@@ -296,11 +361,11 @@ class Perceiver:
         ex0, ey0 = max(0, x0 - pad), max(0, y0 - pad)
         ex1, ey1 = min(width, x0 + w + pad), min(height, y0 + h + pad)
         window = depth[ey0:ey1, ex0:ex1]
-        # Nearer than the top by the depth threshold, at the blob's centre (the camera
+        # Nearer than the top by the rise threshold, at the blob's centre (the camera
         # looks straight down: depth varies little across one object).
         geometry = self._geometry
         top_depth = float(geometry.table_depth[y0 + h // 2, x0 + w // 2]) * (
-            1.0 - (top_height + self.params.segmentation.depth_threshold_m) / geometry.camera_height
+            1.0 - (top_height + self.params.fixtures.rise_m) / geometry.camera_height
         )
         if not float(window.min()) < top_depth:
             return 0.0
@@ -323,90 +388,95 @@ class Perceiver:
             values["shelf_location"] = features.shelf_location
         return {name: value for name, value in values.items() if name in self.percepts}
 
-    def _support_heights(self) -> npt.NDArray[np.float32] | None:
-        """Height above the table of the fixture surface each pixel sees (table or shelf
-        top), from the background depth; None without it."""
-        if self.background_depth is None:
-            return None
-        h = self._geometry.height_image(self.background_depth)
-        return np.where(np.isfinite(h), h, 0.0).astype(np.float32)
-
     def _support_height(self, blob: Blob, shelf_pose: tuple[float, float, float] | None) -> float:
-        """Height of the surface an object rests on, seen at the centre of its blob: from
-        the background depth, else the shelf top when that point is on the shelf, else
-        the table."""
-        x0, y0, w, h = blob.bbox
-        u, v = x0 + w // 2, y0 + h // 2
-        if self._support is not None:
-            return float(self._support[v, u])
+        """Height of the surface an object rests on, for its pixels without a valid depth:
+        the shelf top when the centre of its blob, seen at the shelf top's height, lies on
+        the shelf's top, else the table."""
         shelf = self.calibration.shelf
         if shelf is None or shelf_pose is None:
             return 0.0
-        uv = np.array([float(u), float(v)])
-        p_W = self.calibration.correct_for_height(self.calibration.table_point(uv), shelf.top_height)
+        x0, y0, w, h = blob.bbox
+        g = self._geometry
+        u, v = x0 + w // 2, y0 + h // 2
+        # The centre pixel's point at the shelf top's height (scalars: this runs per blob).
+        scale = 1.0 - shelf.top_height / g.camera_height
+        px = g.p_WC[0] + (float(g.table_x[v, u]) - g.p_WC[0]) * scale
+        py = g.p_WC[1] + (float(g.table_y[v, u]) - g.p_WC[1]) * scale
         x, y, yaw = shelf_pose
         c, s = math.cos(yaw), math.sin(yaw)
-        dx, dy = p_W[0] - x, p_W[1] - y
+        dx, dy = px - x, py - y
         on_top = abs(c * dx + s * dy) <= shelf.size[0] / 2 and abs(-s * dx + c * dy) <= shelf.size[1] / 2
         return shelf.top_height if on_top else 0.0
 
-    def _sight_shelf(
-        self,
-        hsv: npt.NDArray[np.uint8],
-        depth: npt.NDArray[np.floating] | None,
-        *,
-        roi: tuple[int, int, int, int] | None,
+    def _marker_search_roi(self) -> tuple[int, int, int, int] | None:
+        """Where the marker may be seen: over the table top (at the table and at the shelf
+        top's height), or the whole image without the table's outline."""
+        table = self.calibration.table
+        if table is None:
+            return None
+        top = 0.0 if self.calibration.shelf is None else self.calibration.shelf.top_height
+        corners = table.corners()
+        p_W = np.vstack(
+            [np.column_stack([corners, np.full(4, self.calibration.table_z + h)]) for h in (0.0, top)]
+        )
+        uv = self.calibration.world_to_pixel(p_W)
+        x0, y0 = np.floor(uv.min(axis=0)).astype(int) - 2
+        x1, y1 = np.ceil(uv.max(axis=0)).astype(int) + 2
+        return int(x0), int(y0), int(x1 - x0 + 1), int(y1 - y0 + 1)
+
+    def _sight_shelf(self, pixels: MarkerPixels, depth: npt.NDArray[np.floating] | None) -> _ShelfSighting:
+        """The shelf's pose from its marker's pixels in one frame."""
+        spec = self.calibration.shelf
+        assert spec is not None
+        pose = marker_pose(pixels, self._geometry, top_height=spec.top_height, depth=depth)
+        ratio = pose.area / spec.marker_area()
+        tolerance = self.params.marker_size_tolerance_m
+        whole = (
+            abs(ratio - 1.0) <= self.params.marker_area_tolerance
+            and abs(pose.length - spec.marker_size[0]) <= tolerance
+            and abs(pose.width - spec.marker_size[1]) <= tolerance
+            and not pixels.touches_border
+        )
+        return _ShelfSighting(pose=spec.shelf_pose_from_marker(pose.p_WM, pose.axis_angle), marker=pose, whole=whole)
+
+    def _locate_shelf(
+        self, marker: MarkerPixels | None, depth: npt.NDArray[np.floating] | None, issues: list[str]
     ) -> _ShelfSighting | None:
-        """The shelf's pose from its marker in one frame, or None without marker or shelf."""
+        """The shelf in this frame, from its marker. A marker partly covered (by an object
+        on the shelf, or the robot's hand) gives no reliable pose of its own; when what
+        shows of it lies where the marker was last seen whole, the shelf stands where it
+        stood then."""
         spec = self.calibration.shelf
         if spec is None:
             return None
-        pixels = find_marker(hsv, roi=roi, params=self.params.segmentation)
-        if pixels is None:
+        if marker is None:
+            issues.append("shelf marker not found: no shelf pose, shelf_location left out of every belief")
             return None
-        pose = marker_pose(pixels, self._geometry, top_height=spec.top_height, depth=depth)
-        ratio = pose.area / spec.marker_area()
-        whole = abs(ratio - 1.0) <= self.params.marker_area_tolerance and not pixels.touches_border
-        return _ShelfSighting(
-            pose=spec.shelf_pose_from_marker(pose.p_WM, pose.axis_angle),
-            marker=pose,
-            bbox=_bbox(pixels),
-            whole=whole,
+        current = self._sight_shelf(marker, depth)
+        if current.whole:
+            self._last_whole = current
+            return current
+        last = self._last_whole
+        if last is not None and self._within(current.marker, last.marker):
+            return last
+        issues.append(
+            "the shelf marker is only partly visible (covered, or at the image border): the shelf's pose "
+            "(and every shelf_location) may be off"
         )
+        return current
 
-    def _locate_shelf(
-        self, hsv: npt.NDArray[np.uint8], depth: npt.NDArray[np.floating] | None, issues: list[str]
-    ) -> _ShelfSighting | None:
-        """The shelf in this frame; its marker may be partly covered by an object on the
-        shelf, and then the background frame's sighting stands in."""
-        if self.calibration.shelf is None:
-            return None
-        background = self._background_shelf
-        roi = None
-        if background is not None:
-            m = self.params.marker_search_margin_px
-            x0, y0, w, h = background.bbox
-            roi = (x0 - m, y0 - m, w + 2 * m, h + 2 * m)
-        current = self._sight_shelf(hsv, depth, roi=roi)
-        if current is not None and current.whole:
-            if background is not None:
-                moved = math.hypot(current.pose[0] - background.pose[0], current.pose[1] - background.pose[1])
-                if moved > self.params.shelf_moved_m:
-                    issues.append(
-                        f"the shelf moved {moved * 100:.1f} cm since the background frame: "
-                        "take a new background frame, objects near the shelf may be mis-segmented"
-                    )
-            return current
-        if background is not None:
-            return background
-        if current is not None:
-            issues.append(
-                "the shelf marker is only partly visible and the background frame does not show it: "
-                "the shelf's pose (and every shelf_location) may be off"
-            )
-            return current
-        issues.append("shelf marker not found: no shelf pose, shelf_location left out of every belief")
-        return None
+    def _within(self, partial: MarkerPose, whole: MarkerPose) -> bool:
+        """Whether a partly seen marker's centre lies on the marker seen whole (grown by
+        `marker_memory_m`), and it is no longer than that one: the same marker, unmoved."""
+        c, s = math.cos(whole.axis_angle), math.sin(whole.axis_angle)
+        d = partial.p_WM - whole.p_WM
+        along, across = abs(c * d[0] + s * d[1]), abs(-s * d[0] + c * d[1])
+        m = self.params.marker_memory_m
+        return (
+            along <= 0.5 * whole.length + m
+            and across <= 0.5 * whole.width + m
+            and partial.length <= whole.length + 2 * m
+        )
 
 
 def _has_valid_depth(depth: npt.NDArray[np.float32]) -> bool:
@@ -414,11 +484,6 @@ def _has_valid_depth(depth: npt.NDArray[np.float32]) -> bool:
     decides, a whole-frame test costing a tenth of the frame budget."""
     sample = depth[::4, ::4]
     return bool(np.any((sample > 0) & (sample < np.inf))) or bool(np.any((depth > 0) & (depth < np.inf)))
-
-
-def _bbox(pixels: MarkerPixels) -> tuple[int, int, int, int]:
-    x0, y0 = int(pixels.cols.min()), int(pixels.rows.min())
-    return x0, y0, int(pixels.cols.max()) - x0 + 1, int(pixels.rows.max()) - y0 + 1
 
 
 def _check_rgb(image: object, size: tuple[int, int], *, what: str) -> npt.NDArray[np.uint8]:

@@ -1,9 +1,8 @@
-"""Segmentation of the overhead images into object blobs, and the shelf marker.
+"""Segmentation of an object mask into blobs, and the shelf marker.
 
-Background subtraction against a frame of the fixtures alone (table and shelf), as in the
-paper: a pixel is foreground where its colour differs from the background frame's, or,
-with depth, where it is nearer the camera than the background. Morphology removes
-specks, holes are filled, and every connected component becomes a blob.
+The object mask comes from depth (`perception.fixtures`: what rises above the table or
+the shelf top), or without depth from colour. Morphology removes specks, holes are
+filled, and every connected component becomes a blob.
 
 Objects that touch form one component. Such a blob is split where the evidence allows:
 by colour (two hue modes: objects of different colours) and by shape (two deep
@@ -25,13 +24,11 @@ UInt8Image = npt.NDArray[np.uint8]
 
 @dataclasses.dataclass(frozen=True)
 class SegmentationParams:
-    """Thresholds of background subtraction and blob splitting.
+    """Thresholds of blob clean-up and splitting, and the marker's colour.
 
     Attributes:
-        colour_threshold: a pixel is foreground where some RGB channel differs from the
-            background's by more than this (0-255).
-        depth_threshold_m: ... or where it is nearer the camera than the background by
-            more than this (m); objects are at least ~2 cm tall.
+        colour_threshold: without depth, a pixel over the table is an object where some
+            RGB channel differs from the empty table's by more than this (0-255).
         open_px: side of the square opening that removes specks (px, odd; 1 = none).
         min_area_px: components (and split parts) smaller than this are dropped (px).
         saturation_min: pixels less saturated than this carry no hue (0-255).
@@ -49,7 +46,6 @@ class SegmentationParams:
     """
 
     colour_threshold: int = 30
-    depth_threshold_m: float = 0.006
     open_px: int = 3
     min_area_px: int = 60
     saturation_min: int = 60
@@ -65,8 +61,6 @@ class SegmentationParams:
     def __post_init__(self) -> None:
         if not 0 <= self.colour_threshold <= 255:
             raise ValueError(f"colour_threshold={self.colour_threshold!r} must lie in [0, 255]")
-        if not self.depth_threshold_m > 0:
-            raise ValueError(f"depth_threshold_m={self.depth_threshold_m!r} must be > 0 (m)")
         if self.open_px < 1 or self.open_px % 2 == 0:
             raise ValueError(f"open_px={self.open_px!r} must be an odd number >= 1")
         if self.min_area_px < 1:
@@ -120,59 +114,16 @@ class Blob:
         return x0 <= 0 or y0 <= 0 or x0 + w >= width or y0 + h >= height
 
 
-def foreground_mask(
-    rgb: UInt8Image,
-    background_rgb: UInt8Image,
-    *,
-    depth: npt.NDArray[np.floating] | None = None,
-    background_depth: npt.NDArray[np.floating] | None = None,
-    params: SegmentationParams = SegmentationParams(),
-) -> npt.NDArray[np.bool_]:
-    """Pixels that differ from the background frame, before any clean-up: in colour, or
-    (with both depth images) in depth.
-
-    Args:
-        rgb: ndarray of shape (H, W, 3), uint8, the current frame.
-        background_rgb: ndarray of shape (H, W, 3), uint8, the fixtures alone.
-        depth: ndarray of shape (H, W), float, the current depth (m), or None.
-        background_depth: ndarray of shape (H, W), float, the fixtures' depth (m), or None.
-        params: thresholds.
-
-    Returns:
-        ndarray of shape (H, W), bool.
-    """
-    colour = colour_foreground(rgb, background_rgb, params=params)
-    if depth is None or background_depth is None:
-        return colour
-    return colour | depth_foreground(depth, background_depth, params=params)
-
-
 def colour_foreground(
-    rgb: UInt8Image, background_rgb: UInt8Image, *, params: SegmentationParams = SegmentationParams()
+    rgb: UInt8Image, reference_rgb: UInt8Image, *, params: SegmentationParams = SegmentationParams()
 ) -> npt.NDArray[np.bool_]:
-    """Pixels where some colour channel differs from the background's by more than the
-    colour threshold."""
+    """Pixels where some colour channel differs from a reference frame's (the empty
+    table's) by more than the colour threshold."""
     # Each channel thresholded, then "any channel" as a non-zero grey level (every channel
     # has a positive weight in the grey conversion): a tenth of the time of numpy's max
     # over the channel axis, which would take a large share of the frame's budget.
-    _, over = cv2.threshold(cv2.absdiff(rgb, background_rgb), params.colour_threshold, 255, cv2.THRESH_BINARY)
+    _, over = cv2.threshold(cv2.absdiff(rgb, reference_rgb), params.colour_threshold, 255, cv2.THRESH_BINARY)
     return cv2.cvtColor(over, cv2.COLOR_RGB2GRAY) > 0
-
-
-def depth_foreground(
-    depth: npt.NDArray[np.floating],
-    background_depth: npt.NDArray[np.floating],
-    *,
-    params: SegmentationParams = SegmentationParams(),
-) -> npt.NDArray[np.bool_]:
-    """Pixels nearer the camera than the background by more than the depth threshold
-    (pixels without a valid depth in either image are not)."""
-    nearer = cv2.subtract(
-        background_depth.astype(np.float32, copy=False), depth.astype(np.float32, copy=False)
-    )
-    # NaN compares false, and zero or negative depths are no measurement: pixels without
-    # a depth are not foreground by depth.
-    return (nearer > params.depth_threshold_m) & (depth > 0)
 
 
 def segment(
@@ -184,7 +135,8 @@ def segment(
     """Blobs of a foreground mask: cleaned, hole-filled, touching objects split.
 
     Args:
-        foreground: ndarray of shape (H, W), bool, from `foreground_mask`.
+        foreground: ndarray of shape (H, W), bool: the object mask
+            (`perception.fixtures.Fixtures.object_mask`).
         hsv: ndarray of shape (H, W, 3), uint8, the frame in OpenCV's HSV (hue 0-180).
         params: thresholds.
 

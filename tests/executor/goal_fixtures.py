@@ -53,7 +53,7 @@ def ground_truth_goal_fixture(world: World, task: str, *, seed: int = 0, layouts
         layout = sample_layout(scenario, rng, task=task)
         world.apply_layout(context, layout)
         world.settle(world.make_simulator(context), max_time=0.5)
-        perceiver = make_perceiver(world, context)
+        perceiver = make_perceiver(world)
         state = perceiver.perceive(*world.render(context))
         poses = world.object_poses(context)
         for belief in state.beliefs:

@@ -99,7 +99,6 @@ def test_without_a_faults_section_nothing_changes(plain):
     rgb, depth = camera.capture(context)
     exact_rgb, exact_depth = world.render(context)
     assert np.array_equal(rgb, exact_rgb) and np.array_equal(depth, exact_depth)
-    assert np.array_equal(camera.background(context)[0], world.render_background(context)[0])
     assert rng.bit_generator.state == before
     # The pads keep the model's friction.
     assert _pad_friction(world) == [(1.0, 1.0)] * 4
@@ -292,7 +291,7 @@ def test_a_knocked_over_object_lies_on_its_side_and_is_seen():
     world.settle(world.make_simulator(context), max_time=1.0)
     poses = world.object_poses(context)
     assert all(abs(poses[n].rotation().matrix()[2, 1]) > 0.99 for n in ("teabag_green", "pill_bottle_orange"))
-    state = make_perceiver(world, context).perceive(*world.render(context))
+    state = make_perceiver(world).perceive(*world.render(context))
     names = match_beliefs(state.beliefs, {n: X.translation()[:2] for n, X in poses.items()})
     seen = {name: state.belief(belief_id) for belief_id, name in names.items()}
     # The tea bag on its edge is seen as a 2 cm wide blob, the bottle as its side.

@@ -1,11 +1,12 @@
 """The built world: structure, resting objects, and the camera model against the renders."""
 
+import dataclasses
 import math
 
 import numpy as np
 import pytest
 
-from executor.layout import sample_layout
+from executor.layout import Layout, sample_layout
 from executor.scenario import load_scenario
 from executor.tasks import ShelfPose, shelf_polygon
 from executor.world import build_world
@@ -134,25 +135,25 @@ def test_colours_render_with_their_hue(world, scenario):
     assert np.median(hsv[..., 1][table]) < 60
 
 
-def test_background_shows_the_fixtures_only(world, scenario):
-    layout = sample_layout(scenario, np.random.default_rng(5))
+def test_the_fixtures_render_at_their_known_dimensions(world, scenario):
+    # Perception knows the fixtures only by the scenario's numbers (DESIGN §3): the shelf
+    # top is seen at its height where the layout puts the shelf, the table at its plane.
+    shelf = sample_layout(scenario, np.random.default_rng(5)).shelf
+    layout = Layout(shelf, {}, {})
     context = world.create_context()
     world.apply_layout(context, layout)
-    rgb, _ = world.render(context)
-    background, background_depth = world.render_background(context)
-    labels = world.render_labels(context)
-    object_pixels = np.isin(labels, [world.object_label(n) for n in world.object_names])
-    differs = np.any(rgb != background, axis=2)
-    # Everything that differs is an object (or its immediate border), nothing else changed.
-    assert differs[object_pixels].mean() > 0.95
-    assert differs[~object_pixels].mean() < 0.01
-    # The caller's context still has its objects.
-    assert set(world.object_poses(context)) == set(layout.poses)
-    # At another shelf pose the shelf moves in the background frame.
-    moved = ShelfPose(layout.shelf.x + 0.02, layout.shelf.y, layout.shelf.yaw)
-    other, _ = world.render_background(context, moved)
-    assert np.any(other != background)
+    _, depth = world.render(context)
     camera = world.camera_model()
-    centre = camera.project(np.r_[shelf_polygon(scenario, layout.shelf).mean(0), scenario.shelf_z()])
-    u, v = np.round(centre).astype(int)
-    assert background_depth[v, u] == pytest.approx(camera.depth_of([0, 0, scenario.shelf_z()]), abs=1e-3)
+    centre = shelf_polygon(scenario, layout.shelf).mean(0)
+    u, v = np.round(camera.project(np.r_[centre, scenario.shelf_z()])).astype(int)
+    assert depth[v, u] == pytest.approx(camera.depth_of(np.r_[centre, scenario.shelf_z()]), abs=1e-4)
+    # Moved 2 cm along its width, the shelf's top is seen 2 cm further that way.
+    moved_centre = shelf.to_world([0.0, 0.02])
+    moved = ShelfPose(float(moved_centre[0]), float(moved_centre[1]), shelf.yaw)
+    world.apply_layout(context, dataclasses.replace(layout, shelf=moved))
+    edge = shelf.to_world([0.0, 0.5 * scenario.shelf.size[1] + 0.01])
+    u, v = np.round(camera.project(np.r_[edge, scenario.shelf_z()])).astype(int)
+    assert world.render(context)[1][v, u] == pytest.approx(camera.depth_of(np.r_[edge, scenario.shelf_z()]), abs=1e-4)
+    table_point = np.r_[scenario.table.center_xy[0], scenario.table.center_xy[1] - 0.4, scenario.table.top_z]
+    u, v = np.round(camera.project(table_point)).astype(int)
+    assert depth[v, u] == pytest.approx(camera.depth_of(table_point), abs=1e-4)

@@ -1,8 +1,10 @@
 """Small exact scenes for perception tests: a numpy ray caster of boxes and cylinders.
 
-An overhead pinhole camera (perception.camera.CameraModel) looks at a table plane, an
-optional shelf platform with a magenta marker strip, and objects: boxes (tea bags,
-books), upright cylinders (pill bottles) and cylinders lying down (markers). Every pixel's
+An overhead pinhole camera (perception.camera.CameraModel) looks at a table top (a
+rectangle, with the floor 0.75 m below around it, optionally tilted), an optional shelf
+platform with a magenta marker strip, and objects: boxes (tea bags, books), upright
+cylinders (pill bottles) and cylinders lying down (markers); a box beside the table
+stands in for the robot's torso. Every pixel's
 ray is intersected exactly with every shape, so colour and depth agree to the pixel and
 perspective (tall objects seen from the side, the raised shelf) is as a real camera has
 it. Colours are given as OpenCV hues; faces are shaded by their tilt, which changes value,
@@ -16,11 +18,13 @@ import math
 import cv2
 import numpy as np
 
-from perception.calibration import Calibration, ShelfSpec
+from perception.calibration import Calibration, ShelfSpec, TableSpec
 from perception.camera import CameraModel
 
 TABLE_Z = 0.75
 TABLE_RGB = (190, 182, 165)
+FLOOR_RGB = (110, 110, 110)
+TABLE = TableSpec(centre=(0.34, 0.0), size=(0.50, 0.90))
 SHELF_RGB = (215, 215, 210)
 MARKER_HUE = 163
 HUES = {"red": 5.6, "orange": 16.9, "yellow": 28.1, "green": 61.9, "blue": 106.9, "purple": 140.6}
@@ -38,8 +42,10 @@ def overhead_camera(width: int = 640, height: int = 480, *, fov_y: float = math.
     return CameraModel.from_fov(width, height, fov_y, X_WC)
 
 
-def calibration_of(camera: CameraModel, *, shelf: ShelfSpec | None = SHELF) -> Calibration:
-    return Calibration.from_camera(camera, TABLE_Z, shelf=shelf)
+def calibration_of(
+    camera: CameraModel, *, shelf: ShelfSpec | None = SHELF, table: TableSpec | None = TABLE
+) -> Calibration:
+    return Calibration.from_camera(camera, TABLE_Z, shelf=shelf, table=table)
 
 
 def rgb_of_hue(hue: float, saturation: int = 220, value: int = 210) -> np.ndarray:
@@ -190,12 +196,30 @@ def _window(camera: CameraModel, centre, half_extent: float, height: float) -> n
     return (v * camera.width + u).ravel()
 
 
-def render(camera: CameraModel, objects=(), shelf: Shelf | None = None, *, noise: float = 0.0, seed: int = 0):
-    """(rgb, depth) of the scene: (H, W, 3) uint8 and (H, W) float32 camera-frame z (m)."""
+def render(
+    camera: CameraModel,
+    objects=(),
+    shelf: Shelf | None = None,
+    *,
+    noise: float = 0.0,
+    depth_noise: float = 0.0,
+    seed: int = 0,
+    table: TableSpec = TABLE,
+    tilt: float = 0.0,
+):
+    """(rgb, depth) of the scene: (H, W, 3) uint8 and (H, W) float32 camera-frame z (m).
+
+    The table top is `table`'s rectangle, its surface z = TABLE_Z + tilt (x - x_table)
+    (`tilt` a slope, m per m); beyond it the floor. Colour and depth noise are Gaussian,
+    with standard deviations `noise` (0-255) and `depth_noise` (m)."""
     o, d_all = _rays(camera)
-    n = len(d_all)
-    best_t = (TABLE_Z - o[2]) / d_all[:, 2]
-    colour = np.tile(np.array(TABLE_RGB, np.float64), (n, 1))
+    cx = table.centre[0]
+    # The (tilted) table plane, then the floor where its point lies off the top.
+    best_t = (TABLE_Z + tilt * (o[0] - cx) - o[2]) / (d_all[:, 2] - tilt * d_all[:, 0])
+    p = o + best_t[:, None] * d_all
+    on_table = table.contains(p[:, 0], p[:, 1])
+    best_t = np.where(on_table, best_t, (TABLE_Z - 0.75 - o[2]) / d_all[:, 2])
+    colour = np.where(on_table[:, None], np.array(TABLE_RGB, np.float64), np.array(FLOOR_RGB, np.float64))
     light = np.array([0.2, 0.1, 1.0]) / np.linalg.norm([0.2, 0.1, 1.0])
 
     def paint(index, t, normal, rgb):
@@ -247,8 +271,11 @@ def render(camera: CameraModel, objects=(), shelf: Shelf | None = None, *, noise
             paint(index, *_hit_cylinder_lying(o, d_all[index], centre, obj.radius, obj.length / 2, obj.yaw), rgb)
         else:
             raise TypeError(f"unknown shape {obj!r}")
+    rng = np.random.default_rng(seed)
     if noise > 0:
-        colour = colour + np.random.default_rng(seed).normal(0.0, noise, colour.shape)
+        colour = colour + rng.normal(0.0, noise, colour.shape)
+    if depth_noise > 0:
+        best_t = best_t + rng.normal(0.0, depth_noise, best_t.shape)
     rgb = np.clip(np.rint(colour), 0, 255).astype(np.uint8).reshape(camera.height, camera.width, 3)
     depth = best_t.astype(np.float32).reshape(camera.height, camera.width)
     return rgb, depth

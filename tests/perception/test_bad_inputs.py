@@ -11,8 +11,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from perception.percepts import PerceptSet, PerceptSpec
-from perception.pipeline import PerceptionInputError, Perceiver
-from tests.perception.raycast_scenes import SHELF, Shelf, calibration_of, drawn_background, overhead_camera
+from perception.pipeline import EmptyTable, PerceptionInputError, Perceiver
+from tests.perception.raycast_scenes import SHELF, Shelf, calibration_of, overhead_camera, render
 
 H, W = 240, 320
 
@@ -24,18 +24,28 @@ def calibration():
 
 @pytest.fixture(scope="module")
 def perceiver(calibration):
-    background = drawn_background(calibration, Shelf(0.34, 0.0))
-    return Perceiver(calibration, background, np.ones((H, W), np.float32))
+    return Perceiver(calibration)
 
 
-def test_a_missing_background_is_refused_with_the_fix(calibration):
-    with pytest.raises(PerceptionInputError, match="background_rgb is None.*fixtures alone"):
-        Perceiver(calibration, None)
+@pytest.fixture(scope="module")
+def empty_scene(calibration):
+    """A frame of the shelf on the table, nothing else (colour, depth)."""
+    return render(overhead_camera(W, H, fov_y=math.radians(40.0), centre=(0.34, 0.0)), (), Shelf(0.34, 0.0))
 
 
-def test_a_black_background_is_refused(calibration):
-    with pytest.raises(PerceptionInputError, match="background_rgb is all black"):
-        Perceiver(calibration, np.zeros((H, W, 3), np.uint8))
+def test_a_frame_of_the_fixtures_is_no_longer_an_argument(calibration, empty_scene):
+    # The pipeline takes no frame of the scene's fixtures: a real robot has none.
+    with pytest.raises(TypeError):
+        Perceiver(calibration, empty_scene[0])
+
+
+def test_empty_table_frames_of_the_wrong_kind_are_refused(calibration):
+    with pytest.raises(PerceptionInputError, match=r"EmptyTable\(rgb, depth\), got ndarray"):
+        Perceiver(calibration, empty_table=np.ones((H, W, 3), np.uint8))
+    with pytest.raises(PerceptionInputError, match="empty_table.rgb is all black"):
+        Perceiver(calibration, empty_table=EmptyTable(np.zeros((H, W, 3), np.uint8)))
+    with pytest.raises(PerceptionInputError, match="empty_table.depth is 321x240 px"):
+        Perceiver(calibration, empty_table=EmptyTable(np.ones((H, W, 3), np.uint8), np.ones((H, W + 1), np.float32)))
 
 
 @pytest.mark.parametrize(
@@ -65,9 +75,9 @@ def test_a_frame_of_the_wrong_shape_or_type(perceiver, image, message):
         (np.zeros((H, W, 3), np.float32), "expected \\(240, 320\\)"),
     ],
 )
-def test_a_depth_image_of_the_wrong_shape_or_type(perceiver, depth, message):
+def test_a_depth_image_of_the_wrong_shape_or_type(perceiver, empty_scene, depth, message):
     with pytest.raises(PerceptionInputError, match=message):
-        perceiver.perceive(perceiver.background_rgb, depth)
+        perceiver.perceive(empty_scene[0], depth)
 
 
 def test_an_all_black_frame_gives_an_empty_state_with_the_reason(perceiver):
@@ -76,27 +86,28 @@ def test_an_all_black_frame_gives_an_empty_state_with_the_reason(perceiver):
     assert state.issues == ("the frame is all black (no light or no render): nothing perceived",)
 
 
-def test_the_background_itself_gives_no_beliefs(perceiver):
-    state = perceiver.perceive(perceiver.background_rgb.copy())
+def test_the_fixtures_alone_give_no_beliefs(perceiver, empty_scene):
+    for depth in (empty_scene[1], None):
+        state = perceiver.perceive(*((empty_scene[0],) if depth is None else empty_scene))
+        assert len(state) == 0 and state.issues == ()
+        assert state.landmarks["shelf"] == pytest.approx((0.34, 0.0, 0.0), abs=0.001)
+
+
+def test_a_depth_image_without_valid_pixels_falls_back_to_colour(perceiver, empty_scene):
+    state = perceiver.perceive(empty_scene[0], np.full((H, W), np.nan, np.float32))
     assert len(state) == 0
-    assert "the frame equals the background frame: no objects in view" in state.issues
-    assert "shelf" in state.landmarks
-
-
-def test_a_depth_image_without_valid_pixels_falls_back_to_colour(perceiver):
-    state = perceiver.perceive(perceiver.background_rgb.copy(), np.full((H, W), np.nan, np.float32))
-    assert any("depth image has no valid pixel" in issue for issue in state.issues)
+    assert state.issues == ("the depth image has no valid pixel: perceived from colour alone",)
 
 
 def test_percepts_perception_cannot_compute_are_refused(calibration):
     percepts = PerceptSet([PerceptSpec("weight", 1, 0.1)])
     with pytest.raises(PerceptionInputError, match=r"cannot compute percepts \['weight'\]"):
-        Perceiver(calibration, drawn_background(calibration), percepts=percepts)
+        Perceiver(calibration, percepts=percepts)
 
 
 def test_a_wrong_calibration_type_is_refused():
     with pytest.raises(PerceptionInputError, match="Calibration.from_camera"):
-        Perceiver({"H": 1}, np.ones((H, W, 3), np.uint8))
+        Perceiver({"H": 1})
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])

@@ -1,5 +1,6 @@
 """The whole pipeline on scenes with known answers: flat shapes drawn with OpenCV through
-the calibration, and ray-cast scenes where perspective and depth matter."""
+the calibration (colour alone), and ray-cast scenes where perspective and depth matter.
+The pipeline gets the calibration and each scene's frames, nothing else."""
 
 import dataclasses
 import math
@@ -63,15 +64,15 @@ def nearest(state, xy):
 
 
 def test_flat_shapes_drawn_through_the_homography(calibration):
-    background = drawn_background(calibration, SHELF)
     objects = [
         ((0.22, -0.30), TEABAG, 0.4, "green"),
         ((0.47, 0.28), (0.13, 0.085), -1.1, "blue"),
         ((0.20, 0.25), (0.135, 0.018), 2.0, "red"),
     ]
-    image = background.copy()
+    image = drawn_background(calibration, SHELF)
     draw_polygons(image, calibration, [(rectangle(c, s, yaw), rgb_of_hue(HUES[col])) for c, s, yaw, col in objects])
-    state = Perceiver(calibration, background).perceive(image, time=2.5)
+    # Without depth, the objects are the saturated pixels over the table.
+    state = Perceiver(calibration).perceive(image, time=2.5)
     assert len(state) == 3 and state.time == 2.5 and state.issues == ()
     x, y, yaw = state.landmarks["shelf"]
     assert (x, y) == pytest.approx((SHELF.x, SHELF.y), abs=0.001)
@@ -97,11 +98,10 @@ def test_flat_shapes_drawn_through_the_homography(calibration):
 
 
 def test_a_flat_shape_on_the_shelf_is_corrected_for_the_shelf_height(calibration):
-    background = drawn_background(calibration, SHELF)
-    image = background.copy()
+    image = drawn_background(calibration, SHELF)
     p_W = np.array([SHELF.x - 0.03, SHELF.y + 0.07])
     draw_polygons(image, calibration, [(rectangle(p_W, TEABAG, 0.2), rgb_of_hue(HUES["yellow"]))], height=0.12)
-    (belief,) = Perceiver(calibration, background).perceive(image).beliefs
+    (belief,) = Perceiver(calibration).perceive(image).beliefs
     # Without the shelf's height the homography would place it ~1 cm further out.
     assert np.hypot(*(belief["location"] - p_W)) < 0.0005
     assert belief["width"][0] == pytest.approx(polygon_shape(rectangle(p_W, TEABAG, 0.2)).width, abs=0.0015)
@@ -109,25 +109,23 @@ def test_a_flat_shape_on_the_shelf_is_corrected_for_the_shelf_height(calibration
 
 def test_perspective_of_a_tall_bottle_needs_depth(camera, calibration):
     bottle = Upright(0.20, -0.36, 0.021, 0.075)
-    background, background_depth = render(camera, (), SHELF)
     rgb, depth = render(camera, [bottle], SHELF)
-    (with_depth,) = Perceiver(calibration, background, background_depth).perceive(rgb, depth).beliefs
+    (with_depth,) = Perceiver(calibration).perceive(rgb, depth).beliefs
     assert np.hypot(*(with_depth["location"] - (bottle.x, bottle.y))) < 0.001
     assert with_depth["width"][0] == pytest.approx(0.042, abs=0.0015)
     assert with_depth["height"][0] == pytest.approx(0.042, abs=0.0015)
     assert with_depth["corners"][0] in (7, 8)
     assert with_depth.top_height == pytest.approx(0.075, abs=0.002)
     # From colour alone its side, seen 0.39 m off the optical axis, drags it outwards.
-    (colour_only,) = Perceiver(calibration, background).perceive(rgb).beliefs
+    (colour_only,) = Perceiver(calibration).perceive(rgb).beliefs
     assert np.hypot(*(colour_only["location"] - (bottle.x, bottle.y))) > 0.01
 
 
 def test_objects_on_the_shelf_and_lying_down(camera, calibration):
     on_shelf = Box(SHELF.x - 0.02, SHELF.y - 0.06, (*TEABAG, 0.02), yaw=0.5, hue=HUES["green"], base=0.12)
     marker = Lying(0.20, 0.30, 0.009, 0.135, yaw=-0.7, hue=HUES["purple"])
-    background, background_depth = render(camera, (), SHELF)
     rgb, depth = render(camera, [on_shelf, marker], SHELF)
-    state = Perceiver(calibration, background, background_depth).perceive(rgb, depth)
+    state = Perceiver(calibration).perceive(rgb, depth)
     assert len(state) == 2 and state.issues == ()
     x, y, yaw = state.landmarks["shelf"]
     assert np.hypot(x - SHELF.x, y - SHELF.y) < 0.001
@@ -147,8 +145,7 @@ def test_objects_on_the_shelf_and_lying_down(camera, calibration):
 
 
 def test_touching_objects_are_split_or_flagged_never_averaged(camera, calibration):
-    background, background_depth = render(camera, (), SHELF)
-    perceiver = Perceiver(calibration, background, background_depth)
+    perceiver = Perceiver(calibration)
     # A red and a yellow tea bag side by side, touching: split by colour.
     red = Box(0.22, -0.25, (*TEABAG, 0.02), hue=HUES["red"])
     yellow = Box(0.22, -0.25 - 0.065, (*TEABAG, 0.02), hue=HUES["yellow"])
@@ -173,8 +170,7 @@ def test_grounded_percepts_are_evaluated_on_every_belief(calibration):
         def evaluate(self, value):
             return int(np.argmax(value) == bin_of("green")), float(value[bin_of("green")])
 
-    background = drawn_background(calibration, SHELF)
-    image = background.copy()
+    image = drawn_background(calibration, SHELF)
     draw_polygons(
         image,
         calibration,
@@ -183,7 +179,7 @@ def test_grounded_percepts_are_evaluated_on_every_belief(calibration):
             (rectangle((0.22, 0.3), TEABAG), rgb_of_hue(HUES["blue"])),
         ],
     )
-    state = Perceiver(calibration, background).perceive(image, concepts=[GreenConcept()])
+    state = Perceiver(calibration).perceive(image, concepts=[GreenConcept()])
     by_side = sorted(state.beliefs, key=lambda b: b["location"][1])
     assert by_side[0].grounded["c1"][0] == 1 and by_side[0].grounded["c1"][1] == pytest.approx(1.0)
     assert by_side[1].grounded["c1"] == (0, 0.0)
@@ -191,14 +187,13 @@ def test_grounded_percepts_are_evaluated_on_every_belief(calibration):
 
 def test_a_percept_subset_and_a_scene_without_shelf(calibration):
     no_shelf = dataclasses.replace(calibration, shelf=None)
-    background = drawn_background(no_shelf)
-    image = background.copy()
+    image = drawn_background(no_shelf)
     draw_polygons(image, no_shelf, [(rectangle((0.3, 0.1), TEABAG), rgb_of_hue(HUES["orange"]))])
     subset = BASE_PERCEPTS.__class__([BASE_PERCEPTS["location"], BASE_PERCEPTS["hue"]])
-    (belief,) = Perceiver(no_shelf, background, percepts=subset).perceive(image).beliefs
+    (belief,) = Perceiver(no_shelf, percepts=subset).perceive(image).beliefs
     assert set(belief.values) == {"location", "hue"}
     # With a shelf in the calibration but no marker in view, shelf_location is left out.
-    state = Perceiver(calibration, background).perceive(image)
+    state = Perceiver(calibration).perceive(image)
     assert "shelf_location" not in state.beliefs[0].values
     assert state.landmarks == {}
     assert any("shelf marker not found" in issue for issue in state.issues)
@@ -217,10 +212,9 @@ def test_a_concept_library_is_evaluated_on_perceived_beliefs(calibration):
     GoalLearner().fit(make_demonstrations("T2", seed=0)).ground(library)
     where = next(c for c in library if c.base_percept == "location" and c.role == "expectation")
     prototype = np.asarray(where.model.mean_, dtype=float)
-    background = drawn_background(calibration, SHELF)
-    image = background.copy()
+    image = drawn_background(calibration, SHELF)
     draw_polygons(image, calibration, [(rectangle(prototype, TEABAG, 0.3), rgb_of_hue(HUES["green"]))])
-    (belief,) = Perceiver(calibration, background).perceive(image, concepts=library).beliefs
+    (belief,) = Perceiver(calibration).perceive(image, concepts=library).beliefs
     assert set(belief.grounded) == {c.id for c in library if c.base_percept in belief.values}
     assert belief.grounded[where.id][0] == 1 and belief.grounded[where.id][1] > 0.9
     assert all(value in (0, 1) and 0.0 <= activation <= 1.0 for value, activation in belief.grounded.values())
@@ -230,8 +224,7 @@ def test_something_high_above_the_table_is_no_object(camera, calibration):
     # A box hanging 30 cm above the table (the robot's hand, say) next to a tea bag.
     hand = Box(0.30, 0.20, (0.06, 0.10, 0.06), hue=HUES["blue"], base=0.30)
     tea = Box(0.25, -0.20, (*TEABAG, 0.02), hue=HUES["green"])
-    background, background_depth = render(camera, (), SHELF)
-    state = Perceiver(calibration, background, background_depth).perceive(*render(camera, [hand, tea], SHELF))
+    state = Perceiver(calibration).perceive(*render(camera, [hand, tea], SHELF))
     (belief,) = state.beliefs
     assert np.hypot(*(belief["location"] - (tea.x, tea.y))) < 0.001
     assert any("0.36 m above the table" in issue and "left out" in issue for issue in state.issues)

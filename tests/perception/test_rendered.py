@@ -45,7 +45,7 @@ def scenes(world, scenario):
     for seed in (11, 12, 13):
         layout = sample_layout(scenario, np.random.default_rng(seed))
         world.apply_layout(context, layout)
-        perceiver = perception_eval.make_perceiver(world, context)
+        perceiver = perception_eval.make_perceiver(world)
         out.append((layout, perceiver.perceive(*world.render(context))))
     return out
 

@@ -1,5 +1,6 @@
-"""Background subtraction, blobs, splitting touching objects, the shelf marker: on images
-drawn with OpenCV, where every pixel is known."""
+"""Blobs, splitting touching objects, the shelf marker: on masks of images drawn with
+OpenCV, where every pixel is known (the object mask from depth is tested in
+test_fixtures.py)."""
 
 import cv2
 import numpy as np
@@ -8,9 +9,7 @@ import pytest
 from perception.segmentation import (
     SegmentationParams,
     colour_foreground,
-    depth_foreground,
     find_marker,
-    foreground_mask,
     segment,
 )
 from tests.perception.raycast_scenes import HUES, MARKER_HUE, TABLE_RGB, rgb_of_hue
@@ -30,7 +29,7 @@ def colour(name: str) -> tuple[int, int, int]:
 
 def blobs_of(image: np.ndarray, params: SegmentationParams = SegmentationParams()):
     hsv = cv2.cvtColor(image, cv2.COLOR_RGB2HSV)
-    return segment(foreground_mask(image, background(), params=params), hsv, params=params)
+    return segment(colour_foreground(image, background(), params=params), hsv, params=params)
 
 
 def test_one_drawn_box_is_one_blob_of_exactly_its_pixels():
@@ -89,19 +88,6 @@ def test_a_blob_with_a_lone_notch_is_flagged_merged_with_the_reason():
     assert blob.merged
     assert blob.notches == 1
     assert "do not pair into a cut" in blob.reason
-
-
-def test_depth_foreground_sees_what_colour_misses():
-    rgb = background()
-    depth = np.full((H, W), 1.0, np.float32)
-    depth[100:120, 100:140] = 0.98  # a table-coloured box 2 cm tall
-    depth[0, 0] = np.nan  # no depth: never foreground
-    depth[0, 1] = 0.0
-    depth[0, 2] = -1.0
-    assert not colour_foreground(rgb, background()).any()
-    fg = foreground_mask(rgb, background(), depth=depth, background_depth=np.full((H, W), 1.0, np.float32))
-    assert fg.sum() == 20 * 40
-    assert not depth_foreground(depth, np.full((H, W), 1.0, np.float32))[0, :3].any()
 
 
 def test_the_marker_is_found_only_in_its_hue_range_and_roi():
