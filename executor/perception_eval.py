@@ -28,15 +28,15 @@ import numpy.typing as npt
 from pydrake.systems.framework import Context
 from scipy.optimize import linear_sum_assignment
 
-from executor.layout import Layout, sample_layout
+from executor.layout import Layout, convex_distance, polygon_inside, sample_layout
 from executor.scenario import KindSpec, Scenario
-from executor.tasks import ShelfPose
+from executor.tasks import ShelfPose, shelf_polygon, table_polygon
 from executor.world import World
 from perception.calibration import Calibration, ShelfSpec, TableSpec
 from perception.camera import CameraModel
 from perception.features import polygon_shape
 from perception.percepts import BASE_PERCEPTS, PerceptSet
-from perception.pipeline import PerceptionParams, Perceiver
+from perception.pipeline import EmptyTable, Perceiver, PerceptionParams
 from perception.segmentation import SegmentationParams
 from perception.state import Belief, WorldState
 
@@ -44,8 +44,15 @@ FloatArray = npt.NDArray[np.float64]
 
 # A belief further than this from every object matches none (m).
 MATCH_GATE_M = 0.05
-# An object is occluded when less than this share of its silhouette shows its own label.
+# `recall` counts the objects at least this share visible (`recall_all` every one in view).
 VISIBLE_SHARE = 0.9
+# An object this share visible counts as whole: a pixel or two of its outline may round
+# either way.
+FULLY_VISIBLE_SHARE = 0.99
+# The report's bins of visible share.
+VISIBILITY_BINS = ("100%", "50-100%", "under 50%")
+# The report's situations of an object.
+SITUATIONS = ("on the table, clear", "on the shelf", "against the shelf's side", "touching another object")
 # Runs of the pipeline per frame for its timing (the best one counts).
 TIMING_RUNS = 3
 # The hue window around the marker's colour in which the marker is searched (OpenCV units).
@@ -124,6 +131,20 @@ def make_perceiver(
     )
 
 
+# Where the shelf is put for the empty-table capture: off the table, out of the camera's view.
+SHELF_PUT_AWAY = ShelfPose(3.0, 3.0, 0.0)
+
+
+def empty_table_capture(world: World) -> EmptyTable:
+    """Frames of the empty table as a person would take them once at calibration: the
+    shelf carried away, no objects, the robot at home. They show no scene: the same
+    frames serve every scene of the session (`grounded perception-report --empty-table`)."""
+    context = world.create_context()
+    world.set_shelf_pose(context, SHELF_PUT_AWAY)
+    rgb, depth = world.render(context)
+    return EmptyTable(rgb, depth)
+
+
 def footprint_polygon(kind: KindSpec, X_WO: npt.ArrayLike, *, sides: int = 64) -> FloatArray:
     """The exact outline (k, 2) on the table plane of an object resting on a face: a
     rectangle for boxes and lying cylinders, a disc (as a `sides`-gon) for upright ones.
@@ -167,21 +188,60 @@ def silhouette_points(kind: KindSpec, X_WO: npt.ArrayLike, *, sides: int = 32) -
     return local @ X[:3, :3].T + X[:3, 3]
 
 
+@dataclasses.dataclass(frozen=True)
+class Visibility:
+    """How much of an object the camera sees.
+
+    Attributes:
+        share: the share of its silhouette that shows the object itself (1 when nothing
+            hides it; less behind the shelf's edge, another object, or the image border).
+        in_view: some of its silhouette lies inside the image.
+    """
+
+    share: float
+    in_view: bool
+
+
 def visible_shares(
-    world: World, context: Context, camera: CameraModel, labels: npt.NDArray[np.int32]
-) -> dict[str, float]:
-    """Each placed object's share of its silhouette that the camera sees (by the label
-    image): 1 for a fully visible object, less when occluded or out of view."""
+    world: World,
+    context: Context,
+    camera: CameraModel,
+    labels: npt.NDArray[np.int32],
+    depth: npt.NDArray[np.float32],
+) -> dict[str, Visibility]:
+    """Each placed object's visibility, from the label image (metrics only).
+
+    The silhouette is the exact outline of the object's projection, shrunk by a pixel so
+    that rounding at its edge counts neither way. Its pixels that show the object are
+    seen; those that show something nearer the camera than the object's top (the shelf's
+    edge, a taller neighbour in perspective) or lie outside the image are hidden. Pixels
+    showing something behind it (a pixel's slack at the outline) count neither way.
+    """
     out = {}
+    height, width = labels.shape
     for name, X in world.object_poses(context).items():
         kind = world.scenario.kinds[world.scenario.object(name).kind]
-        uv = camera.project(silhouette_points(kind, X.GetAsMatrix4()))
-        hull = cv2.convexHull(np.rint(uv).astype(np.int32).reshape(-1, 1, 2))
-        expected = max(cv2.contourArea(hull), 1.0)
-        mask = np.zeros(labels.shape, np.uint8)
-        cv2.fillConvexPoly(mask, hull, 1)
-        seen = np.count_nonzero((labels == world.object_label(name)) & (mask > 0))
-        out[name] = float(min(1.0, seen / expected))
+        points = silhouette_points(kind, X.GetAsMatrix4())
+        uv = camera.project(points)
+        hull = cv2.convexHull(np.rint(uv * 16.0).astype(np.int32).reshape(-1, 1, 2))
+        x0, y0 = (int(v) - 2 for v in np.floor(uv.min(axis=0)))
+        x1, y1 = (int(v) + 3 for v in np.ceil(uv.max(axis=0)))
+        full = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.fillConvexPoly(full, hull - np.array([x0, y0], np.int32) * 16, 1, lineType=cv2.LINE_8, shift=4)
+        full = cv2.erode(full, np.ones((3, 3), np.uint8)) > 0
+        total = int(np.count_nonzero(full))
+        cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, width), min(y1, height)
+        if total == 0 or cx0 >= cx1 or cy0 >= cy1:
+            out[name] = Visibility(0.0, False)
+            continue
+        inside = full[cy0 - y0 : cy1 - y0, cx0 - x0 : cx1 - x0]
+        own = labels[cy0:cy1, cx0:cx1] == world.object_label(name)
+        top = points[np.argmax(points[:, 2])]
+        nearer = depth[cy0:cy1, cx0:cx1] < camera.depth_of(top) - 0.002
+        seen = int(np.count_nonzero(inside & own))
+        hidden = int(np.count_nonzero(inside & ~own & nearer)) + total - int(np.count_nonzero(inside))
+        in_view = bool(np.count_nonzero(inside))
+        out[name] = Visibility(seen / max(seen + hidden, 1), in_view)
     return out
 
 
@@ -204,6 +264,86 @@ def match_beliefs(
     cost = np.array([[np.hypot(*(b.values["location"] - truths[n])) for n in names] for b in beliefs])
     rows, cols = linear_sum_assignment(np.where(cost <= gate, cost, 1e6))
     return {beliefs[r].id: names[c] for r, c in zip(rows, cols) if cost[r, c] <= gate}
+
+
+# Contacts added to the report's layouts: the share of scenes with a table object pushed
+# against the shelf's side, and with two table objects pushed together (a seeded layout
+# keeps every object clear of the others and of the shelf; a teacher's or the robot's
+# placement may not).
+CONTACT_SHARE = 0.5
+# The gap left at a contact (m): touching, without the footprints overlapping.
+CONTACT_GAP_M = 0.0005
+
+
+def with_contacts(
+    scenario: Scenario, layout: Layout, rng: np.random.Generator, *, share: float = CONTACT_SHARE
+) -> tuple[Layout, dict[str, str]]:
+    """The layout with, in `share` of the calls each, one table object slid against the
+    shelf's side and one slid against another table object, each in a straight line
+    until it touches, where it fits (on the table, clear of the rest).
+
+    Returns:
+        (layout, contacts): the new layout and, by object name, what it touches
+        ("shelf" or the other object's name; both objects of a pair are named).
+    """
+    poses = {name: np.array(X, dtype=np.float64) for name, X in layout.poses.items()}
+    on_table = [n for n in poses if layout.supports[n] == "table"]
+    outline = {n: footprint_polygon(scenario.kinds[scenario.object(n).kind], poses[n], sides=16) for n in poses}
+    shelf = shelf_polygon(scenario, layout.shelf)
+    table = table_polygon(scenario)
+    contacts: dict[str, str] = {}
+    for target in ("shelf", "object"):
+        if rng.uniform() >= share or len(on_table) < 2:
+            continue
+        for name in rng.permutation(on_table):
+            name = str(name)
+            if name in contacts:
+                continue
+            if target == "shelf":
+                other, towards = "shelf", shelf
+            else:
+                free = [n for n in on_table if n != name and n not in contacts]
+                if not free:
+                    break
+                other = str(rng.choice(free))
+                towards = outline[other]
+            moved = _slide_until_touching(outline[name], towards)
+            if moved is None:
+                continue
+            shift, polygon = moved
+            rest = [outline[n] for n in poses if n not in (name, other)] + ([] if other == "shelf" else [shelf])
+            if not polygon_inside(polygon, table, 0.0) or any(convex_distance(polygon, p) < CONTACT_GAP_M for p in rest):
+                continue
+            poses[name][:2, 3] += shift
+            outline[name] = polygon
+            contacts[name] = other
+            if other != "shelf":
+                contacts[other] = name
+            break
+    new = Layout(layout.shelf, poses, dict(layout.supports))
+    return new, contacts
+
+
+def _slide_until_touching(polygon: FloatArray, target: FloatArray) -> tuple[FloatArray, FloatArray] | None:
+    """Slide a convex polygon towards a convex target's centre until the gap between them
+    is `CONTACT_GAP_M`: (shift, moved polygon), or None when they already overlap."""
+    start = convex_distance(polygon, target)
+    if start <= CONTACT_GAP_M:
+        return None
+    direction = target.mean(axis=0) - polygon.mean(axis=0)
+    direction /= np.linalg.norm(direction)
+    # Past the target's centre they overlap.
+    lo, hi = 0.0, float(np.linalg.norm(target.mean(axis=0) - polygon.mean(axis=0)))
+    # The gap shrinks as the polygon approaches along the line of the centres until they
+    # meet: bisect for the gap.
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if convex_distance(polygon + mid * direction, target) > CONTACT_GAP_M:
+            lo = mid
+        else:
+            hi = mid
+    shift = lo * direction
+    return shift, polygon + shift
 
 
 @dataclasses.dataclass(frozen=True)
@@ -281,7 +421,10 @@ class ObjectRecord:
         scene: the scene's index.
         name: the object's name; kind and colour as in the scenario.
         support: "table" or "shelf".
-        visible_share: share of its silhouette the camera sees.
+        visible_share: share of its silhouette the camera sees (`Visibility.share`).
+        in_view: some of its silhouette lies inside the image.
+        contact: what the report's layout slid it against: "shelf", another object's
+            name, or "" (clear of everything, as a seeded layout has it).
         true_xy: its true (x, y) in W; true_shelf_xy the same in the true shelf frame.
         true_width, true_height, true_area: the percepts of its exact footprint.
         hue_bin: the hue bin of its colour.
@@ -294,6 +437,8 @@ class ObjectRecord:
     colour: str
     support: str
     visible_share: float
+    in_view: bool
+    contact: str
     true_xy: tuple[float, float]
     true_shelf_xy: tuple[float, float]
     true_width: float
@@ -310,7 +455,24 @@ class ObjectRecord:
         return self.visible_share >= VISIBLE_SHARE
 
     @property
+    def visibility_bin(self) -> str:
+        """Which of `VISIBILITY_BINS` its visible share falls in."""
+        if self.visible_share >= FULLY_VISIBLE_SHARE:
+            return "100%"
+        return "50-100%" if self.visible_share >= 0.5 else "under 50%"
+
+    @property
+    def situation(self) -> str:
+        """Which of `SITUATIONS` it is in."""
+        if self.contact == "shelf":
+            return "against the shelf's side"
+        if self.contact:
+            return "touching another object"
+        return "on the shelf" if self.support == "shelf" else "on the table, clear"
+
+    @property
     def found(self) -> bool:
+        """A belief matched it (one-to-one: a blob of two objects matches only one)."""
         return self.values is not None
 
     def location_error(self) -> float:
@@ -350,6 +512,8 @@ def evaluate_perception(
     world: World | None = None,
     percepts: PerceptSet = BASE_PERCEPTS,
     noise: "CameraNoise | None" = None,
+    empty_table: EmptyTable | None = None,
+    contact_share: float = CONTACT_SHARE,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, Any], EvaluationData]:
     """Render `scenes` seeded random layouts, perceive each and compare with the truth.
@@ -367,6 +531,10 @@ def evaluate_perception(
         noise: sensor noise added to every rendered frame, as a real camera has; None for
             the scenario's injected noise (`faults.pixel_noise`, `faults.depth_noise`:
             none by default, the renderer's exact images).
+        empty_table: frames of the empty table taken once for the session
+            (`empty_table_capture`), or None: the pipeline gets the calibration alone.
+        contact_share: the share of scenes with an object slid against the shelf's side,
+            and (drawn apart) with two objects slid together (`with_contacts`).
         progress: called with (scenes done, scenes) after each scene.
 
     Returns:
@@ -387,14 +555,17 @@ def evaluate_perception(
     # The sensor's own generator: layouts stay those of the seed with or without noise.
     sensor = CameraNoise(scenario.faults.pixel_noise, scenario.faults.depth_noise) if noise is None else noise
     noise_rng = np.random.default_rng([seed, 1])
+    # The contacts' own generator too: the seed's layouts are those of any contact share.
+    contact_rng = np.random.default_rng([seed, 2])
     data = EvaluationData()
     for scene in range(scenes):
-        layout = sample_layout(scenario, rng)
+        layout, contacts = with_contacts(scenario, sample_layout(scenario, rng), contact_rng, share=contact_share)
         world.apply_layout(context, layout)
         # A new perceiver per scene, as a recording or an execution makes one; it gets the
-        # session's calibration and the scene's frames, nothing else.
-        perceiver = Perceiver(calibration, percepts=percepts, params=params)
-        rgb, depth = sensor.apply(*world.render(context), noise_rng)
+        # session's calibration (and empty-table frames) and the scene's frames, nothing else.
+        perceiver = Perceiver(calibration, empty_table=empty_table, percepts=percepts, params=params)
+        exact_rgb, exact_depth = world.render(context)
+        rgb, depth = sensor.apply(exact_rgb, exact_depth, noise_rng)
         labels = world.render_labels(context)
         # The pipeline's own time: the first run straight after the render (caches cold),
         # and the best of that and two more, which leaves out what other processes on the
@@ -410,13 +581,14 @@ def evaluate_perception(
         data.frame_ms.append(min(runs))
         data.frame_cpu_ms.append(min(cpu))
         data.issues.extend(f"scene {scene}: {issue}" for issue in state.issues)
-        shares = visible_shares(world, context, camera, labels)
-        matches = _record_scene(data, scene, scenario, layout, state, shares, hue_bins)
+        shares = visible_shares(world, context, camera, labels, exact_depth)
+        matches = _record_scene(data, scene, scenario, layout, contacts, state, shares, hue_bins)
         _record_shelf(data, state, layout.shelf)
-        _record_unmoved(data, world, context, layout, perceiver, state, matches, rng, sensor, noise_rng)
+        _record_unmoved(data, world, context, layout, contacts, perceiver, state, matches, rng, sensor, noise_rng)
         if progress is not None:
             progress(scene + 1, scenes)
     summary = summarise(data, scenes=scenes, seed=seed, scenario=scenario, calibration=calibration, percepts=percepts)
+    summary["background"] = perceiver.background
     summary["camera_noise"] = dataclasses.asdict(sensor)
     return summary, data
 
@@ -426,8 +598,9 @@ def _record_scene(
     scene: int,
     scenario: Scenario,
     layout: Layout,
+    contacts: dict[str, str],
     state: WorldState,
-    shares: dict[str, float],
+    shares: dict[str, Visibility],
     hue_bins: int,
 ) -> dict[str, str]:
     truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
@@ -450,7 +623,9 @@ def _record_scene(
                 kind=spec.kind,
                 colour=spec.colour,
                 support=support,
-                visible_share=shares.get(name, 0.0),
+                visible_share=shares[name].share if name in shares else 0.0,
+                in_view=shares[name].in_view if name in shares else False,
+                contact=contacts.get(name, ""),
                 true_xy=(float(X[0, 3]), float(X[1, 3])),
                 true_shelf_xy=tuple(float(v) for v in layout.shelf.to_shelf(np.asarray(X)[:2, 3])),
                 true_width=ideal.width,
@@ -480,6 +655,7 @@ def _record_unmoved(
     world: World,
     context: Context,
     layout: Layout,
+    contacts: dict[str, str],
     perceiver: Perceiver,
     state: WorldState,
     matches: dict[str, str],
@@ -487,7 +663,8 @@ def _record_unmoved(
     sensor: "CameraNoise",
     noise_rng: np.random.Generator,
 ) -> None:
-    """Take one object away, perceive again, and record how the others' percepts moved."""
+    """Take one object away, perceive again, and record how the others' percepts moved
+    (of the objects clear of the rest: one touching the removed one rightly changes)."""
     names = list(layout.poses)
     if len(names) < 2:
         return
@@ -503,7 +680,7 @@ def _record_unmoved(
     truths = {name: np.asarray(X)[:2, 3] for name, X in rest.poses.items()}
     after_matches = {name: belief_id for belief_id, name in match_beliefs(after.beliefs, truths).items()}
     for belief_id, name in matches.items():
-        if name == removed or name not in after_matches:
+        if name == removed or name not in after_matches or name in contacts:
             continue
         before, later = state.belief(belief_id), after.belief(after_matches[name])
         for percept, value in before.values.items():
@@ -531,7 +708,8 @@ def _rate(hits: int, total: int) -> float | None:
 
 
 def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) -> dict[str, dict[str, Any]]:
-    """Each percept's measured noise, next to its threshold eps.
+    """Each percept's measured noise, next to its threshold eps, over the objects at least
+    `VISIBLE_SHARE` visible and clear of the others and of the shelf.
 
     - Appearance percepts (width, height, corners, area, hue) should not change when an
       object moves: their noise is the distribution of ||v_i - v_j|| over pairs of
@@ -547,7 +725,8 @@ def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) ->
     count is a whole number compared with ||dv|| > eps: its recommendation is the largest
     change seen (at least 1), so that noise never counts as a change.
     """
-    found = [r for r in data.objects if r.found and r.visible and not r.merged]
+    # The sensor's noise, not that of a neighbour or the shelf's edge cutting a footprint.
+    found = [r for r in data.objects if r.found and r.visible and not r.merged and not r.contact]
     kind_of = {r.name: r.kind for r in data.objects}
     out: dict[str, dict[str, Any]] = {}
     for name in percepts:
@@ -608,19 +787,28 @@ def summarise(
 ) -> dict[str, Any]:
     """The report's figures (JSON types only).
 
-    recall counts the objects the camera sees (not occluded, `VISIBLE_SHARE`); precision
-    the beliefs that match some object. Errors are over the matched visible objects.
+    `recall_all` counts every object in view, however little of it shows; `by_visibility`
+    the same by visible share (`VISIBILITY_BINS`); `recall` only the objects at least
+    `VISIBLE_SHARE` visible. Matching is one-to-one, so a blob of two touching objects is
+    one hit and one miss. `precision` counts the beliefs that match some object. The
+    errors, corner counts and hue peaks are over the hits of every visibility, except
+    beliefs flagged merged (perception says their percepts are no one object's; the
+    executor and the recorder do not use them).
     frame_ms_median is the median over frames of the pipeline's best of `TIMING_RUNS` runs
     on the frame; frame_ms_first_run_median that of the first run alone;
     frame_cpu_ms_median the processor time of the process during the best run (all its
     threads), which does not grow when other processes keep the processors busy.
     """
-    visible = [r for r in data.objects if r.visible]
-    found = [r for r in visible if r.found]
+    in_view = [r for r in data.objects if r.in_view]
+    visible = [r for r in in_view if r.visible]
+    hits = [r for r in in_view if r.found]
+    found = [r for r in hits if not r.merged]
     location = [r.location_error() for r in found]
     size = [r.size_error() for r in found]
     teabags = [r for r in found if r.kind == "teabag"]
     hue_ok = [int(np.argmax(r.values["hue"])) == r.hue_bin for r in found if "hue" in r.values]
+    by_visibility = {name: _group([r for r in in_view if r.visibility_bin == name]) for name in VISIBILITY_BINS}
+    by_situation = {name: _group([r for r in in_view if r.situation == name]) for name in SITUATIONS}
     kinds = {}
     for kind in sorted({r.kind for r in data.objects}):
         of_kind = [r for r in found if r.kind == kind]
@@ -628,8 +816,8 @@ def summarise(
             continue
         corners = [int(round(r.values["corners"][0])) for r in of_kind]
         kinds[kind] = {
-            "found": len(of_kind),
-            "visible": sum(r.kind == kind for r in visible),
+            "found": sum(r.kind == kind for r in hits),
+            "in_view": sum(r.kind == kind for r in in_view),
             "location_error_median_m": float(np.median([r.location_error() for r in of_kind])),
             "width_bias_m": float(np.mean([r.values["width"][0] - r.true_width for r in of_kind])),
             "height_bias_m": float(np.mean([r.values["height"][0] - r.true_height for r in of_kind])),
@@ -645,9 +833,13 @@ def summarise(
         "seed": seed,
         "scenes": scenes,
         "objects": len(data.objects),
+        "objects_in_view": len(in_view),
         "objects_visible": len(visible),
         "beliefs": data.beliefs,
-        "recall": _rate(len(found), len(visible)),
+        "recall_all": _rate(len(hits), len(in_view)),
+        "by_visibility": by_visibility,
+        "by_situation": by_situation,
+        "recall": _rate(sum(r.found for r in visible), len(visible)),
         "precision": _rate(data.beliefs - data.unmatched_beliefs, data.beliefs),
         "merged_beliefs": data.merged_beliefs,
         "location_error_median_m": _quantiles(location)["median"],
@@ -675,12 +867,25 @@ def summarise(
     return summary
 
 
-# The issue's acceptance figures: (key, comparison, bound).
+def _group(records: list[ObjectRecord]) -> dict[str, Any]:
+    """Recall, merged hits and location errors of some objects."""
+    errors = [r.location_error() for r in records if r.found and not r.merged]
+    return {
+        "objects": len(records),
+        "found": sum(r.found for r in records),
+        "merged": sum(r.found and r.merged for r in records),
+        "recall": _rate(sum(r.found for r in records), len(records)),
+        "location_error_median_m": _quantiles(errors)["median"],
+        "location_error_p95_m": _quantiles(errors)["p95"],
+    }
+
+
+# The acceptance figures (DESIGN §3): (key, comparison, bound).
 TARGETS = (
-    ("recall", ">=", 0.98),
+    ("recall_all", ">=", 0.97),
     ("precision", ">=", 0.98),
-    ("location_error_median_m", "<=", 0.01),
-    ("location_error_p95_m", "<=", 0.02),
+    ("location_error_median_m", "<=", 0.005),
+    ("location_error_p95_m", "<=", 0.015),
     ("teabag_four_corners_rate", ">=", 0.95),
     ("hue_peak_accuracy", ">=", 0.99),
     ("frame_ms_median", "<=", 15.0),

@@ -13,11 +13,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "perception-report",
         help="measure perception against the simulator's ground truth",
         description=(
-            "Render seeded random layouts with the overhead camera, run the perception pipeline on "
-            "each, match its beliefs to the objects' true poses and report recall, precision, "
-            "location and size errors, corner counts, hue peaks, the pipeline's time per frame and "
-            "each percept's noise. Writes DIR/perception.json (and the camera's calibration, "
-            "DIR/calibration.json) and prints the same as a table."
+            "Render seeded random layouts with the overhead camera (half of them with an object slid "
+            "against the shelf's side, half with two objects slid together), run the perception "
+            "pipeline on each, match its beliefs to the objects' true poses and report recall over "
+            "every object in view (by visible share and by situation), precision, location and size "
+            "errors, corner counts, hue peaks, the pipeline's time per frame and each percept's noise. "
+            "The pipeline gets the session's calibration and each scene's frames (with --empty-table "
+            "also frames of the empty table). Writes DIR/perception.json (and the camera's "
+            "calibration, DIR/calibration.json) and prints the same as a table."
         ),
         epilog="example: grounded perception-report --scenes 100 --seed 0 --out results/perception",
         formatter_class=argparse.RawDescriptionHelpFormatter,
@@ -38,6 +41,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--depth-noise", type=float, default=0.0, metavar="SIGMA", help="Gaussian noise added to depth, m (default 0)"
     )
+    parser.add_argument(
+        "--empty-table",
+        action="store_true",
+        help="give the pipeline frames of the empty table (shelf carried away, no objects), taken once for the "
+        "session as at calibration (default: the calibration alone)",
+    )
     parser.set_defaults(run=run)
 
 
@@ -49,7 +58,12 @@ def run(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise UserError(f"--out {args.out} is a file; give a folder for perception.json")
 
-    from executor.perception_eval import CameraNoise, calibrate, evaluate_perception
+    from executor.perception_eval import (
+        CameraNoise,
+        calibrate,
+        empty_table_capture,
+        evaluate_perception,
+    )
     from executor.run_folder import claim_out
     from executor.scenario import load_scenario
     from executor.world import build_world
@@ -67,8 +81,10 @@ def run(args: argparse.Namespace) -> int:
         if sys.stderr.isatty() or done == total or done % 10 == 0:
             print(f"\rperceived {done}/{total} scenes", end="" if done < total else "\n", file=sys.stderr, flush=True)
 
+    empty_table = empty_table_capture(world) if args.empty_table else None
     summary, _ = evaluate_perception(
-        scenario, scenes=args.scenes, seed=args.seed, world=world, noise=noise, progress=progress
+        scenario, scenes=args.scenes, seed=args.seed, world=world, noise=noise, empty_table=empty_table,
+        progress=progress,
     )
     args.out.mkdir(parents=True, exist_ok=True)
     path = write_json_atomic(args.out / "perception.json", summary)
@@ -98,10 +114,11 @@ def format_table(summary: dict[str, Any]) -> str:
     rows = [
         ("scenes", summary["scenes"], ""),
         ("objects", summary["objects"], ""),
-        ("objects visible", summary["objects_visible"], ""),
+        ("objects in view", summary["objects_in_view"], ""),
         ("beliefs", summary["beliefs"], ""),
         ("merged beliefs", summary["merged_beliefs"], ""),
-        ("recall", summary["recall"], "%"),
+        ("recall_all", summary["recall_all"], "%"),
+        ("recall (>= 90 % visible)", summary["recall"], "%"),
         ("precision", summary["precision"], "%"),
         ("location_error_median_m", summary["location_error_median_m"], "mm"),
         ("location_error_p95_m", summary["location_error_p95_m"], "mm"),
@@ -117,7 +134,12 @@ def format_table(summary: dict[str, Any]) -> str:
         ("shelf_position_error_median_m", summary["shelf_position_error_median_m"], "mm"),
         ("shelf_yaw_error_median_deg", summary["shelf_yaw_error_median_deg"], ""),
     ]
-    lines = [f"Perception on {summary['scenes']} scenes of scenario {summary['scenario']!r} (seed {summary['seed']})"]
+    lines = [
+        (
+            f"Perception on {summary['scenes']} scenes of scenario {summary['scenario']!r} (seed {summary['seed']}); "
+            f"given besides the scene's frames: {summary.get('background', 'none')}"
+        )
+    ]
     noise = summary.get("camera_noise") or {}
     if noise.get("rgb_sigma") or noise.get("depth_sigma"):
         lines.append(f"camera noise: rgb sigma {noise['rgb_sigma']:g}, depth sigma {noise['depth_sigma']:g} m")
@@ -129,11 +151,18 @@ def format_table(summary: dict[str, Any]) -> str:
         target = targets.get(name)
         mark = "" if target is None else f"{target['bound']:>8s}  {'met' if target['met'] else 'NOT MET'}"
         lines.append(f"{name:{width}s}  {shown:>14s}  {mark}")
+    for title, groups in (("visible share", summary["by_visibility"]), ("situation", summary["by_situation"])):
+        lines += ["", f"{title:26s} {'found':>11s} {'merged':>7s} {'recall':>8s} {'location median':>16s} {'p95':>9s}"]
+        for name, g in groups.items():
+            lines.append(
+                f"{name:26s} {g['found']:>5d}/{g['objects']:<5d} {g['merged']:>7d} {_fmt(g['recall'], '%'):>8s} "
+                f"{_fmt(g['location_error_median_m'], 'mm'):>16s} {_fmt(g['location_error_p95_m'], 'mm'):>9s}"
+            )
     lines += ["", f"{'kind':12s} {'found':>9s} {'location':>10s} {'width bias':>11s} {'height bias':>12s} {'area bias':>12s}  corners"]
     for kind, k in summary["kinds"].items():
         corners = ", ".join(f"{c}: {n}" for c, n in k["corners"].items())
         lines.append(
-            f"{kind:12s} {k['found']:>4d}/{k['visible']:<4d} {_fmt(k['location_error_median_m'], 'mm'):>10s} "
+            f"{kind:12s} {k['found']:>4d}/{k['in_view']:<4d} {_fmt(k['location_error_median_m'], 'mm'):>10s} "
             f"{_fmt(k['width_bias_m'], 'mm'):>11s} {_fmt(k['height_bias_m'], 'mm'):>12s} "
             f"{_fmt(k['area_bias_m2'], 'cm2'):>12s}  {corners}"
         )

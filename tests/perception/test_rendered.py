@@ -16,6 +16,7 @@ from executor.world import build_world
 REQUIRED = (
     "scenes",
     "objects",
+    "recall_all",
     "recall",
     "precision",
     "location_error_median_m",
@@ -47,6 +48,24 @@ def scenes(world, scenario):
         world.apply_layout(context, layout)
         perceiver = perception_eval.make_perceiver(world)
         out.append((layout, perceiver.perceive(*world.render(context))))
+    return out
+
+
+@pytest.fixture(scope="module")
+def contact_scenes(world, scenario):
+    """Seeded layouts with an object slid against the shelf's side and two slid together:
+    (layout, contacts, visibility, state) each."""
+    out = []
+    context = world.create_context()
+    rng = np.random.default_rng(7)
+    for seed in range(21, 27):
+        layout, contacts = perception_eval.with_contacts(
+            scenario, sample_layout(scenario, np.random.default_rng(seed)), rng, share=1.0
+        )
+        world.apply_layout(context, layout)
+        rgb, depth = world.render(context)
+        shares = perception_eval.visible_shares(world, context, world.camera_model(), world.render_labels(context), depth)
+        out.append((layout, contacts, shares, perception_eval.make_perceiver(world).perceive(rgb, depth)))
     return out
 
 
@@ -92,6 +111,31 @@ def test_shape_colour_height_and_shelf(scenes, scenario):
             np.testing.assert_allclose(belief["shelf_location"], layout.shelf.to_shelf(X[:2, 3]), atol=0.006)
 
 
+def test_objects_against_the_shelf_and_touching_each_other(contact_scenes, scenario):
+    against, touching, hidden = 0, 0, 0
+    for layout, contacts, shares, state in contact_scenes:
+        truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
+        matches = {name: b for b, name in perception_eval.match_beliefs(state.beliefs, truths).items()}
+        # Only objects: the shelf's top and sides are never a belief of their own.
+        assert len(state) == len(matches), state.issues
+        for name, other in contacts.items():
+            share = shares[name].share
+            belief = state.belief(matches[name])
+            error = float(np.hypot(*(belief["location"] - truths[name])))
+            if other == "shelf":
+                against += 1
+                hidden += share < 0.99
+                # The overhang of the shelf's top hides a band along its side (wider
+                # further from the camera's nadir); what shows is found and placed.
+                assert share < 0.5 or error < 0.015, (name, share, error)
+                assert share < 0.99 or error < 0.002, (name, share, error)
+            else:
+                touching += 1
+                # Split by colour or at the neck between them, never averaged.
+                assert not belief.merged and error < 0.004, (name, other, error, state.issues)
+    assert against >= 5 and touching >= 10 and hidden >= 3
+
+
 def test_the_renderer_puts_pixel_centres_where_the_calibration_says(world, scenario):
     # World.camera_model() follows OpenCV's pixel convention: a rendered top face's pixels
     # centre where the model projects it (Drake's intrinsics alone are half a pixel off).
@@ -118,12 +162,28 @@ def test_perception_report_writes_the_figures(tmp_path, capsys):
     for key in REQUIRED:
         assert summary[key] is not None, key
     assert summary["scenes"] == 2 and summary["objects"] == 2 * len(load_scenario().objects)
-    assert summary["recall"] == 1.0 and summary["precision"] == 1.0
-    assert summary["location_error_p95_m"] < 0.005
+    assert summary["recall_all"] == 1.0 and summary["precision"] == 1.0
+    assert summary["background"] == "none"
+    assert set(summary["by_visibility"]) == {"100%", "50-100%", "under 50%"}
+    assert sum(b["objects"] for b in summary["by_visibility"].values()) == summary["objects_in_view"]
+    assert summary["location_error_p95_m"] < 0.015
     assert summary["noise"]["width"]["eps"] == 0.008
     assert (out / "calibration.json").is_file()
     table = capsys.readouterr().out
     assert "location_error_median_m" in table and "suggested eps" in table
+
+
+def test_the_report_with_an_empty_table_capture(tmp_path, world, scenario):
+    # The capture is of the bare table: where the shelf stands in every scene, the table.
+    capture = perception_eval.empty_table_capture(world)
+    camera = world.camera_model()
+    centre = np.r_[scenario.shelf.default_pose[:2], scenario.table.top_z]
+    u, v = np.round(camera.project(centre)).astype(int)
+    assert capture.depth[v, u] == pytest.approx(camera.depth_of(centre), abs=1e-4)
+    out = tmp_path / "report"
+    assert main(["perception-report", "--scenes", "1", "--seed", "3", "--empty-table", "--out", str(out)]) == 0
+    summary = json.loads((out / "perception.json").read_text())
+    assert summary["background"] == "empty_table_capture" and summary["recall_all"] == 1.0
 
 
 def test_perception_report_refuses_bad_options(tmp_path, capsys):
