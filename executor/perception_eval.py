@@ -584,7 +584,8 @@ def evaluate_perception(
         shares = visible_shares(world, context, camera, labels, exact_depth)
         matches = _record_scene(data, scene, scenario, layout, contacts, state, shares, hue_bins)
         _record_shelf(data, state, layout.shelf)
-        _record_unmoved(data, world, context, layout, contacts, perceiver, state, matches, rng, sensor, noise_rng)
+        _record_unmoved(data, world, context, layout, contacts, shares, perceiver, state, matches, rng, sensor,
+                        noise_rng)
         if progress is not None:
             progress(scene + 1, scenes)
     summary = summarise(data, scenes=scenes, seed=seed, scenario=scenario, calibration=calibration, percepts=percepts)
@@ -656,6 +657,7 @@ def _record_unmoved(
     context: Context,
     layout: Layout,
     contacts: dict[str, str],
+    shares: dict[str, Visibility],
     perceiver: Perceiver,
     state: WorldState,
     matches: dict[str, str],
@@ -664,7 +666,8 @@ def _record_unmoved(
     noise_rng: np.random.Generator,
 ) -> None:
     """Take one object away, perceive again, and record how the others' percepts moved
-    (of the objects clear of the rest: one touching the removed one rightly changes)."""
+    (of the objects wholly visible and clear of the rest: one touching or hidden by the
+    removed one rightly changes)."""
     names = list(layout.poses)
     if len(names) < 2:
         return
@@ -681,6 +684,8 @@ def _record_unmoved(
     after_matches = {name: belief_id for belief_id, name in match_beliefs(after.beliefs, truths).items()}
     for belief_id, name in matches.items():
         if name == removed or name not in after_matches or name in contacts:
+            continue
+        if name not in shares or shares[name].share < FULLY_VISIBLE_SHARE:
             continue
         before, later = state.belief(belief_id), after.belief(after_matches[name])
         for percept, value in before.values.items():
@@ -708,8 +713,9 @@ def _rate(hits: int, total: int) -> float | None:
 
 
 def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) -> dict[str, dict[str, Any]]:
-    """Each percept's measured noise, next to its threshold eps, over the objects at least
-    `VISIBLE_SHARE` visible and clear of the others and of the shelf.
+    """Each percept's measured noise, next to its threshold eps, over the objects wholly
+    visible (`FULLY_VISIBLE_SHARE`) and clear of the others and of the shelf: a neighbour
+    or the shelf's edge cutting a footprint is no sensor noise.
 
     - Appearance percepts (width, height, corners, area, hue) should not change when an
       object moves: their noise is the distribution of ||v_i - v_j|| over pairs of
@@ -725,8 +731,7 @@ def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) ->
     count is a whole number compared with ||dv|| > eps: its recommendation is the largest
     change seen (at least 1), so that noise never counts as a change.
     """
-    # The sensor's noise, not that of a neighbour or the shelf's edge cutting a footprint.
-    found = [r for r in data.objects if r.found and r.visible and not r.merged and not r.contact]
+    found = [r for r in data.objects if r.found and r.visibility_bin == "100%" and not r.merged and not r.contact]
     kind_of = {r.name: r.kind for r in data.objects}
     out: dict[str, dict[str, Any]] = {}
     for name in percepts:
