@@ -188,7 +188,10 @@ class Fixtures:
         assert spec is not None
         p = self.params
         top = spec.top_height + p.rise_m
-        region = self.shelf_region(pose, height=top, grow_px=2)
+        # The box's image, grown by its margin in pixels (at its top, where they are
+        # smallest) and two more for rounding.
+        pixel = self.geometry.pixel_size * (1.0 - top / self.geometry.camera_height)
+        region = self.shelf_region(pose, height=top, grow_px=int(math.ceil(p.shelf_margin_m / pixel)) + 2)
         rows, cols = np.nonzero(region.any(axis=1))[0], np.nonzero(region.any(axis=0))[0]
         if len(rows) == 0:
             box = (0, 0, 0, 0)

@@ -256,9 +256,11 @@ class Perceiver:
         return state.with_grounded(concepts) if concepts else state
 
     def _hsv(self, rgb: npt.NDArray[np.uint8]) -> npt.NDArray[np.uint8]:
-        """The frame in OpenCV's HSV, converted only in the rows where the table top may be
-        seen (objects and the marker lie there; zero elsewhere): the conversion is a
-        large share of a frame's time."""
+        """The frame in OpenCV's HSV, converted only in the rows where the table top and the
+        shelf top may be seen, zero elsewhere: the conversion is a large share of a frame's
+        time, and an object resting there has its foot in those rows, so its hue comes from
+        them (zero pixels carry no hue) even when its top, tall and seen in perspective,
+        lies beyond."""
         if self._rows is None:
             return cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
         r0, r1 = self._rows

@@ -127,6 +127,16 @@ def test_the_robot_beyond_the_table_is_no_object(camera, calibration):
     assert len(unbounded) == 2
 
 
+def test_a_tall_object_at_the_table_edge_keeps_its_colour(camera, calibration):
+    # Seen in perspective, its top lies beyond the table's far edge in the image, where
+    # the frame is not converted to HSV; its sides, down to its foot, give the hue.
+    tall = Box(0.57, -0.20, (0.04, 0.04, 0.30), hue=HUES["blue"])
+    state = Perceiver(calibration).perceive(*render(camera, [tall], STAND))
+    (belief,) = state.beliefs
+    assert located(state, tall)[1] < 0.0015
+    assert int(np.argmax(belief["hue"])) == int(HUES["blue"] * 16 // 180) and belief["hue"].max() > 0.95
+
+
 def test_noise_makes_no_objects(camera, calibration):
     things = [Box(0.22, -0.28, TEABAG, hue=HUES["yellow"]), Upright(0.45, 0.25, 0.021, 0.075)]
     state = Perceiver(calibration).perceive(*render(camera, things, STAND, noise=3.0, depth_noise=0.0015, seed=4))
