@@ -176,15 +176,14 @@ class FaultSpec:
     """
 
     # Standard deviation of Gaussian noise added to each colour channel of every captured
-    # frame, the background frame of the fixtures included (intensity levels, 0-255).
+    # frame (intensity levels, 0-255).
     pixel_noise: float = 0.0
     # The same for each depth value (m).
     depth_noise: float = 0.0
     # Probability that a captured frame of the scene is lost (each capture independently).
     # The executor captures again, a few times (`ExecutionParams.capture_attempts`), then
     # fails at "perceive" (or "verify"); a recorded demonstration whose W(tS) or W(tE) is
-    # lost is dropped with the reason. The fixtures' background frame, taken at set-up,
-    # is not lost.
+    # lost is dropped with the reason.
     dropped_frame_rate: float = 0.0
     # Frames lost whatever the rate, by their number in the camera's order, from 1: an
     # execution's captures in turn (the first perception first, the verification last),
