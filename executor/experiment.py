@@ -350,7 +350,7 @@ def observe_heldout(
             continue
         context = world.create_context()
         world.apply_layout(context, layout)
-        perceiver = make_perceiver(world, context, calibration=recorder.calibration)
+        perceiver = make_perceiver(world, calibration=recorder.calibration)
         state = recorder.observe(context, perceiver)
         seen = {b.truth: b for b in state.beliefs if b.truth is not None and not b.merged}
         for obj in world.object_truths(context):

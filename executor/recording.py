@@ -1,11 +1,12 @@
 """Recording demonstrations: simulated teachers, observed through the camera and perception.
 
-One demonstration: a seeded random layout; the robot takes a background frame of the
-fixtures; the teacher picks an object (and, finding no free spot for it in the target,
-first moves objects the task does not concern out of the target, as people do); the robot
-observes W(tS); the teacher carries the object to its spot (set down just above it, as a
-hand lets go) and physics lets it settle; the robot observes W(tE). A layout that cannot
-be drawn loses that one demonstration, with the reason. What perception cannot use (an object hidden or merged with a neighbour, no change
+One demonstration: a seeded random layout; the teacher picks an object (and, finding no free
+spot for it in the target, first moves objects the task does not concern out of the target,
+as people do); the robot observes W(tS) through the camera (its perception has the session's
+calibration and nothing else of the scene); the teacher carries the object to its spot (set
+down just above it, as a hand lets go) and physics lets it settle; the robot observes W(tE).
+A layout that cannot be drawn loses that one demonstration, with the reason. What perception
+cannot use (an object hidden or merged with a neighbour, no change
 seen, a frame the camera lost) is dropped with the reason, as the paper's experimenters
 dropped examples.
 
@@ -137,7 +138,7 @@ class Recorder:
         if camera_rng is None:
             camera_rng = np.random.default_rng([_stable_hash(demo_id), 1])
         camera = Camera(world, camera_rng)
-        perceiver = make_perceiver(world, context, calibration=self.calibration, camera=camera)
+        perceiver = make_perceiver(world, calibration=self.calibration)
         objects = world.object_truths(context)
         plant_context = world.plant.GetMyMutableContextFromRoot(context)
 
