@@ -7,7 +7,7 @@ It takes no scene: the pipeline sees a scene only through the frames it is given
 real robot's camera would (no frame rendered with objects hidden or the shelf where the
 simulator knows it stands). `evaluate_perception(...)` renders seeded random layouts, runs
 the pipeline on each, matches the beliefs to the objects' true poses and measures what
-`grounded perception-report` prints (DESIGN §3): recall, precision, location and size
+`grounded perception-report` prints (docs/design.md §3): recall, precision, location and size
 errors, corner counts, hue peaks, the pipeline's time per frame, and each percept's noise.
 
 Ground truth of the shape percepts is the percept of the exact footprint (rectangle or
@@ -885,7 +885,7 @@ def _group(records: list[ObjectRecord]) -> dict[str, Any]:
     }
 
 
-# The acceptance figures (DESIGN §3): (key, comparison, bound).
+# The acceptance figures (docs/design.md §3): (key, comparison, bound).
 TARGETS = (
     ("recall_all", ">=", 0.97),
     ("precision", ">=", 0.98),

@@ -2,7 +2,7 @@
 
 No frame of the scene's fixtures is taken (no real robot has one: it would need every
 object lifted off the table and put back). What the robot knows instead is geometry,
-measured once for the session (DESIGN §3, docs/perception.md): the calibration gives
+measured once for the session (docs/design.md §3 and docs/perception.md): the calibration gives
 every pixel's height above the table plane from its depth and the point of the table
 plane it sees; the table top's outline and the shelf's box (its size and height, its
 pose from the marker in the frame) say which of those points are fixtures.

@@ -3,7 +3,7 @@
     perceiver = Perceiver(calibration)
     state = perceiver.perceive(rgb, depth, time=t, concepts=library)
 
-The pipeline works from what a camera gives (DESIGN §3, docs/perception.md): the scene's
+The pipeline works from what a camera gives (docs/design.md §3 and docs/perception.md): the scene's
 colour and depth frames, and a calibration taken once for the session (the homography,
 the table plane, the table top's outline and the shelf's known box and marker), with,
 optionally, frames of the empty table (no shelf, no objects). Per frame: the shelf's pose

@@ -1,4 +1,4 @@
-"""Perception gets nothing of a scene but the camera's frames of it (DESIGN §3): no frame
+"""Perception gets nothing of a scene but the camera's frames of it (docs/design.md §3): no frame
 rendered with objects hidden or with the shelf where the simulator knows it stands, no
 label image, no calibration that depends on the scene.
 

@@ -136,7 +136,7 @@ def test_colours_render_with_their_hue(world, scenario):
 
 
 def test_the_fixtures_render_at_their_known_dimensions(world, scenario):
-    # Perception knows the fixtures only by the scenario's numbers (DESIGN §3): the shelf
+    # Perception knows the fixtures only by the scenario's numbers (docs/design.md §3): the shelf
     # top is seen at its height where the layout puts the shelf, the table at its plane.
     shelf = sample_layout(scenario, np.random.default_rng(5)).shelf
     layout = Layout(shelf, {}, {})
