@@ -115,7 +115,7 @@ class Belief:
         )
         values_data = data["values"]
         if not isinstance(values_data, dict):
-            raise DataFormatError(f"{where}.values", f"expected an object of percept values")
+            raise DataFormatError(f"{where}.values", "expected an object of percept values")
         values = {}
         for name, value in values_data.items():
             if name not in percepts:
