@@ -203,7 +203,7 @@ class TaskGoal:
             data,
             "",
             required=("format", "version", "task", "criteria", "expectations"),
-            optional=("n_demonstrations", "teachers", "selections", "rejected", "coverage"),
+            optional=("n_demonstrations", "teachers", "selections", "rejected", "coverage", "questions"),
         )
         if data["format"] != GOAL_FORMAT:
             raise DataFormatError("format", f"expected {GOAL_FORMAT!r}, got {data['format']!r}")

@@ -1,0 +1,951 @@
+"""Questions that settle what a few demonstrations leave open (docs/learner.md, "Questions").
+
+After two demonstrations that both moved markers from the shelf, "markers from the shelf"
+and "anything from the shelf" explain them about equally: no prior settles it, but one
+question does. Three kinds, after Cakmak & Thomaz ("Designing robot learners that ask good
+questions", HRI 2012):
+
+- a **label query** on an object of the scene, "should this one be moved too?": yes when it
+  is in hC and not yet in hE;
+- a **placement query**, "would it be done if I put it here?": yes when the object's values
+  there are in hE;
+- a **feature query**, "does the colour matter?" (a feature is one or more percepts: the
+  shape is width, height, corners and area): no when each of its percepts is modelled by
+  the percept's general concept ("any colour").
+
+The hypotheses are the learner's (`GoalLearner`): per percept and role a ranked list of
+candidates (grounded concepts, extensions, the general concept, a new model), each with its
+log score on the demonstrations, independent per percept and role. A joint hypothesis h
+picks one candidate per percept and role. Under h, a question's answer is a yes-or-no
+a(h), and the person answers it wrongly with the answer noise epsilon (the learner's
+outlier share rho by default): P(yes | h) = epsilon + (1 - 2 epsilon) a(h).
+
+**Choosing.** The expected information gain of a question about the joint hypothesis is
+
+    IG = H(answer) - E_h[H(answer | h)] = H_b(p) - H_b(epsilon),   p = P(yes) = sum_h P(h | D, answers) P(yes | h)
+
+(nats), the largest when p is nearest 1/2. A question's value is its gain over its cost (a
+person's effort: feature queries are the cheapest, `DEFAULT_COSTS`); the most valuable of a
+pool is asked, until none gains more than `min_gain` or the budget is spent.
+
+**Updating.** Each answer multiplies P(h) by P(answer | h): exactly, with no assumption that
+the percepts stay independent. Every question's a(h) has the form
+
+    a(h) = AND_{s in P} [v_s in h_s]  and not  AND_{s in N} [v_s in h_s]
+
+(label: P the criteria, N the expectations, at the object's values now; placement: P the
+expectations at the values it would have there, no N; feature: no P, N the feature's
+percepts, "in" meaning "is the general concept"). An answer that depends on one percept
+only (after dropping the percepts whose candidates all agree) multiplies that percept's
+candidates, as a demonstration does; the others are kept as bits of a state: each
+candidate of each percept ANDs its bits into the state, the joint distribution over states
+is summed (or maximised) percept by percept, and an answer's factor is a function of the
+state. With k such answers the state has at most 2k bits: exact, and cheap, for the budgets
+people will answer (`MAX_COUPLED_BITS`; beyond, the oldest are folded into the percepts'
+marginals).
+
+The learned goal after answers is the most probable joint hypothesis (the learner's own
+choice when there are none). A "yes" label answer makes the object an example of the
+chosen criteria, and a "yes" placement answer its values an example of the chosen
+expectations: a chosen concept is refined by those it holds (as by the demonstrations'
+values), a new model refitted to them; an example the chosen region does not hold is, by
+the choice, one of the wrong answers the noise allows, and changes nothing.
+
+Answers are weak-sampling evidence: the robot chose the object, so a "yes" says the object
+is inside the region, not that it was drawn from it (no size-principle factor 1 / |h|).
+"""
+
+import dataclasses
+import math
+import numbers
+import types
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW
+from learning.demonstration import DemonstrationAnalysis
+from learning.goal import CRITERION, EXPECTATION, ROLES, GoalTerm, TaskGoal
+from learning.learner import CandidateScore, GoalLearner, Selection
+from learning.model import PerceptModel
+from perception.files import DataFormatError, check_keys, check_str
+from perception.state import Demonstration
+
+FloatArray = npt.NDArray[np.float64]
+
+LABEL, PLACEMENT, FEATURE = "label", "placement", "feature"
+QUESTION_KINDS = (LABEL, PLACEMENT, FEATURE)
+YES, NO, SKIP = "yes", "no", "skip"
+# How the percepts' chances combine in a question's predicted answer: a feature's percepts
+# fully dependent ("features", what questions are chosen by), or all independent, as the
+# learner's model has them ("independent").
+FEATURES, INDEPENDENT = "features", "independent"
+DEPENDENCES = (FEATURES, INDEPENDENT)
+REPLIES = (YES, NO, SKIP)
+# A person's effort per kind of question, relative: feature queries are the cheapest to
+# answer (Cakmak & Thomaz 2012's user study), a placement asks them to picture the object
+# at a marked spot. A question's value is its information gain over its cost. The ratios
+# are a choice (docs/learner.md, "Questions", shows what another gave).
+DEFAULT_COSTS: Mapping[str, float] = types.MappingProxyType({FEATURE: 1.0, LABEL: 1.25, PLACEMENT: 1.5})
+# What a person is asked about, by the base percepts it covers; a percept in none is a
+# feature of its own.
+DEFAULT_FEATURES: Mapping[str, tuple[str, ...]] = types.MappingProxyType({
+    "colour": ("hue",),
+    "shape": ("width", "height", "corners", "area"),
+    "location": ("location", "shelf_location"),
+})
+# States of 2^14 per percept and candidate keep a choice among ~20 questions under 0.1 s.
+MAX_COUPLED_BITS = 14
+# Scores are compared to 1e-9 nats, as the learner compares them.
+_DECIMALS = 9
+
+
+def _binary_entropy(p: float) -> float:
+    """H_b(p) in nats."""
+    if p <= 0.0 or p >= 1.0:
+        return 0.0
+    return -(p * math.log(p) + (1.0 - p) * math.log1p(-p))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Question:
+    """One question the robot can ask.
+
+    Attributes:
+        kind: "label", "placement" or "feature".
+        subject: the object's belief id (label, placement) or the feature's name.
+        role: the role whose percepts a feature query is about; "criterion" for a label
+            query, "expectation" for a placement query.
+        values: label: the object's percept values now; placement: the values it would
+            have at the spot (the expectations' percepts); feature: none.
+        percepts: a feature query's percepts.
+        label: how the object is named to a person ("the object marked in the image").
+        spot: a placement's (x, y) on the table plane (robot frame, m), for people.
+    """
+
+    kind: str
+    subject: str
+    role: str = CRITERION
+    values: Mapping[str, FloatArray] = dataclasses.field(default_factory=dict)
+    percepts: tuple[str, ...] = ()
+    label: str | None = None
+    spot: tuple[float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in QUESTION_KINDS:
+            raise ValueError(f"kind={self.kind!r} must be one of {QUESTION_KINDS}")
+        if self.role not in ROLES:
+            raise ValueError(f"role={self.role!r} must be one of {ROLES}")
+        if self.kind == FEATURE and not self.percepts:
+            raise ValueError(f"the feature query {self.subject!r} names no percepts")
+        if self.kind != FEATURE and not self.values:
+            raise ValueError(f"the {self.kind} query on {self.subject!r} has no percept values")
+        frozen = {}
+        for name, value in self.values.items():
+            arr = np.array(value, dtype=np.float64).reshape(-1)
+            arr.setflags(write=False)
+            frozen[name] = arr
+        object.__setattr__(self, "values", types.MappingProxyType(frozen))
+        object.__setattr__(self, "percepts", tuple(self.percepts))
+        if self.spot is not None:
+            object.__setattr__(self, "spot", (float(self.spot[0]), float(self.spot[1])))
+
+    @property
+    def text(self) -> str:
+        """The question as the robot puts it."""
+        name = self.label or self.subject
+        if self.kind == LABEL:
+            return f"Should {name} be moved too?"
+        if self.kind == PLACEMENT:
+            where = "" if self.spot is None else f" (x {self.spot[0]:.2f} m, y {self.spot[1]:+.2f} m)"
+            return f"Would it be done if I put {name} here{where}?"
+        if self.role == EXPECTATION:
+            return f"Does its {self.subject} at the end matter?"
+        return f"Does the {self.subject} matter?"
+
+    def key(self) -> dict[str, Any]:
+        """What identifies the question in a file of answers (replayed answers are checked
+        against it)."""
+        out: dict[str, Any] = {"kind": self.kind, "subject": self.subject, "role": self.role}
+        if self.spot is not None:
+            out["spot"] = [round(self.spot[0], 4), round(self.spot[1], 4)]
+        return out
+
+
+@dataclasses.dataclass(frozen=True)
+class ScoredQuestion:
+    """A question with what it is worth now.
+
+    Attributes:
+        question: the question.
+        gain: its expected information gain about the joint hypothesis (nats).
+        p_yes: the probability of a "yes", answer noise included.
+        cost: what it costs a person to answer.
+        value: gain / cost, what the choice maximises.
+    """
+
+    question: Question
+    gain: float
+    p_yes: float
+    cost: float
+    value: float
+
+
+@dataclasses.dataclass(frozen=True)
+class Change:
+    """One percept and role whose chosen model an answer changed (or whose posterior moved).
+
+    Attributes:
+        role, percept: the term.
+        before, after: the chosen candidate's name before and after the answer.
+        posterior_before: the posterior of `before`, before the answer.
+        posterior_after: the posterior of `after`, after it.
+    """
+
+    role: str
+    percept: str
+    before: str
+    after: str
+    posterior_before: float
+    posterior_after: float
+
+    @property
+    def describe(self) -> str:
+        if self.before == self.after:
+            return (f"{self.role} {self.percept}: {self.after!r} {self.posterior_before:.2f} -> "
+                    f"{self.posterior_after:.2f}")
+        return (f"{self.role} {self.percept}: {self.before!r} ({self.posterior_before:.2f}) -> {self.after!r} "
+                f"({self.posterior_after:.2f})")
+
+
+@dataclasses.dataclass(frozen=True)
+class Exchange:
+    """A question asked, its answer and what it changed.
+
+    Attributes:
+        question: the question, with its gain and cost when it was asked.
+        reply: "yes", "no" or "skip".
+        by: who answered ("teacher", "terminal", "replay: FILE", ...).
+        changes: the terms whose choice changed, and those whose chosen posterior moved by
+            more than 0.05.
+    """
+
+    question: ScoredQuestion
+    reply: str
+    by: str
+    changes: tuple[Change, ...]
+
+    def to_json(self) -> dict[str, Any]:
+        q = self.question
+        return {
+            **q.question.key(),
+            "text": q.question.text,
+            "reply": self.reply,
+            "by": self.by,
+            "gain": round(q.gain, 6),
+            "p_yes": round(q.p_yes, 6),
+            "cost": q.cost,
+            "changes": [dataclasses.asdict(c) for c in self.changes],
+        }
+
+
+def read_replies(data: Any, *, where: str = "answers") -> list[dict[str, Any]]:
+    """The recorded answers of a file (a list, or {"answers": [...]}), each checked: its
+    question's key and a reply.
+
+    Raises:
+        DataFormatError: naming the entry and what is wrong with it.
+    """
+    if isinstance(data, dict) and "answers" in data:
+        data = data["answers"]
+        where = f"{where}.answers"
+    if not isinstance(data, list):
+        raise DataFormatError(where, f"expected a list of answers, got {type(data).__name__}")
+    out = []
+    for i, item in enumerate(data):
+        at = f"{where}[{i}]"
+        check_keys(item, at, required=("kind", "subject", "reply"),
+                   optional=("role", "spot", "text", "by", "gain", "p_yes", "cost", "changes"))
+        kind = check_str(item["kind"], f"{at}.kind")
+        if kind not in QUESTION_KINDS:
+            raise DataFormatError(f"{at}.kind", f"expected one of {QUESTION_KINDS}, got {kind!r}")
+        reply = check_str(item["reply"], f"{at}.reply")
+        if reply not in REPLIES:
+            raise DataFormatError(f"{at}.reply", f"expected one of {REPLIES}, got {reply!r}")
+        role = item.get("role", CRITERION)
+        if role not in ROLES:
+            raise DataFormatError(f"{at}.role", f"expected one of {ROLES}, got {role!r}")
+        spot = item.get("spot")
+        if spot is not None and (not isinstance(spot, list) or len(spot) != 2
+                                 or not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in spot)):
+            raise DataFormatError(f"{at}.spot", f"expected [x, y], got {spot!r:.60}")
+        key = {"kind": kind, "subject": check_str(item["subject"], f"{at}.subject"), "role": role}
+        if spot is not None:
+            key["spot"] = [round(float(spot[0]), 4), round(float(spot[1]), 4)]
+        out.append({"key": key, "reply": reply})
+    return out
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class Slot:
+    """One percept and role of the goal with its candidate models: a factor of the joint
+    hypothesis.
+
+    Attributes:
+        role, percept: which term.
+        candidates: the learner's ranked candidates (`Selection.candidates`), best first.
+        models: each candidate's region, as it was scored.
+        values: the demonstration values it was chosen on (a chosen concept is refined by
+            them, as the learner does).
+        eps: the percept's noise threshold.
+    """
+
+    role: str
+    percept: str
+    candidates: tuple[CandidateScore, ...]
+    models: tuple[PerceptModel, ...]
+    values: FloatArray
+    eps: float
+
+    def __post_init__(self) -> None:
+        if len(self.candidates) != len(self.models) or not self.candidates:
+            raise ValueError(f"slot {self.role}:{self.percept} needs one model per candidate, and a candidate")
+
+    @property
+    def log_scores(self) -> FloatArray:
+        return np.array([c.log_score for c in self.candidates], dtype=np.float64)
+
+    @property
+    def universal(self) -> npt.NDArray[np.bool_]:
+        """Which candidates say the percept does not matter: the general concept."""
+        return np.array([c.kind == GENERAL for c in self.candidates], dtype=bool)
+
+    def holds(self, value: npt.ArrayLike) -> npt.NDArray[np.bool_]:
+        """Which candidates' regions hold `value`."""
+        v = np.asarray(value, dtype=np.float64).reshape(1, -1)
+        return np.array([bool(m.membership(v)[0]) for m in self.models], dtype=bool)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Part:
+    """An AND over slots: for each slot, which of its candidates make the bit true."""
+
+    bits: tuple[tuple[int, tuple[bool, ...]], ...]
+
+
+@dataclasses.dataclass(frozen=True)
+class _Evidence:
+    """a(h) = AND(positive) and not AND(negative); `negative` None: no such part.
+    `yes`: the reply (None for a question not answered yet)."""
+
+    positive: _Part
+    negative: _Part | None
+    yes: bool | None
+
+
+def _simplify(part: _Part | None) -> tuple[_Part | None, bool | None]:
+    """The part without slots whose candidates all make the bit true, and its value when it
+    is constant (True: every slot dropped; False: a slot no candidate makes true)."""
+    if part is None:
+        return None, None
+    kept = []
+    for s, bits in part.bits:
+        if not any(bits):
+            return None, False
+        if not all(bits):
+            kept.append((s, bits))
+    if not kept:
+        return None, True
+    return _Part(tuple(kept)), None
+
+
+class HypothesisSpace:
+    """The posterior over joint hypotheses (one candidate per slot) given the learner's
+    scores and the answers so far. Immutable: `answered` returns a new one.
+
+    Args:
+        slots: the goal's percepts and roles, each with its candidates.
+        answer_noise: epsilon, the chance that a person answers wrongly.
+    """
+
+    def __init__(self, slots: Sequence[Slot], *, answer_noise: float,
+                 features: Mapping[str, Sequence[str]] | None = None) -> None:
+        if not (isinstance(answer_noise, numbers.Real) and 0.0 < answer_noise < 0.5):
+            raise ValueError(f"answer_noise={answer_noise!r} must be a number in (0, 0.5)")
+        self.slots = tuple(slots)
+        self.features = {k: tuple(v) for k, v in (DEFAULT_FEATURES if features is None else features).items()}
+        self.answer_noise = float(answer_noise)
+        # Per slot: log weights of its candidates (the learner's scores times the answers
+        # that depend on that slot alone).
+        self._log_prior = [s.log_scores.copy() for s in self.slots]
+        self._coupled: list[_Evidence] = []
+        self._marginals: list[FloatArray] | None = None
+
+    def _copy(self) -> "HypothesisSpace":
+        new = HypothesisSpace.__new__(HypothesisSpace)
+        new.slots, new.answer_noise, new.features = self.slots, self.answer_noise, self.features
+        new._log_prior = [lp.copy() for lp in self._log_prior]
+        new._coupled = list(self._coupled)
+        new._marginals = None
+        return new
+
+    # --- Questions as evidence.
+
+    def _index(self, role: str, percept: str) -> int | None:
+        return next((i for i, s in enumerate(self.slots) if s.role == role and s.percept == percept), None)
+
+    def _evidence(self, question: Question, yes: bool | None) -> _Evidence:
+        def part(role: str, values: Mapping[str, FloatArray]) -> _Part:
+            bits = []
+            for i, slot in enumerate(self.slots):
+                if slot.role == role and slot.percept in values:
+                    bits.append((i, tuple(slot.holds(values[slot.percept]))))
+            return _Part(tuple(bits))
+
+        if question.kind == LABEL:
+            return _Evidence(part(CRITERION, question.values), part(EXPECTATION, question.values), yes)
+        if question.kind == PLACEMENT:
+            return _Evidence(part(EXPECTATION, question.values), None, yes)
+        bits = tuple((i, tuple(s.universal)) for i, s in enumerate(self.slots)
+                     if s.role == question.role and s.percept in question.percepts)
+        return _Evidence(_Part(()), _Part(bits), yes)
+
+    def _reduce(self, ev: _Evidence) -> tuple[str, Any]:
+        """("constant", value), ("slot", (index, a per candidate)) or ("coupled", evidence)."""
+        pos, pos_value = _simplify(ev.positive)
+        neg, neg_value = _simplify(ev.negative)
+        if pos_value is False or neg_value is True:
+            return "constant", False
+        if pos is None and neg is None:
+            return "constant", True  # P all true and N absent or constantly false
+        slots = {s for s, _ in (pos.bits if pos else ())} | {s for s, _ in (neg.bits if neg else ())}
+        if len(slots) == 1:
+            (s,) = slots
+            k = len(self.slots[s].candidates)
+            a = np.ones(k, dtype=bool)
+            if pos is not None:
+                a &= np.array(pos.bits[0][1], dtype=bool)
+            if neg is not None:
+                a &= ~np.array(neg.bits[0][1], dtype=bool)
+            return "slot", (s, a)
+        return "coupled", _Evidence(pos if pos is not None else _Part(()), neg, ev.yes)
+
+    def answered(self, question: Question, reply: str) -> "HypothesisSpace":
+        """The posterior after `reply` to `question` ("skip" changes nothing)."""
+        if reply not in REPLIES:
+            raise ValueError(f"reply={reply!r} must be one of {REPLIES}")
+        new = self._copy()
+        if reply == SKIP:
+            return new
+        yes = reply == YES
+        eps = self.answer_noise
+        hit, miss = math.log1p(-eps), math.log(eps)
+        if question.kind == FEATURE or yes:
+            # Statements about each term: a feature's answer about each of its percepts, a
+            # "yes" label an example of each criterion and a start value of each
+            # expectation, a "yes" placement an example of each expectation. Each term
+            # weighs its candidates by it, as by a demonstration's value, the answer noise
+            # in place of the outlier share.
+            for s, slot in enumerate(new.slots):
+                if question.kind == FEATURE:
+                    if slot.role == question.role and slot.percept in question.percepts:
+                        # "yes": it matters (not the general concept); "no": it does not.
+                        a = ~slot.universal
+                    else:
+                        continue
+                elif slot.percept not in question.values or (question.kind == PLACEMENT and slot.role != EXPECTATION):
+                    continue
+                else:
+                    held = slot.holds(question.values[slot.percept])
+                    # A label's object is not done yet: an expectation holding it is charged.
+                    a = ~held if (question.kind == LABEL and slot.role == EXPECTATION) else held
+                new._log_prior[s] = new._log_prior[s] + np.where(a == yes, hit, miss)
+            return new
+        # A "no" to a label or placement query: some term rejects it, which one is for the
+        # joint posterior to say.
+        kind, what = new._reduce(new._evidence(question, yes))
+        if kind == "slot":
+            s, a = what
+            new._log_prior[s] = new._log_prior[s] + np.where(a == yes, math.log1p(-eps), math.log(eps))
+        elif kind == "coupled":
+            new._coupled.append(what)
+            if sum(new._bit_count(e) for e in new._coupled) > MAX_COUPLED_BITS:
+                new._fold()
+        return new
+
+    @staticmethod
+    def _bit_count(ev: _Evidence) -> int:
+        return int(bool(ev.positive.bits)) + int(ev.negative is not None)
+
+    def _fold(self) -> None:
+        """Beyond MAX_COUPLED_BITS: the marginals given every answer become the slots' own
+        weights, and the coupled answers are dropped (assumed-density filtering: the
+        posterior is replaced by the product of its marginals)."""
+        self._log_prior = [np.log(np.maximum(m, 1e-300)) for m in self.marginals()]
+        self._coupled = []
+
+    # --- The state machinery: AND of bits, percept by percept.
+
+    def _layout(self, extra: Sequence[_Evidence] = ()) -> tuple[list[_Evidence], list[tuple[int | None, int | None]]]:
+        evidence = list(self._coupled) + list(extra)
+        bits: list[tuple[int | None, int | None]] = []
+        nbit = 0
+        for ev in evidence:
+            pb = nb = None
+            if ev.positive.bits:
+                pb, nbit = nbit, nbit + 1
+            if ev.negative is not None:
+                nb, nbit = nbit, nbit + 1
+            bits.append((pb, nb))
+        return evidence, bits
+
+    def _masks(self, evidence: Sequence[_Evidence], bits: Sequence[tuple[int | None, int | None]], nbit: int) -> list[npt.NDArray[np.int64]]:
+        """Per slot: per candidate, the state bits it leaves set (all ones, with the bits of
+        the parts it falsifies cleared)."""
+        full = (1 << nbit) - 1
+        masks = [np.full(len(s.candidates), full, dtype=np.int64) for s in self.slots]
+        for ev, (pb, nb) in zip(evidence, bits):
+            for part, b in ((ev.positive, pb), (ev.negative, nb)):
+                if part is None or b is None:
+                    continue
+                for s, truth in part.bits:
+                    masks[s] = np.where(np.array(truth, dtype=bool), masks[s], masks[s] & ~(1 << b))
+        return masks
+
+    @staticmethod
+    def _truth(bits: Sequence[tuple[int | None, int | None]], states: npt.NDArray[np.int64]) -> list[npt.NDArray[np.bool_]]:
+        """a(state) of each evidence."""
+        out = []
+        for pb, nb in bits:
+            a = np.ones(len(states), dtype=bool) if pb is None else ((states >> pb) & 1).astype(bool)
+            if nb is not None:
+                a &= ~((states >> nb) & 1).astype(bool)
+            out.append(a)
+        return out
+
+    def _log_likelihood(self, evidence: Sequence[_Evidence], bits: Sequence[tuple[int | None, int | None]],
+                        nbit: int) -> FloatArray:
+        states = np.arange(1 << nbit, dtype=np.int64)
+        eps = self.answer_noise
+        total = np.zeros(len(states))
+        for ev, a in zip(evidence, self._truth(bits, states)):
+            if ev.yes is None:
+                continue
+            total += np.where(a == ev.yes, math.log1p(-eps), math.log(eps))
+        return total
+
+    def _distribution(self, masks: Sequence[npt.NDArray[np.int64]], nbit: int, skip: int | None = None) -> FloatArray:
+        """The prior distribution over states (normalised), the slots' candidates ANDing
+        their masks in; `skip` leaves one slot out."""
+        size = 1 << nbit
+        dist = np.zeros(size)
+        dist[size - 1] = 1.0
+        for s, lp in enumerate(self._log_prior):
+            if s == skip:
+                continue
+            w = np.exp(lp - np.max(lp))
+            new = np.zeros(size)
+            for c, wc in enumerate(w):
+                if wc > 0.0:
+                    new += np.bincount(np.arange(size) & masks[s][c], weights=dist * wc, minlength=size)
+            dist = new / new.sum()
+        return dist
+
+    # --- What the posterior says.
+
+    def marginals(self) -> list[FloatArray]:
+        """P(slot s takes candidate c | demonstrations, answers), per slot."""
+        evidence, bits = self._layout()
+        nbit = sum((pb is not None) + (nb is not None) for pb, nb in bits)
+        out = []
+        if nbit == 0:
+            for lp in self._log_prior:
+                w = np.exp(lp - np.max(lp))
+                out.append(w / w.sum())
+            return out
+        masks = self._masks(evidence, bits, nbit)
+        like = np.exp(self._log_likelihood(evidence, bits, nbit))
+        for s, lp in enumerate(self._log_prior):
+            rest = self._distribution(masks, nbit, skip=s)
+            w = np.exp(lp - np.max(lp))
+            score = np.array([wc * float(np.sum(rest * like[np.arange(1 << nbit) & masks[s][c]]))
+                              for c, wc in enumerate(w)])
+            out.append(score / score.sum())
+        return out
+
+    def p_true(self, question: Question, *, dependence: str = FEATURES) -> float:
+        """P(a(h) = 1 | demonstrations, answers): the chance the true answer is "yes".
+
+        dependence="independent": under the learner's model, every percept and role
+        independent (exactly, the coupled answers included). dependence="features" (the
+        default, what questions are chosen by): the percepts of one feature (width, height,
+        corners and area: the shape) depend on each other completely, so the chance that
+        all of a feature's terms hold is the least of theirs, not their product (the
+        Frechet bound; features independent, each percept's chance its marginal).
+        """
+        if dependence == INDEPENDENT:
+            return self._p_true_exact(question)
+        if dependence != FEATURES:
+            raise ValueError(f"dependence={dependence!r} must be one of {DEPENDENCES}")
+        marginals = self._cached_marginals()
+
+        def all_hold(role: str, values: Mapping[str, FloatArray]) -> float:
+            least: dict[str, float] = {}
+            for slot, m in zip(self.slots, marginals):
+                if slot.role == role and slot.percept in values:
+                    p = float(np.sum(m[slot.holds(values[slot.percept])]))
+                    group = self._feature_of(slot.percept)
+                    least[group] = min(least.get(group, 1.0), p)
+            return float(np.prod(list(least.values()))) if least else 1.0
+
+        if question.kind == LABEL:
+            return all_hold(CRITERION, question.values) * (1.0 - all_hold(EXPECTATION, question.values))
+        if question.kind == PLACEMENT:
+            return all_hold(EXPECTATION, question.values)
+        general = [float(np.sum(m[slot.universal])) for slot, m in zip(self.slots, marginals)
+                   if slot.role == question.role and slot.percept in question.percepts]
+        return 1.0 - (min(general) if general else 0.0)
+
+    def _feature_of(self, percept: str) -> str:
+        return next((name for name, ps in self.features.items() if percept in ps), percept)
+
+    def _p_true_exact(self, question: Question) -> float:
+        evidence, bits = self._layout([self._evidence(question, None)])
+        nbit = sum((pb is not None) + (nb is not None) for pb, nb in bits)
+        masks = self._masks(evidence, bits, nbit)
+        post = self._distribution(masks, nbit) * np.exp(self._log_likelihood(evidence, bits, nbit))
+        post /= post.sum()
+        a = self._truth(bits, np.arange(1 << nbit, dtype=np.int64))[-1]
+        return float(np.clip(np.sum(post[a]), 0.0, 1.0))
+
+    def p_yes(self, question: Question, *, dependence: str = FEATURES) -> float:
+        """P(the answer is "yes"), the answer noise included."""
+        eps = self.answer_noise
+        return eps + (1.0 - 2.0 * eps) * self.p_true(question, dependence=dependence)
+
+    def gain(self, question: Question, *, dependence: str = FEATURES) -> float:
+        """Expected information gain about the joint hypothesis, nats:
+        H_b(P(yes)) - H_b(epsilon) (H_b(epsilon): what a wrong answer leaves unknown)."""
+        p = self.p_yes(question, dependence=dependence)
+        return max(0.0, _binary_entropy(p) - _binary_entropy(self.answer_noise))
+
+    def _cached_marginals(self) -> list[FloatArray]:
+        if getattr(self, "_marginals", None) is None:
+            self._marginals = self.marginals()
+        return self._marginals
+
+    def most_probable(self) -> list[int]:
+        """The most probable joint hypothesis: a candidate index per slot. Ties go to the
+        candidate the learner ranks first (with no coupled answers, this is the learner's
+        own choice, slot by slot)."""
+        evidence, bits = self._layout()
+        nbit = sum((pb is not None) + (nb is not None) for pb, nb in bits)
+        rounded = [np.round(lp, _DECIMALS) for lp in self._log_prior]
+        if nbit == 0:
+            return [int(np.flatnonzero(lp >= lp.max() - 1e-9)[0]) for lp in rounded]
+        size = 1 << nbit
+        masks = self._masks(evidence, bits, nbit)
+        states = np.arange(size, dtype=np.int64)
+        value = np.full(size, -np.inf)
+        value[size - 1] = 0.0
+        history = [value]
+        for s, lp in enumerate(rounded):
+            new = np.full(size, -np.inf)
+            for c, lc in enumerate(lp):
+                np.maximum.at(new, states & masks[s][c], value + lc)
+            value = new
+            history.append(value)
+        final = value + self._log_likelihood(evidence, bits, nbit)
+        state = int(np.flatnonzero(final >= np.max(final) - 1e-9)[0])
+        choice = [0] * len(self.slots)
+        for s in range(len(self.slots) - 1, -1, -1):
+            before, after = history[s], history[s + 1][state]
+            found = False
+            for c, lc in enumerate(rounded[s]):
+                sources = np.flatnonzero(((states & masks[s][c]) == state) & (before + lc >= after - 1e-9))
+                if len(sources):
+                    choice[s], state, found = c, int(sources[0]), True
+                    break
+            if not found:  # numerically impossible; keep the learner's first
+                choice[s] = 0
+        return choice
+
+
+def _check_positive(name: str, value: object) -> None:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value) and value > 0):
+        raise ValueError(f"{name}={value!r} must be a finite number > 0")
+
+
+class AskingLearner:
+    """A goal learner that asks: it learns from demonstrations (`GoalLearner`), then chooses
+    questions from a pool by their information gain per cost and learns from the answers.
+
+    Parameters:
+        learner: the learner's parameters and library (default: GoalLearner(); it needs a
+            library: without one there are no candidates to choose among).
+        costs: kind -> a person's effort to answer (default `DEFAULT_COSTS`).
+        min_gain: stop when no question gains more than this (nats).
+        budget: ask at most this many questions.
+        answer_noise: epsilon, the chance a person answers wrongly (default: the learner's
+            outlier share rho).
+        features: feature name -> the percepts it covers (default `DEFAULT_FEATURES`; a
+            percept in none is asked about on its own).
+        kinds: the kinds of question it may ask.
+
+    Attributes (after `fit`):
+        learner_: the fitted GoalLearner (the demonstrations alone).
+        space_: the HypothesisSpace with every answer so far.
+        goal_: the goal now: the most probable joint hypothesis.
+        selections_: per percept and role, the candidates with their posteriors now.
+        exchanges_: the questions asked, their answers and what each changed.
+        task_: the task's name.
+    """
+
+    def __init__(
+        self,
+        learner: GoalLearner | None = None,
+        *,
+        costs: Mapping[str, float] | None = None,
+        min_gain: float = 0.02,
+        budget: int = 3,
+        answer_noise: float | None = None,
+        features: Mapping[str, Sequence[str]] | None = None,
+        kinds: Sequence[str] = QUESTION_KINDS,
+        dependence: str = FEATURES,
+    ) -> None:
+        self.dependence = dependence
+        self.learner = learner
+        self.costs = costs
+        self.min_gain = min_gain
+        self.budget = budget
+        self.answer_noise = answer_noise
+        self.features = features
+        self.kinds = kinds
+
+    def _validate_params(self) -> None:
+        if self.learner is not None and not isinstance(self.learner, GoalLearner):
+            raise ValueError(f"learner={self.learner!r} must be a GoalLearner or None")
+        costs = DEFAULT_COSTS if self.costs is None else self.costs
+        missing = [k for k in QUESTION_KINDS if k not in costs]
+        unknown = [k for k in costs if k not in QUESTION_KINDS]
+        if missing or unknown:
+            raise ValueError(f"costs={dict(costs)!r} must give a cost for each of {QUESTION_KINDS} and nothing else")
+        for kind, cost in costs.items():
+            _check_positive(f"costs[{kind!r}]", cost)
+        if isinstance(self.min_gain, bool) or not isinstance(self.min_gain, numbers.Real) or not (
+            math.isfinite(self.min_gain) and self.min_gain >= 0
+        ):
+            raise ValueError(f"min_gain={self.min_gain!r} must be a finite number >= 0")
+        if isinstance(self.budget, bool) or not isinstance(self.budget, int) or self.budget < 0:
+            raise ValueError(f"budget={self.budget!r} must be an integer >= 0")
+        if self.answer_noise is not None and not (
+            isinstance(self.answer_noise, numbers.Real) and not isinstance(self.answer_noise, bool)
+            and 0.0 < self.answer_noise < 0.5
+        ):
+            raise ValueError(f"answer_noise={self.answer_noise!r} must be a number in (0, 0.5), or None")
+        if self.dependence not in DEPENDENCES:
+            raise ValueError(f"dependence={self.dependence!r} must be one of {DEPENDENCES}")
+        bad = [k for k in self.kinds if k not in QUESTION_KINDS]
+        if bad or not self.kinds:
+            raise ValueError(f"kinds={tuple(self.kinds)!r} must name some of {QUESTION_KINDS}")
+        if self.features is not None:
+            for name, percepts in self.features.items():
+                if not isinstance(name, str) or not name or isinstance(percepts, str) or not percepts:
+                    raise ValueError(f"features[{name!r}]={percepts!r} must name a non-empty list of percepts")
+
+    def fit(
+        self, demonstrations: Sequence[Demonstration | DemonstrationAnalysis], *, task: str | None = None
+    ) -> "AskingLearner":
+        """Learn from the demonstrations; no question asked yet.
+
+        Returns:
+            self.
+
+        Raises:
+            NoUsableDemonstrationsError: every demonstration was rejected.
+            ValueError: the learner has no library, or learns as the paper did.
+        """
+        self._validate_params()
+        base = self.learner if self.learner is not None else GoalLearner()
+        if base.library is None or base.paper:
+            raise ValueError("an AskingLearner needs a GoalLearner with a library and paper=False: the questions "
+                             "are about the choice among the library's concepts, the general concept and new models")
+        self.learner_ = base.clone().fit(demonstrations, task=task)
+        self.task_ = self.learner_.task_
+        self.space_ = HypothesisSpace(self._slots(), answer_noise=self._noise(), features=self.features)
+        self.exchanges_: list[Exchange] = []
+        self._answers: list[tuple[Question, str]] = []
+        self._refresh()
+        return self
+
+    def _noise(self) -> float:
+        base = self.learner if self.learner is not None else GoalLearner()
+        return float(self.answer_noise if self.answer_noise is not None else base.outlier_share)
+
+    def _slots(self) -> list[Slot]:
+        """The learner's candidates per selection, with the regions they were scored with."""
+        fitted, table = self.learner_, self.learner_.table_
+        slots = []
+        for sel in fitted.selections_:
+            p = sel.percept
+            if sel.role == CRITERION:
+                X, before = table.start[p], None
+            else:
+                mask = table.changed[p]
+                X, before = table.end[p][mask], table.start[p][mask]
+            scored = fitted._choose(p, X, fitted._candidates.get(p, []), before=before)
+            slots.append(Slot(sel.role, p, tuple(s for s, _ in scored), tuple(m for _, m in scored),
+                              np.asarray(X, dtype=np.float64), fitted.percepts[p].eps))
+        return slots
+
+    def _check_fitted(self) -> None:
+        if not hasattr(self, "space_"):
+            raise RuntimeError("this AskingLearner is not fitted yet; call fit(demonstrations) first")
+
+    # --- Questions.
+
+    def feature_questions(self) -> list[Question]:
+        """The feature queries there are: for each role, each feature with a percept whose
+        candidates include the general concept."""
+        self._check_fitted()
+        features = dict(DEFAULT_FEATURES if self.features is None else self.features)
+        covered = {p for ps in features.values() for p in ps}
+        for slot in self.space_.slots:
+            if slot.percept not in covered:
+                features[slot.percept] = (slot.percept,)
+        out = []
+        for role in ROLES:
+            for name, percepts in features.items():
+                slots = [s for s in self.space_.slots if s.role == role and s.percept in percepts]
+                if any(s.universal.any() for s in slots):
+                    out.append(Question(FEATURE, name, role=role, percepts=tuple(s.percept for s in slots)))
+        return out
+
+    def expectation_regions(self, percept: str) -> list[tuple[PerceptModel, float]]:
+        """The candidate regions of hE on `percept`, with their posteriors now (placements
+        are sampled over their union); empty when hE has no such term."""
+        self._check_fitted()
+        marginals = self.space_.marginals()
+        for slot, m in zip(self.space_.slots, marginals):
+            if slot.role == EXPECTATION and slot.percept == percept:
+                return [(model, float(p)) for model, p in zip(slot.models, m)]
+        return []
+
+    def score(self, pool: Sequence[Question]) -> list[ScoredQuestion]:
+        """Every question of the pool (of the kinds allowed, not asked before) with its gain
+        and value, the most valuable first (ties: the larger gain, then the pool's order)."""
+        self._check_fitted()
+        costs = DEFAULT_COSTS if self.costs is None else self.costs
+        # A person asked once has answered: asking again would only test their patience.
+        asked = [e.question.question.key() for e in self.exchanges_]
+        rows = []
+        for k, q in enumerate(pool):
+            if q.kind not in self.kinds or q.key() in asked:
+                continue
+            p_yes = self.space_.p_yes(q, dependence=self.dependence)
+            gain = self.space_.gain(q, dependence=self.dependence)
+            rows.append((k, ScoredQuestion(q, gain, p_yes, float(costs[q.kind]), gain / float(costs[q.kind]))))
+        rows.sort(key=lambda r: (-round(r[1].value, _DECIMALS), -round(r[1].gain, _DECIMALS), r[0]))
+        return [r[1] for r in rows]
+
+    def next_question(self, pool: Sequence[Question]) -> ScoredQuestion | None:
+        """The question to ask now, or None: the budget is spent, or no question of the pool
+        gains more than `min_gain`."""
+        self._check_fitted()
+        if len(self.exchanges_) >= self.budget:
+            return None
+        scored = self.score(pool)
+        if not scored or scored[0].gain <= self.min_gain:
+            return None
+        return scored[0]
+
+    def tell(self, question: Question | ScoredQuestion, reply: str, *, by: str = "") -> Exchange:
+        """Learn from `reply` ("yes", "no" or "skip") to `question`.
+
+        Returns:
+            The exchange, with what the answer changed (also appended to `exchanges_`).
+        """
+        self._check_fitted()
+        if reply not in REPLIES:
+            raise ValueError(f"reply={reply!r} must be one of {REPLIES}")
+        if isinstance(question, Question):
+            p_yes = self.space_.p_yes(question, dependence=self.dependence)
+            gain = self.space_.gain(question, dependence=self.dependence)
+            cost = float((DEFAULT_COSTS if self.costs is None else self.costs)[question.kind])
+            question = ScoredQuestion(question, gain, p_yes, cost, gain / cost)
+        before_choice, before_post = self._choice_, self._marginals_
+        self.space_ = self.space_.answered(question.question, reply)
+        self._answers.append((question.question, reply))
+        self._refresh()
+        changes = []
+        for s, slot in enumerate(self.space_.slots):
+            b, a = before_choice[s], self._choice_[s]
+            pb, pa = float(before_post[s][b]), float(self._marginals_[s][a])
+            if b != a or abs(pa - pb) > 0.05:
+                changes.append(Change(slot.role, slot.percept, slot.candidates[b].name, slot.candidates[a].name, pb, pa))
+        exchange = Exchange(question, reply, by, tuple(changes))
+        self.exchanges_.append(exchange)
+        return exchange
+
+    # --- The goal now.
+
+    def _refresh(self) -> None:
+        self._choice_ = self.space_.most_probable()
+        self._marginals_ = self.space_.marginals()
+        criteria, expectations, selections = [], [], []
+        for slot, c, post in zip(self.space_.slots, self._choice_, self._marginals_):
+            term = self._term(slot, c)
+            (criteria if slot.role == CRITERION else expectations).append(term)
+            order = [c] + sorted((k for k in range(len(slot.candidates)) if k != c), key=lambda k: (-post[k], k))
+            lp = self.space_._log_prior[self.space_.slots.index(slot)]
+            cands = tuple(dataclasses.replace(slot.candidates[k], posterior=float(post[k]), log_score=float(lp[k]))
+                          for k in order)
+            best = slot.candidates[c]
+            selections.append(Selection(slot.percept, slot.role, cands, best.concept_id, len(slot.values), best.extends))
+        base = self.learner_.goal_
+        self.goal_ = TaskGoal(base.task, tuple(criteria), tuple(expectations), n_demonstrations=base.n_demonstrations,
+                              teachers=base.teachers)
+        self.selections_ = selections
+
+    def _positives(self, slot: Slot) -> list[FloatArray]:
+        """The values a "yes" said are examples of this slot's role."""
+        kind = LABEL if slot.role == CRITERION else PLACEMENT
+        return [q.values[slot.percept] for q, r in self._answers
+                if r == YES and q.kind == kind and slot.percept in q.values]
+
+    def _term(self, slot: Slot, c: int) -> GoalTerm:
+        """The term of candidate c, refined by the answered examples it holds."""
+        score, model = slot.candidates[c], slot.models[c]
+        held = [y for y in self._positives(slot) if model.membership(y.reshape(1, -1))[0]]
+        X = np.vstack([slot.values, *[y.reshape(1, -1) for y in held]]) if held else slot.values
+        if score.kind == CONCEPT:
+            return GoalTerm(slot.percept, slot.role, model.pooled(X), score.concept_id, score.name)
+        if score.kind == GENERAL:
+            return GoalTerm(slot.percept, slot.role, model, score.concept_id, score.name)
+        if score.kind == NEW and held:
+            return GoalTerm(slot.percept, slot.role, self.learner_._new_model(slot.percept, X))
+        assert score.kind in (NEW, EXTENSION)
+        return GoalTerm(slot.percept, slot.role, model)
+
+    def provenance(self) -> list[dict[str, Any]]:
+        """The exchanges as JSON (what the goal file records, and what a replay reads)."""
+        self._check_fitted()
+        return [e.to_json() for e in self.exchanges_]
+
+    def summary(self) -> str:
+        """Each question, its answer and what it changed."""
+        self._check_fitted()
+        if not self.exchanges_:
+            return "  no questions asked"
+        lines = []
+        for i, e in enumerate(self.exchanges_, 1):
+            q = e.question
+            lines.append(f"  Q{i} ({q.question.kind}, gain {q.gain:.2f} nats, P(yes) {q.p_yes:.2f}): {q.question.text}")
+            lines.append(f"      {e.by or 'answer'}: {e.reply}")
+            if e.changes:
+                lines += [f"      changed {c.describe}" for c in e.changes]
+            else:
+                lines.append("      changed nothing")
+        return "\n".join(lines)

@@ -1,0 +1,277 @@
+"""Questions: the information gain of a hand-computed case, what each kind of answer does to
+the choice, the exact joint posterior against brute force, and a noisy teacher."""
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from learning import ConceptLibrary, GoalLearner
+from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW
+from learning.goal import CRITERION, EXPECTATION
+from learning.learner import CandidateScore
+from learning.model import PerceptModel
+from learning.questions import (
+    FEATURE,
+    INDEPENDENT,
+    LABEL,
+    NO,
+    PLACEMENT,
+    SKIP,
+    YES,
+    AskingLearner,
+    HypothesisSpace,
+    Question,
+    Slot,
+    read_replies,
+)
+from learning.synthetic import make_demonstrations
+from perception.files import DataFormatError
+
+EPS = 0.01  # the answer noise: the learner's outlier share
+
+
+def _box(centre, half: float) -> PerceptModel:
+    """A region: the box of half-width `half` around `centre`."""
+    return PerceptModel(c=1.0, sigma_floor=half).fit(np.atleast_1d(np.asarray(centre, dtype=float))[None, :])
+
+
+def _slot(role: str, percept: str, regions: list[tuple[str, str, PerceptModel, float]]) -> Slot:
+    """A slot of (name, kind, region, posterior) candidates, scored by log posterior."""
+    candidates = tuple(CandidateScore(name if kind != NEW else None, name, kind, math.log(p), p, 1.0)
+                       for name, kind, _, p in regions)
+    return Slot(role, percept, candidates, tuple(r for _, _, r, _ in regions), np.zeros((1, regions[0][2].n_features_in_)),
+                0.01)
+
+
+def _two_hypotheses() -> HypothesisSpace:
+    # hC's width: "wide" (0.02-0.08 m) with posterior 0.7, "narrow" (0.015-0.025 m) 0.3; hE: one
+    # region, far from the object.
+    width = _slot(CRITERION, "width", [("wide", CONCEPT, _box(0.05, 0.03), 0.7),
+                                       ("narrow", CONCEPT, _box(0.02, 0.005), 0.3)])
+    where = _slot(EXPECTATION, "location", [("target", CONCEPT, _box([0.5, 0.3], 0.05), 1.0)])
+    return HypothesisSpace([width, where], answer_noise=EPS)
+
+
+OBJECT = Question(LABEL, "o", values={"width": [0.06], "location": [0.1, 0.1]})
+
+
+def test_the_information_gain_of_a_label_query_on_two_hypotheses_hand_computed():
+    space = _two_hypotheses()
+    # "wide" holds the 6 cm object, "narrow" does not; hE does not hold it where it lies: the
+    # answer is yes exactly under "wide".
+    assert space.p_true(OBJECT) == pytest.approx(0.7)
+    assert space.p_true(OBJECT, dependence=INDEPENDENT) == pytest.approx(0.7)
+    # With the answer noise: P(yes) = 0.01 + 0.98 * 0.7 = 0.696.
+    assert space.p_yes(OBJECT) == pytest.approx(0.696)
+    # IG = H_b(0.696) - H_b(0.01) = 0.61422 - 0.05600 nats.
+    h = lambda p: -(p * math.log(p) + (1 - p) * math.log(1 - p))
+    assert space.gain(OBJECT) == pytest.approx(h(0.696) - h(0.01))
+    assert space.gain(OBJECT) == pytest.approx(0.55821, abs=1e-5)
+    # A yes: wide 0.7 * 0.99 / (0.7 * 0.99 + 0.3 * 0.01) = 0.99569.
+    assert space.answered(OBJECT, YES).marginals()[0][0] == pytest.approx(0.99569, abs=1e-5)
+    # An object both regions hold, or neither, is worth nothing to ask about.
+    for width in (0.022, 0.2):
+        settled = Question(LABEL, "p", values={"width": [width], "location": [0.1, 0.1]})
+        assert space.gain(settled) == pytest.approx(0.0, abs=1e-9)
+    assert space.answered(OBJECT, SKIP).marginals()[0] == pytest.approx([0.7, 0.3])
+
+
+def test_a_no_excludes_the_concept_that_accepted_the_object():
+    space = _two_hypotheses()
+    assert space.most_probable() == [0, 0]  # "wide"
+    after = space.answered(OBJECT, NO)
+    # wide: 0.7 * 0.01 / (0.7 * 0.01 + 0.3 * 0.99) = 0.02303; "narrow" is chosen.
+    assert after.marginals()[0][0] == pytest.approx(0.02303, abs=1e-5)
+    assert after.most_probable() == [1, 0]
+
+
+def test_a_no_with_two_terms_that_accept_the_object_blames_one_of_them_not_both():
+    hue = _slot(CRITERION, "hue", [("any colour", GENERAL, _box(0.5, 1.0), 0.9), ("red", CONCEPT, _box(0.1, 0.05), 0.1)])
+    width = _slot(CRITERION, "width", [("any width", GENERAL, _box(0.05, 1.0), 0.9),
+                                       ("narrow", CONCEPT, _box(0.02, 0.005), 0.1)])
+    where = _slot(EXPECTATION, "location", [("target", CONCEPT, _box([0.5, 0.3], 0.05), 1.0)])
+    space = HypothesisSpace([hue, width, where], answer_noise=EPS)
+    blue_book = Question(LABEL, "b", values={"hue": [0.6], "width": [0.09], "location": [0.1, 0.1]})
+    after = space.answered(blue_book, NO)
+    # Each term alone is excluded with P 0.1 / (0.1 + 0.09 * 0.99 ...): the joint where both
+    # accept falls to epsilon; one of the two is blamed (the first, on a tie), not both.
+    chosen = after.most_probable()
+    assert sorted(chosen[:2]) == [0, 1]
+    for m in after.marginals()[:2]:
+        assert 0.4 < m[1] < 0.6
+
+
+def _joint_log(space: HypothesisSpace, answers: list[tuple[Question, str]], combo: tuple[int, ...]) -> float:
+    """log P(joint hypothesis `combo`, answers), by the definition."""
+    slots = space.slots
+    logp = sum(s.log_scores[c] for s, c in zip(slots, combo))
+    for q, reply in answers:
+        c_hold = all(s.holds(q.values[s.percept])[c] for s, c in zip(slots, combo)
+                     if s.role == CRITERION and s.percept in q.values)
+        e_hold = all(s.holds(q.values[s.percept])[c] for s, c in zip(slots, combo)
+                     if s.role == EXPECTATION and s.percept in q.values)
+        logp += math.log(1 - EPS) if (c_hold and not e_hold) == (reply == YES) else math.log(EPS)
+    return logp
+
+
+def _joint_weight(space: HypothesisSpace, answers: list[tuple[Question, str]], combo: tuple[int, ...]) -> float:
+    return math.exp(_joint_log(space, answers, combo))
+
+
+def _total_weight(space: HypothesisSpace, answers: list[tuple[Question, str]]) -> float:
+    return sum(_joint_weight(space, answers, combo)
+               for combo in itertools.product(*[range(len(s.candidates)) for s in space.slots]))
+
+
+def _brute_force(space: HypothesisSpace, answers: list[tuple[Question, str]]) -> tuple[list[np.ndarray], tuple[int, ...]]:
+    """Marginals and the most probable joint hypothesis by enumerating every joint one."""
+    slots = space.slots
+    joint = {combo: _joint_log(space, answers, combo)
+             for combo in itertools.product(*[range(len(s.candidates)) for s in slots])}
+    top = max(joint.values())
+    weights = {k: math.exp(v - top) for k, v in joint.items()}
+    total = sum(weights.values())
+    marginals = [np.zeros(len(s.candidates)) for s in slots]
+    for combo, w in weights.items():
+        for i, c in enumerate(combo):
+            marginals[i][c] += w / total
+    return marginals, max(joint, key=joint.get)
+
+
+def test_the_joint_posterior_after_no_answers_is_exact():
+    rng = np.random.default_rng(4)
+    slots = []
+    for percept in ("a", "b", "c"):
+        regions = [(f"{percept}{k}", CONCEPT, _box(rng.uniform(0, 1), rng.uniform(0.1, 0.5)), p)
+                   for k, p in enumerate(rng.dirichlet(np.ones(3)))]
+        slots.append(_slot(CRITERION, percept, regions))
+    slots.append(_slot(EXPECTATION, "a", [("e0", CONCEPT, _box(0.9, 0.05), 0.6), ("e1", CONCEPT, _box(0.3, 0.3), 0.4)]))
+    space = HypothesisSpace(slots, answer_noise=EPS)
+    answers = []
+    for k in range(3):
+        q = Question(LABEL, f"o{k}", values={p: [rng.uniform(0, 1)] for p in "abc"})
+        answers.append((q, NO))
+        space = space.answered(q, NO)
+    marginals, best = _brute_force(space, answers)
+    for mine, truth in zip(space.marginals(), marginals):
+        assert mine == pytest.approx(truth, abs=1e-9)
+    assert tuple(space.most_probable()) == best
+    # The chance of a yes to one more question, as the joint says it.
+    q = Question(LABEL, "new", values={p: [rng.uniform(0, 1)] for p in "abc"})
+    slots = space.slots
+    c_hold = [s.holds(q.values[s.percept]) for s in slots[:3]]
+    e_hold = slots[3].holds(q.values["a"])
+    joint = 0.0
+    for combo in itertools.product(*[range(len(s.candidates)) for s in slots]):
+        w = _joint_weight(space, answers, combo)
+        joint += w * (all(c_hold[i][c] for i, c in enumerate(combo[:3])) and not e_hold[combo[3]])
+    assert space.p_true(q, dependence=INDEPENDENT) == pytest.approx(joint / _total_weight(space, answers), abs=1e-9)
+
+
+@pytest.fixture(scope="module")
+def library() -> ConceptLibrary:
+    lib = ConceptLibrary()
+    for task, seed in (("T1", 1), ("T2", 2)):
+        GoalLearner().fit(make_demonstrations(task, seed=seed)).ground(lib)
+    return lib
+
+
+def test_a_feature_answer_puts_the_general_concept_in_place(library):
+    asker = AskingLearner(GoalLearner(library=library)).fit(make_demonstrations("T5", seed=3)[:2], task="T5")
+    before = asker.goal_.term(CRITERION, "hue")
+    assert before.concept_id != "any:hue"
+    colour = next(q for q in asker.feature_questions() if q.subject == "colour" and q.role == CRITERION)
+    assert colour.text == "Does the colour matter?" and colour.percepts == ("hue",)
+    exchange = asker.tell(colour, NO, by="test")
+    after = asker.goal_.term(CRITERION, "hue")
+    assert after.concept_id == "any:hue" and after.label == "any colour"
+    selection = next(s for s in asker.selections_ if s.role == CRITERION and s.percept == "hue")
+    assert selection.kind == GENERAL and selection.candidates[0].posterior > 0.9
+    assert [c.percept for c in exchange.changes] == ["hue"] and exchange.changes[0].after == "any colour"
+    # Asked once, a question is not asked again.
+    assert all(q.question.key() != colour.key() for q in asker.score(asker.feature_questions()))
+    # Every other term is as the demonstrations alone chose it.
+    alone = GoalLearner(library=library).fit(make_demonstrations("T5", seed=3)[:2], task="T5").goal_
+    for role in (CRITERION, EXPECTATION):
+        for t in (alone.criteria if role == CRITERION else alone.expectations):
+            if t.percept != "hue":
+                assert asker.goal_.term(role, t.percept).concept_id == t.concept_id
+
+
+def test_with_no_answers_the_goal_is_the_learners(library):
+    demos = make_demonstrations("T4", seed=5)[:3]
+    asker = AskingLearner(GoalLearner(library=library)).fit(demos, task="T4")
+    alone = GoalLearner(library=library).fit(demos, task="T4").goal_
+    assert asker.goal_.to_json() == alone.to_json()
+
+
+def _synthetic_t3_truth(values) -> bool:
+    """Synthetic T3: a green tea bag on the table (off the shelf), not yet on the shelf."""
+    on_shelf = abs(values["shelf_location"][0]) < 0.1 and abs(values["shelf_location"][1]) < 0.15
+    return not on_shelf
+
+
+def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library):
+    demos = make_demonstrations("T3", seed=6)
+    asker = AskingLearner(GoalLearner(library=library), budget=100).fit(demos[:2], task="T3")
+    alone = {(s.role, s.percept): s.kind for s in asker.selections_}
+    # Every object of four more scenes asked about, and the features; one answer in ten wrong.
+    questions = [Question(LABEL, f"{k}:{b.id}", values=dict(b.values), label=b.truth)
+                 for k, d in enumerate(demos[2:6]) for b in d.start.beliefs]
+    questions += asker.feature_questions()
+    wrong = 0
+    for k, q in enumerate(questions):
+        if q.kind == LABEL:
+            truth = q.label == "green_teabag" and _synthetic_t3_truth(q.values)
+        else:
+            truth = q.subject == "location" or (q.role == CRITERION and q.subject in ("colour", "shape"))
+        reply = YES if truth else NO
+        if k % 10 == 4:
+            reply, wrong = (NO if reply == YES else YES), wrong + 1
+        asker.tell(q, reply, by="noisy")
+    assert len(asker.exchanges_) >= 30 and wrong >= 3
+    assert any(e.reply == YES and e.question.question.kind == LABEL and e.question.question.label != "green_teabag"
+               for e in asker.exchanges_)
+    # Wrong answers are outliers, not refutations: every term is still a grounded concept or
+    # the general concept (none fell back to a new model or an extension), and those no wrong
+    # feature answer spoke to are the concepts chosen from the demonstrations. (A wrong "the
+    # location does not matter" is taken at its word: no label answer can contradict it, as
+    # the objects that would are on the shelf already, done.)
+    told = {(e.question.question.role, p) for k, e in enumerate(asker.exchanges_) if k % 10 == 4
+            and e.question.question.kind == FEATURE for p in e.question.question.percepts}
+    kinds = {(s.role, s.percept): s.kind for s in asker.selections_}
+    assert set(kinds.values()) <= {CONCEPT, GENERAL}, kinds
+    assert all(kinds[key] == alone[key] for key in kinds if key not in told), kinds
+
+
+def test_placement_answers_are_examples_of_the_expectations():
+    where = _slot(EXPECTATION, "location", [("left", CONCEPT, _box([0.4, 0.2], 0.1), 0.6),
+                                            ("left corner", CONCEPT, _box([0.45, 0.25], 0.03), 0.4)])
+    space = HypothesisSpace([where], answer_noise=EPS)
+    spot = Question(PLACEMENT, "o", role=EXPECTATION, values={"location": [0.35, 0.15]}, spot=(0.35, 0.15))
+    assert space.p_true(spot) == pytest.approx(0.6)
+    assert space.answered(spot, YES).most_probable() == [0]
+    assert space.answered(spot, NO).most_probable() == [1]
+    assert "here (x 0.35 m, y +0.15 m)" in spot.text
+
+
+def test_bad_parameters_and_files_are_refused_with_the_value():
+    with pytest.raises(ValueError, match="min_gain=-1"):
+        AskingLearner(min_gain=-1).fit([])
+    with pytest.raises(ValueError, match="budget=1.5"):
+        AskingLearner(budget=1.5).fit([])
+    with pytest.raises(ValueError, match="costs="):
+        AskingLearner(costs={"label": 1.0}).fit([])
+    with pytest.raises(ValueError, match="dependence='x'"):
+        AskingLearner(dependence="x").fit([])
+    with pytest.raises(ValueError, match="needs a GoalLearner with a library"):
+        AskingLearner().fit(make_demonstrations("T1", n=2, teachers=1))
+    with pytest.raises(ValueError, match="answer_noise=0.7"):
+        HypothesisSpace([], answer_noise=0.7)
+    with pytest.raises(DataFormatError, match=r"answers\[0\].reply"):
+        read_replies([{"kind": "label", "subject": "b1", "reply": "maybe"}])
+    assert read_replies({"answers": [{"kind": FEATURE, "subject": "colour", "reply": NO}]}) == [
+        {"key": {"kind": FEATURE, "subject": "colour", "role": CRITERION}, "reply": NO}]
+    assert EXTENSION != GENERAL  # the kinds the choice names stay distinct
