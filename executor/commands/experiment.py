@@ -51,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         paper.set_defaults(run=run, protocol=protocol)
     _register_teach_execute(which)
     _register_generalisation(which)
+    _register_questions(which)
 
 
 # The teach-execute protocol's defaults, as its help states them (executor.teach_execute
@@ -137,6 +138,137 @@ def _register_generalisation(which: argparse._SubParsersAction) -> None:
     parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
     options.add_parallel(parser)
     parser.set_defaults(run=run_generalisation_command)
+
+
+# The questions experiment's defaults, as its help states them (executor.questions_experiment
+# holds them and imports Drake; tests/executor/test_asking.py checks that the two agree).
+QUESTIONS_DEFAULTS = {"orderings": 20, "q": "0,1,2,3,5", "demonstrations": 2, "heldout_scenes": 25,
+                      "execute_orderings": 2, "execute_scenes": 2}
+
+
+def _register_questions(which: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
+    defaults = QUESTIONS_DEFAULTS
+    parser = which.add_parser(
+        "questions",
+        help="n demonstrations + q questions the robot asks, against n + q demonstrations and q random questions",
+        description=(
+            "For every task with transfer_from (default scenario: scenarios/generalisation.scenario.yaml, T3-T11), "
+            "the grounded learner learns from the first n demonstrations of --orderings random orderings, then "
+            "asks q questions, each in a fresh scene of the task, answered by the simulated teacher from the "
+            "task's true predicate: the questions of the largest information gain per cost (chosen), or drawn "
+            "at random from the same pool (random); beside them, the first n + q demonstrations alone (passive). "
+            "Every goal gets the held-out score of the generalisation experiment on fresh scenes never asked "
+            "in; for T3-T5 the goals of the first --execute-orderings orderings are executed too "
+            "(completion_true). Writes questions.json and questions.png."
+        ),
+        epilog="examples:\n  grounded experiment questions --out runs/questions"
+               "\n  grounded experiment questions --out runs/q5 --scenario scenarios/default.scenario.yaml "
+               "--tasks T5 --orderings 20 --execute-orderings 0",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    options.add_out(parser)
+    options.add_scenario(parser)
+    options.add_seed(parser, "demonstrations, orderings, question scenes, held-out scenes and random questions")
+    parser.add_argument("--tasks", default=None, metavar="T3,T5,...",
+                        help="the tasks (default: every task with transfer_from)")
+    parser.add_argument("--orderings", type=int, default=defaults["orderings"], metavar="K",
+                        help=f"random orderings of each task's demonstrations (default {defaults['orderings']})")
+    parser.add_argument("--q", default=defaults["q"], metavar="Q,Q,...",
+                        help=f"numbers of questions measured at (default {defaults['q']})")
+    parser.add_argument("--demonstrations", type=int, default=defaults["demonstrations"], metavar="N",
+                        help=f"demonstrations learned from before asking (default {defaults['demonstrations']})")
+    parser.add_argument("--heldout-scenes", type=int, default=defaults["heldout_scenes"], metavar="S",
+                        help=f"fresh scenes per task for the score (default {defaults['heldout_scenes']})")
+    parser.add_argument("--wrong-answers", type=float, default=0.0, metavar="P",
+                        help="the simulated teacher answers wrongly with probability P (default 0)")
+    parser.add_argument("--execute-orderings", type=int, default=defaults["execute_orderings"], metavar="K",
+                        help="for T3-T5, execute the goals of the first K orderings (0: none; default "
+                        f"{defaults['execute_orderings']})")
+    parser.add_argument("--execute-scenes", type=int, default=defaults["execute_scenes"], metavar="S",
+                        help=f"scenes each executed goal runs in (default {defaults['execute_scenes']})")
+    parser.add_argument("--teachers", type=int, default=None, metavar="K",
+                        help="how many of the simulated teachers demonstrate (default: all)")
+    parser.add_argument("--per-teacher", type=int, default=None, metavar="N",
+                        help="demonstrations per teacher and task (default: the teachers file's, 8)")
+    parser.add_argument("--teachers-file", default=None, metavar="FILE",
+                        help="teacher profiles YAML (default: scenarios/teachers.yaml)")
+    parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
+    options.add_parallel(parser)
+    parser.set_defaults(run=run_questions_command)
+
+
+def run_questions_command(args: argparse.Namespace) -> int:
+    """`grounded experiment questions`: questions.json, questions.png and a table."""
+    import time
+
+    from executor.cli import UserError
+    from executor.questions_experiment import QuestionsConfig, run_questions
+    from executor.recording import DEFAULT_CACHE
+    from executor.run_folder import claim_out
+    from executor.scenario import SCENARIOS_DIR, load_scenario
+    from executor.teachers import load_teachers
+
+    scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")
+    teachers = load_teachers(args.teachers_file)
+    tasks = None
+    if args.tasks is not None:
+        tasks = [t.strip() for t in args.tasks.split(",") if t.strip()]
+        unknown = [t for t in tasks if t not in scenario.tasks]
+        if unknown or not tasks:
+            raise UserError(f"--tasks {args.tasks}: unknown tasks {unknown}; the scenario's tasks are "
+                            f"{', '.join(scenario.tasks)}")
+    parts = [p.strip() for p in args.q.split(",") if p.strip()]
+    if not parts or not all(p.isdigit() for p in parts):
+        raise UserError(f"--q {args.q}: expected numbers of questions >= 0, such as 0,1,2,3,5")
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers} must be at least 1")
+    names = None
+    if args.teachers is not None:
+        if not 1 <= args.teachers <= len(teachers.teachers):
+            raise UserError(f"--teachers {args.teachers} must be between 1 and {len(teachers.teachers)}")
+        names = tuple(t.name for t in teachers.teachers[: args.teachers])
+    if args.per_teacher is not None and args.per_teacher < 1:
+        raise UserError(f"--per-teacher {args.per_teacher} must be at least 1")
+    try:
+        config = QuestionsConfig(seed=args.seed, orderings=args.orderings, demonstrations=args.demonstrations,
+                                 q_values=tuple(int(p) for p in parts), heldout_scenes=args.heldout_scenes,
+                                 wrong_answer_rate=args.wrong_answers, execute_orderings=args.execute_orderings,
+                                 execute_scenes=args.execute_scenes, teacher_names=names,
+                                 per_teacher=args.per_teacher)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    claim_out(args)
+    start = time.perf_counter()
+    try:
+        document = run_questions(scenario, args.out, tasks=tasks, config=config, teachers=teachers,
+                                 cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
+                                 ray_address=args.ray, progress=print)
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    print()
+    print(questions_table(document))
+    print(f"\nwrote {args.out}/questions.json and questions.png in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+def questions_table(document: dict) -> str:
+    """The held-out scores as a markdown table: a row per task and arm, a column per q."""
+    first = next(iter(document["tasks"].values()))
+    n = first["demonstrations"]
+    lines = [f"| task | {n} demonstrations + | " + " | ".join(f"q = {q}" for q in first["q"]) + " | all (n) |",
+             "|---|---|" + "---|" * len(first["q"]) + "---|"]
+    for task, row in document["tasks"].items():
+        for arm, name in (("chosen", "chosen questions"), ("random", "random questions"),
+                          ("passive", "q more demonstrations")):
+            cells = " | ".join(f"{v:.3f}" for v in row[arm])
+            lines.append(f"| {task} | {name} | {cells} | {row['all_demonstrations']:.3f} ({row['total_demonstrations']}) |")
+        if "completion_true" in row:
+            for arm in ("chosen", "passive", "random"):
+                cells = " | ".join("-" if v is None else f"{v:.2f}" for v in row["completion_true"][arm])
+                lines.append(f"| {task} | completion_true, {arm} | {cells} | |")
+    return "\n".join(lines)
 
 
 def run(args: argparse.Namespace) -> int:
