@@ -1,8 +1,8 @@
 """Questions that settle what a few demonstrations leave open (docs/learner.md, "Questions").
 
 After two demonstrations that both moved markers from the shelf, "markers from the shelf"
-and "anything from the shelf" explain them about equally: no prior settles it, but one
-question does. Three kinds, after Cakmak & Thomaz ("Designing robot learners that ask good
+and "anything from the shelf" explain them about equally: no prior settles it, a question
+does. Three kinds, after Cakmak & Thomaz ("Designing robot learners that ask good
 questions", HRI 2012):
 
 - a **label query** on an object of the scene, "should this one be moved too?": yes when it
@@ -13,46 +13,50 @@ questions", HRI 2012):
   shape is width, height, corners and area): no when each of its percepts is modelled by
   the percept's general concept ("any colour").
 
-The hypotheses are the learner's (`GoalLearner`): per percept and role a ranked list of
-candidates (grounded concepts, extensions, the general concept, a new model), each with its
-log score on the demonstrations, independent per percept and role. A joint hypothesis h
-picks one candidate per percept and role. Under h, a question's answer is a yes-or-no
-a(h), and the person answers it wrongly with the answer noise epsilon (the learner's
-outlier share rho by default): P(yes | h) = epsilon + (1 - 2 epsilon) a(h).
-
-**Choosing.** The expected information gain of a question about the joint hypothesis is
-
-    IG = H(answer) - E_h[H(answer | h)] = H_b(p) - H_b(epsilon),   p = P(yes) = sum_h P(h | D, answers) P(yes | h)
-
-(nats), the largest when p is nearest 1/2. A question's value is its gain over its cost (a
-person's effort: feature queries are the cheapest, `DEFAULT_COSTS`); the most valuable of a
-pool is asked, until none gains more than `min_gain` or the budget is spent.
-
-**Updating.** Each answer multiplies P(h) by P(answer | h): exactly, with no assumption that
-the percepts stay independent. Every question's a(h) has the form
+The hypotheses are the learner's (`GoalLearner`): per percept and role ("slot") a ranked
+list of candidates (grounded concepts, extensions, the general concept, a new model), each
+with its log score on the demonstrations. A joint hypothesis h picks one candidate per
+slot; under h a question's true answer is a(h) in {yes, no}, of the form
 
     a(h) = AND_{s in P} [v_s in h_s]  and not  AND_{s in N} [v_s in h_s]
 
 (label: P the criteria, N the expectations, at the object's values now; placement: P the
-expectations at the values it would have there, no N; feature: no P, N the feature's
-percepts, "in" meaning "is the general concept"). An answer that depends on one percept
-only (after dropping the percepts whose candidates all agree) multiplies that percept's
-candidates, as a demonstration does; the others are kept as bits of a state: each
-candidate of each percept ANDs its bits into the state, the joint distribution over states
-is summed (or maximised) percept by percept, and an answer's factor is a function of the
-state. With k such answers the state has at most 2k bits: exact, and cheap, for the budgets
-people will answer (`MAX_COUPLED_BITS`; beyond, the oldest are folded into the percepts'
-marginals).
+expectations, at the values it would have there; feature: N the feature's percepts, "in"
+meaning "is the general concept"). A person answers wrongly with the answer noise
+epsilon (the learner's outlier share rho by default).
 
-The learned goal after answers is the most probable joint hypothesis (the learner's own
-choice when there are none). A "yes" label answer makes the object an example of the
-chosen criteria, and a "yes" placement answer its values an example of the chosen
-expectations: a chosen concept is refined by those it holds (as by the demonstrations'
-values), a new model refitted to them; an example the chosen region does not hold is, by
-the choice, one of the wrong answers the noise allows, and changes nothing.
+**Choosing.** The expected information gain of a question about the joint hypothesis is
 
-Answers are weak-sampling evidence: the robot chose the object, so a "yes" says the object
-is inside the region, not that it was drawn from it (no size-principle factor 1 / |h|).
+    IG = H(answer) - E_h[H(answer | h)] = H_b(p) - H_b(epsilon),   p = epsilon + (1 - 2 epsilon) P(a(h) = yes)
+
+(nats). The learner's slots are independent; the percepts of one feature are not (the kind
+decides width, height, area and corners alike), and the product of their chances would say
+that "shape does not matter" or "a book counts too" is all but impossible after two
+markers, each percept having counted the same two objects. So P(a = yes) is taken with a
+feature's percepts fully dependent: the chance that all its terms hold is the least of
+theirs (the Frechet bound), features and roles independent. A question's value is its gain
+over its cost (`DEFAULT_COSTS`: feature queries are the cheapest); the most valuable of the
+pool not asked before is asked, until none gains more than `min_gain` or the budget is spent.
+
+**Updating.** An answer is evidence about the slots, as the demonstrations are, with the
+answer noise in place of the outlier share and no size-principle factor (the robot chose
+what to ask about: weak sampling):
+
+- a statement about each term is applied to each slot's candidates: a "yes" label makes the
+  object an example of each criterion (log(1 - epsilon) for a candidate that holds it, log
+  epsilon for one that does not) and its values a start value of each expectation (charged
+  log epsilon when held); a "yes" placement is an example of each expectation; a "no"
+  feature answer says that each of its percepts is the general concept;
+- a statement that some term fails ("no" label, "no" placement, "yes, it matters") is the
+  joint's: P(answer | h) over joint hypotheses, kept exactly as bits of a state that each
+  slot's candidates AND into (an answer's factor is a function of the state), summed or
+  maximised slot by slot; beyond `MAX_COUPLED_BITS` bits they are folded into the slots'
+  marginals.
+
+The goal is the most probable joint hypothesis (the learner's own choice when no question
+was answered). A chosen concept is refined by the answered examples it holds, as by the
+demonstrations' values, and a new model refitted to them; an example the chosen region
+does not hold is, by that choice, one of the wrong answers the noise allows.
 """
 
 import dataclasses
@@ -442,17 +446,16 @@ class HypothesisSpace:
         yes = reply == YES
         eps = self.answer_noise
         hit, miss = math.log1p(-eps), math.log(eps)
-        if question.kind == FEATURE or yes:
-            # Statements about each term: a feature's answer about each of its percepts, a
-            # "yes" label an example of each criterion and a start value of each
-            # expectation, a "yes" placement an example of each expectation. Each term
-            # weighs its candidates by it, as by a demonstration's value, the answer noise
-            # in place of the outlier share.
+        if yes != (question.kind == FEATURE):
+            # A statement about each term: a "no" feature answer says that none of its
+            # percepts matters, a "yes" label makes the object an example of each criterion
+            # and a start value of each expectation, a "yes" placement an example of each
+            # expectation. Each term weighs its candidates by it, as by a demonstration's
+            # value, with the answer noise in place of the outlier share.
             for s, slot in enumerate(new.slots):
                 if question.kind == FEATURE:
                     if slot.role == question.role and slot.percept in question.percepts:
-                        # "yes": it matters (not the general concept); "no": it does not.
-                        a = ~slot.universal
+                        a = ~slot.universal  # "no": the general concept
                     else:
                         continue
                 elif slot.percept not in question.values or (question.kind == PLACEMENT and slot.role != EXPECTATION):
@@ -463,8 +466,8 @@ class HypothesisSpace:
                     a = ~held if (question.kind == LABEL and slot.role == EXPECTATION) else held
                 new._log_prior[s] = new._log_prior[s] + np.where(a == yes, hit, miss)
             return new
-        # A "no" to a label or placement query: some term rejects it, which one is for the
-        # joint posterior to say.
+        # A "no" to a label or placement query (some term rejects it), a "yes" to a feature
+        # query (some of its percepts matters): which term is for the joint posterior to say.
         kind, what = new._reduce(new._evidence(question, yes))
         if kind == "slot":
             s, a = what

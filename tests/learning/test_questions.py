@@ -235,15 +235,17 @@ def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library)
     assert any(e.reply == YES and e.question.question.kind == LABEL and e.question.question.label != "green_teabag"
                for e in asker.exchanges_)
     # Wrong answers are outliers, not refutations: every term is still a grounded concept or
-    # the general concept (none fell back to a new model or an extension), and those no wrong
-    # feature answer spoke to are the concepts chosen from the demonstrations. (A wrong "the
-    # location does not matter" is taken at its word: no label answer can contradict it, as
-    # the objects that would are on the shelf already, done.)
-    told = {(e.question.question.role, p) for k, e in enumerate(asker.exchanges_) if k % 10 == 4
-            and e.question.question.kind == FEATURE for p in e.question.question.percepts}
+    # the general concept (none fell back to a new model or an extension of one), the colour
+    # is still green and hE is still the shelf's, as the demonstrations chose them. (A wrong
+    # yes weighs against each term that rejects the object as a demonstration's value would:
+    # one on a marker makes "any width" as likely as "tea bag"; a wrong "the location does not
+    # matter" is taken at its word, as no label answer can contradict it here.)
     kinds = {(s.role, s.percept): s.kind for s in asker.selections_}
     assert set(kinds.values()) <= {CONCEPT, GENERAL}, kinds
-    assert all(kinds[key] == alone[key] for key in kinds if key not in told), kinds
+    for key in ((CRITERION, "hue"), (CRITERION, "corners"), (EXPECTATION, "location"), (EXPECTATION, "shelf_location")):
+        assert kinds[key] == alone[key] == CONCEPT, key
+    assert asker.goal_.term(CRITERION, "hue").concept_id == GoalLearner(library=library).fit(
+        demos[:2], task="T3").goal_.term(CRITERION, "hue").concept_id
 
 
 def test_placement_answers_are_examples_of_the_expectations():
