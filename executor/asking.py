@@ -445,7 +445,8 @@ def ask_questions(
         pool = question_pool(asker, scene, scenario, rng, placements=placements)
         chosen = asker.next_question(pool)
         if chosen is None:
-            stopped = f"no question gains more than {asker.min_gain} nats"
+            stopped = ("budget" if len(asker.exchanges_) >= asker.budget
+                       else f"no question gains more than {asker.min_gain} nats")
             break
         reply = answerer.answer(chosen.question, scene)
         if reply is None:

@@ -93,7 +93,7 @@ class QuestionsConfig:
     wrong_answer_rate: float = 0.0
     execute_tasks: tuple[str, ...] = EXECUTED_TASKS
     execute_orderings: int = 2
-    execute_scenes: int = 2
+    execute_scenes: int = 1
     teacher_names: tuple[str, ...] | None = None
     per_teacher: int | None = None
     time_step: float = DEFAULT_TIME_STEP

@@ -143,7 +143,7 @@ def _register_generalisation(which: argparse._SubParsersAction) -> None:
 # The questions experiment's defaults, as its help states them (executor.questions_experiment
 # holds them and imports Drake; tests/executor/test_asking.py checks that the two agree).
 QUESTIONS_DEFAULTS = {"orderings": 20, "q": "0,1,2,3,5", "demonstrations": 2, "heldout_scenes": 25,
-                      "execute_orderings": 2, "execute_scenes": 2}
+                      "execute_orderings": 2, "execute_scenes": 1}
 
 
 def _register_questions(which: argparse._SubParsersAction) -> None:
