@@ -69,7 +69,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW
+from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW, Universe, canonical
 from learning.demonstration import DemonstrationAnalysis
 from learning.goal import CRITERION, EXPECTATION, ROLES, GoalTerm, TaskGoal
 from learning.learner import CandidateScore, GoalLearner, Selection
@@ -676,6 +676,31 @@ class HypothesisSpace:
         return choice
 
 
+def _merge_alike(
+    scored: Sequence[tuple[CandidateScore, PerceptModel]], points: FloatArray, share: float
+) -> list[tuple[CandidateScore, PerceptModel]]:
+    """The ranked candidates with each one that decides at most `share` of the values seen
+    (`points`) otherwise than a better-ranked one folded into that one: one hypothesis, the
+    better one's region, their weights summed (log-sum-exp of the scores).
+
+    Two names for one region ("marker or tea bag or book" and "tea bag or book or marker"),
+    or a concept and its extension to a value just outside it, decide alike for all but a
+    sliver of the objects the robot meets. Kept apart, their near-even split is the largest
+    uncertainty there seems to be, and questions go to the sliver (docs/learner.md,
+    "Questions"). The best-ranked candidate only gains weight, so it stays first."""
+    inside = [model.membership(points).astype(bool) for _, model in scored]
+    kept: list[int] = []
+    log_score: dict[int, float] = {}
+    for k, (score, _) in enumerate(scored):
+        into = next((j for j in kept if np.mean(inside[j] != inside[k]) <= share), None)
+        if into is None:
+            kept.append(k)
+            log_score[k] = score.log_score
+        else:
+            log_score[into] = float(np.logaddexp(log_score[into], score.log_score))
+    return [(dataclasses.replace(scored[k][0], log_score=log_score[k]), scored[k][1]) for k in kept]
+
+
 def _check_positive(name: str, value: object) -> None:
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (math.isfinite(value) and value > 0):
         raise ValueError(f"{name}={value!r} must be a finite number > 0")
@@ -696,6 +721,12 @@ class AskingLearner:
         features: feature name -> the percepts it covers (default `DEFAULT_FEATURES`; a
             percept in none is asked about on its own).
         kinds: the kinds of question it may ask.
+        dependence: how a question's predicted answer combines the percepts' chances:
+            "features" (a feature's percepts fully dependent, features independent) or
+            "independent" (every percept, as the learner's model has them).
+        same_share: candidates of a percept and role that decide at most this share of the
+            values seen otherwise than a better-ranked one are one hypothesis to ask about
+            (`_merge_alike`; 0: every candidate its own).
 
     Attributes (after `fit`):
         learner_: the fitted GoalLearner (the demonstrations alone).
@@ -717,8 +748,10 @@ class AskingLearner:
         features: Mapping[str, Sequence[str]] | None = None,
         kinds: Sequence[str] = QUESTION_KINDS,
         dependence: str = FEATURES,
+        same_share: float = 0.02,
     ) -> None:
         self.dependence = dependence
+        self.same_share = same_share
         self.learner = learner
         self.costs = costs
         self.min_gain = min_gain
@@ -748,6 +781,10 @@ class AskingLearner:
             and 0.0 < self.answer_noise < 0.5
         ):
             raise ValueError(f"answer_noise={self.answer_noise!r} must be a number in (0, 0.5), or None")
+        if isinstance(self.same_share, bool) or not isinstance(self.same_share, numbers.Real) or not (
+            0.0 <= self.same_share < 1.0
+        ):
+            raise ValueError(f"same_share={self.same_share!r} must be a number in [0, 1)")
         if self.dependence not in DEPENDENCES:
             raise ValueError(f"dependence={self.dependence!r} must be one of {DEPENDENCES}")
         bad = [k for k in self.kinds if k not in QUESTION_KINDS]
@@ -799,6 +836,9 @@ class AskingLearner:
                 mask = table.changed[p]
                 X, before = table.end[p][mask], table.start[p][mask]
             scored = fitted._choose(p, X, fitted._candidates.get(p, []), before=before)
+            if self.same_share > 0:
+                universe = Universe.of(fitted._reference.get(p), canonical(np.asarray(X, dtype=np.float64)))
+                scored = _merge_alike(scored, universe.points, self.same_share)
             slots.append(Slot(sel.role, p, tuple(s for s, _ in scored), tuple(m for _, m in scored),
                               np.asarray(X, dtype=np.float64), fitted.percepts[p].eps))
         return slots

@@ -277,3 +277,23 @@ def test_bad_parameters_and_files_are_refused_with_the_value():
     assert read_replies({"answers": [{"kind": FEATURE, "subject": "colour", "reply": NO}]}) == [
         {"key": {"kind": FEATURE, "subject": "colour", "role": CRITERION}, "reply": NO}]
     assert EXTENSION != GENERAL  # the kinds the choice names stay distinct
+
+
+def test_candidates_that_decide_alike_are_one_hypothesis_to_ask_about():
+    from learning.questions import _merge_alike
+
+    points = np.linspace(0.0, 0.2, 201)[:, None]
+    # "marker or book" and "book or marker" are one region under two names; "wide" differs
+    # from both on a third of the values seen.
+    scored = [(CandidateScore("a", "marker or book", CONCEPT, math.log(0.4), 0.4, 1.0), _box(0.05, 0.03)),
+              (CandidateScore("b", "wide", CONCEPT, math.log(0.35), 0.35, 1.0), _box(0.1, 0.05)),
+              (CandidateScore("c", "book or marker", CONCEPT, math.log(0.25), 0.25, 1.0), _box(0.0501, 0.03))]
+    merged = _merge_alike(scored, points, 0.02)
+    assert [s.name for s, _ in merged] == ["marker or book", "wide"]
+    assert math.exp(merged[0][0].log_score) == pytest.approx(0.65)
+    assert math.exp(merged[1][0].log_score) == pytest.approx(0.35)
+    # Kept apart (share 0), the three stay, and a question splitting the two names would look
+    # as informative as one about "wide".
+    assert len(_merge_alike(scored, points, 0.0)) == 3
+    with pytest.raises(ValueError, match="same_share=1.5"):
+        AskingLearner(GoalLearner(library=ConceptLibrary()), same_share=1.5)._validate_params()
