@@ -9,4 +9,9 @@ top; O an object; G a gripper's tool frame; C the overhead camera.
 This is the only layer that imports pydrake.
 """
 
+from pathlib import Path
+
 __version__ = "0.1.0"
+
+# The repository: models/, scenarios/ and the dataset cache sit next to executor/.
+PROJECT_ROOT = Path(__file__).resolve().parent.parent

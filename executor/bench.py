@@ -118,14 +118,14 @@ class Bench:
 
     @functools.cached_property
     def scenario(self):
-        from executor.scenario import load_scenario
+        from executor.world.scenario import load_scenario
 
         return load_scenario()
 
     @functools.cached_property
     def world(self):
         from executor.evaluation import DEFAULT_TIME_STEP
-        from executor.world import build_world
+        from executor.world.diagram import build_world
 
         return build_world(self.scenario, time_step=DEFAULT_TIME_STEP)
 
@@ -144,7 +144,7 @@ class Bench:
     @functools.cached_property
     def scenes(self) -> list[dict[str, Any]]:
         """Per seeded layout: its context, perceiver, frame and perceived state."""
-        from executor.layout import sample_layout
+        from executor.world.layout import sample_layout
         from executor.perception_eval import make_perceiver
 
         out = []
@@ -181,7 +181,7 @@ class Bench:
 
         from executor.grasping import GraspError, estimate_object, grasp_candidates, place_pose
         from executor.motion import SceneState
-        from executor.tasks import ShelfPose
+        from executor.world.tasks import ShelfPose
 
         state = scene["state"]
         pose = state.landmarks.get("shelf")
@@ -272,8 +272,8 @@ class Bench:
         """`repeats` executions of T1 with its taught goal, each on a seeded layout with one
         marker (and every object that T1 leaves alone): one pick-and-place each."""
         from executor.execution import execute_task
-        from executor.layout import sample_layout
-        from executor.tasks import qualifies
+        from executor.world.layout import sample_layout
+        from executor.world.tasks import qualifies
         from executor.teaching import teach_task
 
         print(f"bench: teaching {PICK_TASK} (its demonstrations are recorded once, then cached) ...",

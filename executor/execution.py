@@ -57,7 +57,7 @@ from executor.grasping import (
     grasp_candidates,
     place_pose,
 )
-from executor.layout import room_in_region
+from executor.world.layout import room_in_region
 from executor.motion import (
     MotionParams,
     Move,
@@ -84,12 +84,12 @@ from executor.placement import (
 )
 from executor.goal_reach import check_goal_reachable
 from executor.planning import PlanningError, edge_is_free
-from executor.tasks import ShelfPose, in_task, marker_polygon, satisfies, target_signed_distance, true_region
+from executor.world.tasks import ShelfPose, in_task, marker_polygon, satisfies, target_signed_distance, true_region
 from executor.timing import to_piecewise_polynomial
 from executor.room import Room, fit_in_turn, true_region_candidates
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, MovedAside, ObjectResult, Skipped
 from executor.verdicts import FAILED, SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
-from executor.world import World
+from executor.world.diagram import World
 from learning.goal import CRITERION, GoalEvaluation, GoalTerm, TaskGoal
 from perception.state import Belief, WorldState
 

@@ -23,13 +23,13 @@ from typing import Any
 
 import numpy as np
 
-from executor.layout import LayoutError, sample_layout
+from executor.world.layout import LayoutError, sample_layout
 from executor.perception_eval import make_perceiver
 from executor.progress import progress_bar
 from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.parallel import cached, run_jobs
-from executor.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
-from executor.tasks import in_task, satisfies
+from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
+from executor.world.tasks import in_task, satisfies
 from executor.teachers import TeacherSet, load_teachers
 from executor.teaching import teach_task
 from learning.concepts import ConceptLibrary

@@ -13,8 +13,8 @@ import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon, Rectangle  # noqa: E402
 
-from executor.scenario import Scenario  # noqa: E402
-from executor.tasks import ShelfPose, shelf_polygon  # noqa: E402
+from executor.world.scenario import Scenario  # noqa: E402
+from executor.world.tasks import ShelfPose, shelf_polygon  # noqa: E402
 from learning.concepts import Concept, ConceptLibrary  # noqa: E402
 from learning.demonstration import analyse_demonstrations  # noqa: E402
 from perception.files import write_bytes_atomic  # noqa: E402

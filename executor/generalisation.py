@@ -29,7 +29,7 @@ from executor.experiment import (
 )
 from executor.parallel import cached, run_jobs
 from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
-from executor.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
+from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.teachers import TeacherSet
 from executor.teaching import teach_task
 from learning.concepts import ConceptLibrary

@@ -31,7 +31,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from executor.ik import top_down_pose
 from executor.motion import HeldObject, Obstacle
 from executor.placement import Footprint
-from executor.scenario import Scenario
+from executor.world.scenario import Scenario
 from perception.state import Belief
 
 FloatArray = npt.NDArray[np.float64]

@@ -24,9 +24,9 @@ from pydrake.planning import RobotDiagramBuilder
 from pydrake.solvers import Solve
 from pydrake.systems.framework import Context
 
-from executor.scenario import Scenario
-from executor.tasks import ShelfPose
-from executor.world import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
+from executor.world.scenario import Scenario
+from executor.world.tasks import ShelfPose
+from executor.world.diagram import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
 
 FloatArray = npt.NDArray[np.float64]
 

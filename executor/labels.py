@@ -15,9 +15,9 @@ from collections.abc import Iterable, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from executor.layout import sample_shelf_pose
-from executor.scenario import Scenario
-from executor.tasks import region
+from executor.world.layout import sample_shelf_pose
+from executor.world.scenario import Scenario
+from executor.world.tasks import region
 from learning.concepts import Concept
 from perception.state import Dataset
 

@@ -36,10 +36,10 @@ from pydrake.solvers import SnoptSolver, SolverOptions
 
 from executor.ik import IkResult
 from executor.planning import PlannerParams, PlanningError, densify, edge_is_free, first_collision_batch, plan_path
-from executor.scenario import Scenario
-from executor.tasks import ShelfPose
+from executor.world.scenario import Scenario
+from executor.world.tasks import ShelfPose
 from executor.timing import JointLimits, TimedPath, TimingError, time_path
-from executor.world import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
+from executor.world.diagram import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
 
 FloatArray = npt.NDArray[np.float64]
 

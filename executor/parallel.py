@@ -113,6 +113,6 @@ def _run_on_ray(
 
 
 def _project_root() -> str:
-    from executor.scenario import PROJECT_ROOT
+    from executor import PROJECT_ROOT
 
     return str(PROJECT_ROOT)

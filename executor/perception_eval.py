@@ -26,10 +26,10 @@ import numpy.typing as npt
 from pydrake.systems.framework import Context
 from scipy.optimize import linear_sum_assignment
 
-from executor.layout import Layout, sample_layout
-from executor.scenario import KindSpec, Scenario
-from executor.tasks import ShelfPose
-from executor.world import World
+from executor.world.layout import Layout, sample_layout
+from executor.world.scenario import KindSpec, Scenario
+from executor.world.tasks import ShelfPose
+from executor.world.diagram import World
 from perception.calibration import Calibration, ShelfSpec
 from perception.camera import CameraModel
 from perception.features import polygon_shape
@@ -380,7 +380,7 @@ def evaluate_perception(
     """
     if scenes < 1:
         raise ValueError(f"scenes={scenes!r} must be >= 1")
-    from executor.world import build_world
+    from executor.world.diagram import build_world
 
     world = build_world(scenario) if world is None else world
     context = world.create_context()

@@ -34,10 +34,11 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 
-from executor.layout import LayoutError, sample_layout
+from executor.world.layout import LayoutError, sample_layout
 from executor.perception_eval import Camera, calibrate, make_perceiver, match_beliefs
 from executor.parallel import cached, run_jobs
-from executor.scenario import PROJECT_ROOT, Scenario, scenario_from_yaml, scenario_to_yaml
+from executor import PROJECT_ROOT
+from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.teachers import (
     NothingToDemonstrate,
     TeacherProfile,
@@ -47,7 +48,7 @@ from executor.teachers import (
     load_teachers,
     make_room,
 )
-from executor.world import World, build_world
+from executor.world.diagram import World, build_world
 from learning.demonstration import analyse_demonstration
 from perception.calibration import Calibration
 from perception.files import DataFormatError, remove_stale_temporaries
@@ -211,9 +212,8 @@ _SOURCES = (
     "perception/*.py",
     "executor/recording.py",
     "executor/teachers.py",
-    "executor/layout.py",
-    "executor/tasks.py",
-    "executor/world.py",
+    # The whole world room: the scenario, tasks, layouts, the Drake diagram, the camera.
+    "executor/world/*.py",
     "executor/perception_eval.py",
     "models/**/*.sdf",
 )

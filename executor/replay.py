@@ -29,8 +29,8 @@ from pydrake.geometry import Box, Cylinder, Mesh, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 
 from executor.placement import from_frame
-from executor.scenario import Scenario, TaskSpec
-from executor.tasks import ShelfPose, true_region
+from executor.world.scenario import Scenario, TaskSpec
+from executor.world.tasks import ShelfPose, true_region
 from learning.goal import TaskGoal
 
 FloatArray = npt.NDArray[np.float64]

@@ -24,14 +24,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from executor.grasping import ObjectEstimate
-from executor.layout import Layout, resting_footprint
+from executor.world.layout import Layout, resting_footprint
 from executor.placement import Footprint, PlacementCandidate, Support, choose_placement
 from executor.planning import PlanningError
-from executor.tasks import ObjectTruth, Region, ShelfPose, in_task, satisfies, true_region
+from executor.world.tasks import ObjectTruth, Region, ShelfPose, in_task, satisfies, true_region
 
 if TYPE_CHECKING:
     from executor.execution import PlacementRules
-    from executor.scenario import Scenario
+    from executor.world.scenario import Scenario
 
 
 @dataclasses.dataclass(frozen=True)

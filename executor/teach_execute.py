@@ -31,7 +31,7 @@ from executor.execution import ExecutionParams
 from executor.parallel import run_jobs
 from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.results import ExecutionReport, task_figures
-from executor.scenario import Scenario, scenario_to_yaml
+from executor.world.scenario import Scenario, scenario_to_yaml
 from executor.teachers import TeacherSet, load_teachers
 from executor.teaching import source_library
 from learning.goal import TaskGoal

@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from executor.layout import convex_distance, footprint, polygon_inside
-from executor.scenario import SCENARIOS_DIR, Scenario, ScenarioError, load_typed_file
-from executor.tasks import (
+from executor.world.layout import convex_distance, footprint, polygon_inside
+from executor.world.scenario import SCENARIOS_DIR, Scenario, ScenarioError, load_typed_file
+from executor.world.tasks import (
     ObjectTruth,
     ShelfPose,
     marker_polygon,

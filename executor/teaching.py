@@ -14,7 +14,7 @@ from pathlib import Path
 
 from executor.labels import label_concepts
 from executor.recording import DEFAULT_CACHE, Progress, Recorder, record_dataset
-from executor.scenario import Scenario
+from executor.world.scenario import Scenario
 from executor.teachers import TeacherSet
 from learning.concepts import Concept, ConceptLibrary, MergeResult
 from learning.goal import GoalTerm, TaskGoal

@@ -6,7 +6,7 @@ import json
 import pytest
 
 from executor.cli import main
-from executor.scenario import DEFAULT_SCENARIO
+from executor.world.scenario import DEFAULT_SCENARIO
 from learning import ConceptLibrary, GoalLearner
 from learning.synthetic import make_demonstrations
 from perception.percepts import PerceptSet, PerceptSpec
@@ -163,7 +163,7 @@ def test_target_region_beyond_the_robots_reach(tmp_path, capsys):
 
 
 def test_dataset_of_another_task(tmp_path, capsys):
-    from executor.scenario import PROJECT_ROOT
+    from executor import PROJECT_ROOT
 
     example = PROJECT_ROOT / "docs" / "example_dataset.json"
     code, err = _run(["teach", "--task", "T1", "--dataset", example, "--out", tmp_path / "out"], capsys)

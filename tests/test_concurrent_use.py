@@ -21,7 +21,8 @@ import pytest
 
 from executor.cli import main
 from executor.recording import Recorder, dataset_key, record_dataset
-from executor.scenario import PROJECT_ROOT, SCENARIOS_DIR, load_scenario
+from executor import PROJECT_ROOT
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
 from executor.teachers import load_teachers
 from learning import ConceptLibrary
 from learning.concepts import library_lock

@@ -35,10 +35,10 @@ def test_hundred_executions_in_one_process_keep_memory_steady(capsys, record_pro
     pytest.importorskip("pydrake")
     from executor.evaluation import DEFAULT_TIME_STEP
     from executor.execution import ExecutionParams, execute_task
-    from executor.layout import sample_layout
+    from executor.world.layout import sample_layout
     from executor.motion import PlanningScene
-    from executor.scenario import load_scenario
-    from executor.world import build_world
+    from executor.world.scenario import load_scenario
+    from executor.world.diagram import build_world
     from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
     scenario = load_scenario()

@@ -52,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.progress import progress_bar
     from executor.recording import Recorder
     from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
+    from executor.world.scenario import load_scenario
     from executor.teachers import load_teachers
     from executor.teaching import teach_task, write_teaching
     from learning.concepts import ConceptLibrary

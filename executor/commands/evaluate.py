@@ -46,10 +46,10 @@ def run(args: argparse.Namespace) -> int:
     from executor.commands.execute import execution_params, load_goal
     from executor.evaluation import evaluate_task
     from executor.goal_reach import UnreachableGoalError
-    from executor.layout import LayoutError
+    from executor.world.layout import LayoutError
     from executor.progress import progress_bar
     from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
+    from executor.world.scenario import load_scenario
     from perception.files import write_json_atomic
 
     if args.scenes < 1:

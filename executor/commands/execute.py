@@ -82,7 +82,7 @@ def require_task(scenario: Any, task: str) -> None:
     """The task must be the scenario's, and some object of the scenario must qualify for it
     (else no scene of it can be laid out, taught or executed)."""
     from executor.cli import UserError
-    from executor.tasks import qualifies
+    from executor.world.tasks import qualifies
 
     if task not in scenario.tasks:
         raise UserError(f"unknown task {task!r}; the scenario's tasks are {', '.join(sorted(scenario.tasks))}")
@@ -146,9 +146,9 @@ def run(args: argparse.Namespace) -> int:
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.evaluation import run_scene
     from executor.goal_reach import UnreachableGoalError
-    from executor.layout import LayoutError
+    from executor.world.layout import LayoutError
     from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
+    from executor.world.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     goal, source = load_goal(args, scenario)

@@ -148,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.experiment import ExperimentConfig, run_experiment
     from executor.recording import DEFAULT_CACHE
     from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
+    from executor.world.scenario import load_scenario
     from executor.teachers import load_teachers
 
     scenario = load_scenario(args.scenario)
@@ -208,7 +208,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
 
     from executor.cli import UserError
     from executor.execution import ExecutionParams
-    from executor.scenario import load_scenario
+    from executor.world.scenario import load_scenario
     from executor.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
     from executor.teachers import load_teachers
 
@@ -268,7 +268,7 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     from executor.cli import UserError
     from executor.generalisation import GeneralisationConfig, run_generalisation
     from executor.recording import DEFAULT_CACHE
-    from executor.scenario import SCENARIOS_DIR, load_scenario
+    from executor.world.scenario import SCENARIOS_DIR, load_scenario
     from executor.teachers import load_teachers
 
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")

@@ -51,8 +51,8 @@ def run(args: argparse.Namespace) -> int:
 
     from executor.perception_eval import CameraNoise, calibrate, evaluate_perception
     from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
-    from executor.world import build_world
+    from executor.world.scenario import load_scenario
+    from executor.world.diagram import build_world
     from perception.files import write_json_atomic
 
     try:

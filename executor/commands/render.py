@@ -37,10 +37,10 @@ def run(args: argparse.Namespace) -> int:
     import numpy as np
 
     from executor.cli import UserError
-    from executor.layout import LayoutError, sample_layout
+    from executor.world.layout import LayoutError, sample_layout
     from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
-    from executor.world import build_world
+    from executor.world.scenario import load_scenario
+    from executor.world.diagram import build_world
     from perception.files import write_bytes_atomic, write_json_atomic
 
     scenario = load_scenario(args.scenario)

@@ -82,8 +82,8 @@ def _live(document: dict, goal_path) -> int:
 
     from executor.evaluation import SCENES_WITH_ROOM, scene_layout
     from executor.execution import ExecutionParams, execute_task
-    from executor.scenario import load_scenario
-    from executor.world import build_world
+    from executor.world.scenario import load_scenario
+    from executor.world.diagram import build_world
     from learning.goal import TaskGoal
 
     scenario = load_scenario(document.get("scenario"))

@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.progress import progress_bar
     from executor.commands.execute import require_task
     from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
+    from executor.world.scenario import load_scenario
     from executor.teachers import load_teachers
     from executor.teaching import teach_task, with_merged_ids, write_teaching
     from learning.concepts import ConceptLibrary

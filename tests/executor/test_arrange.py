@@ -15,9 +15,9 @@ import pytest
 
 from executor.evaluation import scene_layout
 from executor.execution import ExecutionParams, execute_task
-from executor.scenario import load_scenario
+from executor.world.scenario import load_scenario
 from executor.verdicts import SUCCESSES
-from executor.world import build_world
+from executor.world.diagram import build_world
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
 SEED = 15

@@ -9,7 +9,7 @@ replay and the figure.
 import json
 
 from executor.cli import main
-from executor.scenario import SCENARIOS_DIR
+from executor.world.scenario import SCENARIOS_DIR
 from tests.executor.browser import assert_scene_drawn
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"

@@ -59,7 +59,7 @@ def test_bad_input_exits_with_2_and_says_why(tmp_path, t1_goal_file, capsys):
 
 
 def test_a_layout_the_scenario_cannot_draw_is_bad_input(tmp_path, t1_goal_file, capsys):
-    from executor.scenario import SCENARIOS_DIR
+    from executor.world.scenario import SCENARIOS_DIR
 
     full = tmp_path / "full.scenario.yaml"
     full.write_text(f"base: {SCENARIOS_DIR / 'test_small.scenario.yaml'}\nname: full\nfaults:\n  fill_target: true\n")

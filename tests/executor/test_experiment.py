@@ -5,7 +5,7 @@ import json
 import pytest
 
 from executor.cli import main
-from executor.scenario import SCENARIOS_DIR
+from executor.world.scenario import SCENARIOS_DIR
 
 REQUIRED_HELDOUT = ("criteria_precision", "criteria_recall", "goal_precision", "goal_recall")
 

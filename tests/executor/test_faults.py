@@ -19,14 +19,14 @@ import numpy as np
 import pytest
 
 from executor.execution import ExecutionParams, execute_task
-from executor.layout import Layout, LayoutError, room_in_region, sample_layout
+from executor.world.layout import Layout, LayoutError, room_in_region, sample_layout
 from executor.perception_eval import Camera, make_perceiver, match_beliefs
 from executor.recording import record_dataset
-from executor.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml
-from executor.tasks import ShelfPose, bottom_z, location, satisfies
+from executor.world.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml
+from executor.world.tasks import ShelfPose, bottom_z, location, satisfies
 from executor.teachers import load_teachers
 from executor.verdicts import SUCCESSES
-from executor.world import PAD_GEOMETRY, build_world
+from executor.world.diagram import PAD_GEOMETRY, build_world
 from perception.state import Dataset
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 

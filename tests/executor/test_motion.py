@@ -10,8 +10,8 @@ from pydrake.math import RigidTransform
 from executor.ik import top_down_pose
 from executor.motion import HeldObject, Move, Obstacle, PlanningScene, SceneState, plan_motion
 from executor.planning import PlanningError, first_collision_batch
-from executor.scenario import load_scenario
-from executor.tasks import ShelfPose
+from executor.world.scenario import load_scenario
+from executor.world.tasks import ShelfPose
 
 
 @pytest.fixture(scope="module")

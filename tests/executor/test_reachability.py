@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from executor.ik import GraspIk, top_down_pose
-from executor.scenario import load_scenario
-from executor.tasks import ShelfPose, region
+from executor.world.scenario import load_scenario
+from executor.world.tasks import ShelfPose, region
 
 # Grasp yaws tried at each point, in order; the gripper is symmetric (x and x + 180 deg).
 YAWS = (0.0, math.pi / 2, math.pi / 4, -math.pi / 4)

@@ -6,7 +6,7 @@ import cv2
 import numpy as np
 
 from executor.cli import build_parser, main
-from executor.scenario import SCENARIOS_DIR
+from executor.world.scenario import SCENARIOS_DIR
 
 
 def test_render_writes_images_depth_and_layout(tmp_path, capsys):

@@ -11,11 +11,11 @@ import pytest
 from executor import evaluation
 from executor.evaluation import EvaluationReport, scene_layout
 from executor.execution import ExecutionParams, PlacementRules
-from executor.layout import LayoutError, sample_layout
+from executor.world.layout import LayoutError, sample_layout
 from executor.results import ExecutionReport, ExecutionTiming, MovedAside, ObjectResult
 from executor.room import Room, scene_room, true_region_candidates
-from executor.scenario import load_scenario
-from executor.tasks import Region, polygon_signed_distance, rectangle
+from executor.world.scenario import load_scenario
+from executor.world.tasks import Region, polygon_signed_distance, rectangle
 
 
 def test_true_region_spots_are_deep_enough_and_deepest_first():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from executor.scenario import DEFAULT_SCENARIO, SCENARIOS_DIR, ScenarioError, load_scenario, validate
-from executor.world import build_world
+from executor.world.scenario import DEFAULT_SCENARIO, SCENARIOS_DIR, ScenarioError, load_scenario, validate
+from executor.world.diagram import build_world
 
 SCENARIO_FILES = sorted(SCENARIOS_DIR.glob("*.scenario.yaml"))
 

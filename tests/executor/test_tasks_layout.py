@@ -7,9 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from executor.layout import Layout, LayoutError, convex_distance, footprint, sample_layout
-from executor.scenario import load_scenario
-from executor.tasks import (
+from executor.world.layout import Layout, LayoutError, convex_distance, footprint, sample_layout
+from executor.world.scenario import load_scenario
+from executor.world.tasks import (
     ObjectTruth,
     Region,
     ShelfPose,
@@ -179,6 +179,7 @@ def test_tasks_and_layout_do_not_need_drake():
     import subprocess
     import sys
 
-    code = "import executor.tasks, executor.layout, sys; print(any(m.startswith('pydrake') for m in sys.modules))"
+    code = ("import executor.world.tasks, executor.world.layout, sys; "
+            "print(any(m.startswith('pydrake') for m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)
     assert out.stdout.strip() == "False"

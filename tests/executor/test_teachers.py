@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from executor.layout import sample_layout
+from executor.world.layout import sample_layout
 from executor.recording import Recorder, record_dataset
-from executor.scenario import SCENARIOS_DIR, ScenarioError, load_scenario
-from executor.tasks import satisfies
+from executor.world.scenario import SCENARIOS_DIR, ScenarioError, load_scenario
+from executor.world.tasks import satisfies
 from executor.teachers import NothingToDemonstrate, TeacherProfile, choose_object, choose_target, load_teachers
 from executor.teaching import teach_task, write_teaching
 from learning import ConceptLibrary, TaskGoal
@@ -69,7 +69,7 @@ def test_target_lands_in_the_region_near_the_preferred_spot(scenario):
     # Among other objects the spot stays clear of them.
     others = [o for o in objects if o is not moved]
     X = choose_target(moved, others, "T2", scenario, layout.shelf, TeacherProfile(name="t"), rng)
-    from executor.layout import convex_distance, footprint
+    from executor.world.layout import convex_distance, footprint
 
     outline = footprint(scenario.kinds["teabag"], X[:2, 3], math.atan2(X[1, 0], X[0, 0]))
     for o in others:
@@ -123,7 +123,7 @@ def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
 
 
 def test_a_teacher_with_no_free_spot_first_clears_objects_the_task_does_not_concern():
-    from executor.tasks import qualifies, rests_in, true_region
+    from executor.world.tasks import qualifies, rests_in, true_region
     from executor.teachers import make_room
 
     scenario = load_scenario(SCENARIOS_DIR / "generalisation.scenario.yaml")
@@ -151,7 +151,7 @@ def test_a_teacher_with_no_free_spot_first_clears_objects_the_task_does_not_conc
 
 def test_a_layout_that_cannot_be_drawn_drops_one_demonstration(scenario, recorder, monkeypatch):
     import executor.recording as recording
-    from executor.layout import LayoutError
+    from executor.world.layout import LayoutError
     from perception.state import DroppedDemonstration
 
     def undrawable(*args, **kwargs):

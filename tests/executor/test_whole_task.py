@@ -19,8 +19,8 @@ import pytest
 from executor.cli import main
 from executor.evaluation import EvaluationReport, evaluate_task, scene_layout
 from executor.results import ExecutionReport, ExecutionTiming, ObjectResult, task_figures
-from executor.scenario import SCENARIOS_DIR, load_scenario
-from executor.tasks import in_task, satisfies
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.world.tasks import in_task, satisfies
 from executor.teaching import teach_task
 
 
@@ -138,7 +138,7 @@ def test_an_empty_selection_with_true_work_is_not_a_success(scenario, t2_goal, t
 
 
 def test_the_scene_of_a_seed_is_its_first_layout_unless_scenes_with_room(scenario):
-    from executor.layout import sample_layout
+    from executor.world.layout import sample_layout
 
     for seed in (0, 7):
         layout, redrawn = scene_layout(scenario, "T1", seed)

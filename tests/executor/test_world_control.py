@@ -9,10 +9,10 @@ from pydrake.math import RigidTransform
 from pydrake.trajectories import PiecewisePolynomial
 
 from executor.ik import GraspIk, top_down_pose
-from executor.layout import Layout
-from executor.scenario import SCENARIOS_DIR, load_scenario
-from executor.tasks import ShelfPose
-from executor.world import build_world
+from executor.world.layout import Layout
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.world.tasks import ShelfPose
+from executor.world.diagram import build_world
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
 # Pads are 2.5 cm tall around G; keep their lower edge this far above the table.

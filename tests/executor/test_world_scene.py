@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from executor.layout import sample_layout
-from executor.scenario import load_scenario
-from executor.tasks import ShelfPose, shelf_polygon
-from executor.world import build_world
+from executor.world.layout import sample_layout
+from executor.world.scenario import load_scenario
+from executor.world.tasks import ShelfPose, shelf_polygon
+from executor.world.diagram import build_world
 
 
 @pytest.fixture(scope="module")

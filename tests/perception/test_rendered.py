@@ -9,9 +9,9 @@ import pytest
 
 from executor import perception_eval
 from executor.cli import main
-from executor.layout import sample_layout
-from executor.scenario import load_scenario
-from executor.world import build_world
+from executor.world.layout import sample_layout
+from executor.world.scenario import load_scenario
+from executor.world.diagram import build_world
 
 REQUIRED = (
     "scenes",

@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 if TYPE_CHECKING:
-    from executor.scenario import KindSpec, Scenario, TaskSpec
+    from executor.world.scenario import KindSpec, Scenario, TaskSpec
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -27,10 +27,10 @@ from pydrake.common.yaml import yaml_load_typed
 from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
 
+from executor import PROJECT_ROOT
 from perception.files import DataFormatError
 
-# Where the repository keeps its models and scenarios (next to executor/).
-PROJECT_ROOT = Path(__file__).resolve().parent.parent
+# Where the repository keeps its models and scenarios.
 MODELS_PACKAGE_XML = PROJECT_ROOT / "models" / "package.xml"
 SCENARIOS_DIR = PROJECT_ROOT / "scenarios"
 DEFAULT_SCENARIO = SCENARIOS_DIR / "default.scenario.yaml"

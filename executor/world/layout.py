@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from executor.placement import Footprint, PlacementCandidate, Support, choose_placement
 from executor.planning import PlanningError
-from executor.tasks import (
+from executor.world.tasks import (
     ObjectTruth,
     Region,
     ShelfPose,
@@ -41,7 +41,7 @@ from executor.tasks import (
 )
 
 if TYPE_CHECKING:
-    from executor.scenario import KindSpec, Scenario
+    from executor.world.scenario import KindSpec, Scenario
 
 FloatArray = npt.NDArray[np.float64]
 

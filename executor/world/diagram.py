@@ -52,9 +52,9 @@ from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuil
 from pydrake.systems.sensors import RgbdSensor
 from pydrake.trajectories import Trajectory
 
-from executor.layout import Layout
-from executor.scenario import MODELS_PACKAGE_XML, Scenario, ScenarioError
-from executor.tasks import ObjectTruth, ShelfPose
+from executor.world.layout import Layout
+from executor.world.scenario import MODELS_PACKAGE_XML, Scenario, ScenarioError
+from executor.world.tasks import ObjectTruth, ShelfPose
 from perception.camera import CameraModel
 
 FloatArray = npt.NDArray[np.float64]
