@@ -26,7 +26,7 @@ from pydrake.systems.framework import Context
 
 from executor.world.scenario import Scenario
 from executor.world.tasks import ShelfPose
-from executor.world.diagram import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
+from executor.world.models import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
 
 FloatArray = npt.NDArray[np.float64]
 

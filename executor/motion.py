@@ -39,7 +39,7 @@ from executor.planning import PlannerParams, PlanningError, densify, edge_is_fre
 from executor.world.scenario import Scenario
 from executor.world.tasks import ShelfPose
 from executor.timing import JointLimits, TimedPath, TimingError, time_path
-from executor.world.diagram import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
+from executor.world.models import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
 
 FloatArray = npt.NDArray[np.float64]
 

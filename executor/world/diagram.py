@@ -14,241 +14,47 @@ Objects are free bodies; objects that a layout leaves out are hidden far below t
 import copy
 import dataclasses
 import math
-from pathlib import Path
 
 import numpy as np
 import numpy.typing as npt
-from pydrake.common.schema import Transform
-from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
-    Box,
-    CollisionFilterDeclaration,
-    Cylinder,
-    GeometrySet,
     MakeRenderEngineVtk,
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
-    ProximityProperties,
     RenderEngineVtkParams,
     Role,
-    RoleAssign,
     SceneGraph,
 )
 from pydrake.math import RigidTransform
-from pydrake.multibody.parsing import (
-    AddModel,
-    AddWeld,
-    ModelDirective,
-    ModelDirectives,
-    Parser,
-    ProcessModelDirectives,
-)
-from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.math import SpatialVelocity
-from pydrake.multibody.tree import FixedOffsetFrame, Frame, ModelInstanceIndex, PlanarJoint, RigidBody
+from pydrake.multibody.tree import Frame, ModelInstanceIndex, RigidBody
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import BasicVector, Context, Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.sensors import RgbdSensor
 from pydrake.trajectories import Trajectory
 
+from executor.world.control import JointCommandSource
 from executor.world.layout import Layout
-from executor.world.scenario import MODELS_PACKAGE_XML, Scenario, ScenarioError
+from executor.world.models import (
+    ARM_JOINTS,
+    FINGER_JOINTS,
+    PAD_GEOMETRY,
+    SceneModels,
+    add_scene_models,
+    check_models,
+    exclude_shelf_table_collisions,
+    scale_finger_friction,
+)
+from executor.world.scenario import Scenario, ScenarioError
 from executor.world.tasks import ObjectTruth, ShelfPose
 from perception.camera import CameraModel
 
 FloatArray = npt.NDArray[np.float64]
 
-# Joint names of one arm (prefixed by the arm's name, e.g. "left_elbow"), shoulder to wrist.
-ARM_JOINTS = ("shoulder_pitch", "shoulder_roll", "shoulder_yaw", "elbow", "wrist_yaw", "wrist_pitch", "wrist_roll")
-# Joint names of one gripper's fingers; each finger's position is its pad's distance from
-# the gripper's centre plane, so the opening is their sum (0 to 0.10 m).
-FINGER_JOINTS = ("finger_1_joint", "finger_2_joint")
 # Objects below this height are hidden (not part of the scene).
 HIDDEN_BELOW_Z = -1.0
-# The name of the finger pads' collision geometries in the robot's model.
-PAD_GEOMETRY = "pad"
-
-
-@dataclasses.dataclass(frozen=True)
-class SceneModels:
-    """The model instances of one scene, as added to a plant by `add_scene_models`."""
-
-    robot: ModelInstanceIndex
-    floor: ModelInstanceIndex
-    table: ModelInstanceIndex
-    shelf: ModelInstanceIndex
-    shelf_joint: PlanarJoint
-    objects: dict[str, ModelInstanceIndex]
-
-
-def model_url(file: str) -> str:
-    """A model directive's URL for a scenario file entry (package:// or an absolute path)."""
-    return file if "://" in file else Path(file).resolve().as_uri()
-
-
-def add_scene_models(plant: MultibodyPlant, scenario: Scenario, *, objects: bool = True) -> SceneModels:
-    """Add the robot, floor, table, shelf (on its planar joint) and, optionally, the objects
-    to an unfinalised plant; the robot, floor and table are welded to the world."""
-    parser = Parser(plant)
-    # Our models refer to each other as package://grounded_goals/...
-    parser.package_map().AddPackageXml(str(MODELS_PACKAGE_XML))
-    table_x, table_y = scenario.table.center_xy
-    directives = [
-        ModelDirective(add_model=AddModel(name="humanoid", file=model_url(scenario.robot.file))),
-        ModelDirective(
-            add_weld=AddWeld(
-                parent="world",
-                child=f"humanoid::{scenario.robot.base_frame}",
-                X_PC=Transform(translation=np.asarray(scenario.robot.base_xyz, dtype=float)),
-            )
-        ),
-        ModelDirective(add_model=AddModel(name="floor", file=model_url(scenario.floor_file))),
-        ModelDirective(add_weld=AddWeld(parent="world", child="floor::floor")),
-        ModelDirective(add_model=AddModel(name="table", file=model_url(scenario.table.file))),
-        ModelDirective(
-            add_weld=AddWeld(
-                parent="world",
-                child="table::table_top",
-                X_PC=Transform(translation=np.array([table_x, table_y, scenario.table.top_z])),
-            )
-        ),
-        ModelDirective(add_model=AddModel(name="shelf", file=model_url(scenario.shelf.file))),
-    ]
-    if objects:
-        directives += [ModelDirective(add_model=AddModel(name=o.name, file=model_url(o.file))) for o in scenario.objects]
-    added = {info.model_name: info.model_instance for info in ProcessModelDirectives(ModelDirectives(directives=directives), parser)}
-    # The shelf slides and turns on the table top: a planar joint at the shelf top's height.
-    shelf_instance = added["shelf"]
-    F = plant.AddFrame(
-        FixedOffsetFrame("shelf_plane", plant.world_frame(), RigidTransform([0.0, 0.0, scenario.shelf_z()]))
-    )
-    shelf_joint = plant.AddJoint(
-        PlanarJoint("shelf_planar", F, plant.GetBodyByName("shelf", shelf_instance).body_frame(), np.full(3, 50.0))
-    )
-    x, y, yaw_deg = scenario.shelf.default_pose
-    shelf_joint.set_default_translation([x, y])
-    shelf_joint.set_default_rotation(math.radians(yaw_deg))
-    return SceneModels(
-        robot=added["humanoid"],
-        floor=added["floor"],
-        table=added["table"],
-        shelf=shelf_instance,
-        shelf_joint=shelf_joint,
-        objects={o.name: added[o.name] for o in scenario.objects} if objects else {},
-    )
-
-
-def scale_finger_friction(plant: MultibodyPlant, scene_graph: SceneGraph, robot: ModelInstanceIndex,
-                          scale: float) -> int:
-    """Multiply the friction coefficients (static and dynamic) of the robot's finger pads
-    by `scale`, in the scene graph's model (before any context is made); the pads' other
-    proximity properties stay. Returns how many pads were changed."""
-    inspector = scene_graph.model_inspector()
-    changed = 0
-    for body_index in plant.GetBodyIndices(robot):
-        for gid in plant.GetCollisionGeometriesForBody(plant.get_body(body_index)):
-            if inspector.GetName(gid).rsplit("::", 1)[-1] != PAD_GEOMETRY:
-                continue
-            properties = ProximityProperties(inspector.GetProximityProperties(gid))
-            friction = properties.GetProperty("material", "coulomb_friction")
-            properties.UpdateProperty("material", "coulomb_friction", CoulombFriction(
-                scale * friction.static_friction(), scale * friction.dynamic_friction()))
-            scene_graph.AssignRole(plant.get_source_id(), gid, properties, RoleAssign.kReplace)
-            changed += 1
-    return changed
-
-
-def exclude_shelf_table_collisions(plant: MultibodyPlant, scene_graph: SceneGraph, models: SceneModels) -> None:
-    """The shelf rests on the table by its joint, not by contact: filter that pair."""
-    shelf_ids = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("shelf", models.shelf))
-    table_ids = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("table_top", models.table))
-    scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeBetween(GeometrySet(shelf_ids), GeometrySet(table_ids))
-    )
-
-
-@dataclasses.dataclass
-class _Command:
-    """What a JointCommandSource outputs: a hold position, and optionally a trajectory."""
-
-    q_hold: FloatArray
-    trajectory: Trajectory | None = None
-    derivative: Trajectory | None = None
-    rows: npt.NDArray[np.int64] | None = None
-
-
-class JointCommandSource(LeafSystem):
-    """The desired state [q; v] of the robot's PD actuators, from a replaceable trajectory.
-
-    The command vector has one entry per actuated joint in the order of `names` (for the
-    humanoid: the left arm's 7 joints, its 2 fingers, then the same for the right arm). The
-    trajectory lives in a context parameter, so it can be replaced between (or during) runs
-    without rebuilding the diagram. Before its start time the trajectory's first value is
-    held, after its end its last; without a trajectory the hold position is output with
-    zero velocity.
-    """
-
-    def __init__(self, names: list[str], q_hold: npt.ArrayLike) -> None:
-        super().__init__()
-        self.names = list(names)
-        q0 = np.asarray(q_hold, dtype=np.float64).copy()
-        if q0.shape != (len(self.names),):
-            raise ValueError(f"q_hold has shape {q0.shape}, expected ({len(self.names)},)")
-        self._command_index = self.DeclareAbstractParameter(AbstractValue.Make(_Command(q_hold=q0)))
-        self.DeclareVectorOutputPort("desired_state", 2 * len(self.names), self._calc_desired_state)
-
-    def set_trajectory(self, context: Context, trajectory: Trajectory, *, rows: npt.ArrayLike | None = None) -> None:
-        """Follow `trajectory` (times are simulation times).
-
-        Args:
-            context: the root (diagram) context.
-            trajectory: a Drake trajectory (e.g. PiecewisePolynomial) with one row per
-                commanded joint in `rows`.
-            rows: indices into `names` that the trajectory's rows command (default: all);
-                the other joints keep the current hold position.
-        """
-        rows_ = np.arange(len(self.names)) if rows is None else np.asarray(rows, dtype=np.int64)
-        if trajectory.rows() != len(rows_) or trajectory.cols() != 1:
-            raise ValueError(
-                f"the trajectory has {trajectory.rows()} x {trajectory.cols()} values, expected {len(rows_)} x 1"
-            )
-        current = self._command(context)
-        command = _Command(current.q_hold.copy(), trajectory, trajectory.MakeDerivative(), rows_)
-        # The joints that the trajectory commands hold its last value once it ends.
-        command.q_hold[rows_] = trajectory.value(trajectory.end_time()).ravel()
-        self._set_command(context, command)
-
-    def hold(self, context: Context, q: npt.ArrayLike) -> None:
-        """Drop any trajectory and hold the positions `q` (one per name)."""
-        q_ = np.asarray(q, dtype=np.float64).copy()
-        if q_.shape != (len(self.names),):
-            raise ValueError(f"q has shape {q_.shape}, expected ({len(self.names)},)")
-        self._set_command(context, _Command(q_hold=q_))
-
-    def desired_state(self, context: Context) -> FloatArray:
-        """The current output [q; v] (root context)."""
-        return self.get_output_port(0).Eval(self.GetMyContextFromRoot(context)).copy()
-
-    def _command(self, root_context: Context) -> _Command:
-        return self.GetMyContextFromRoot(root_context).get_abstract_parameter(self._command_index).get_value()
-
-    def _set_command(self, root_context: Context, command: _Command) -> None:
-        own = self.GetMyMutableContextFromRoot(root_context)
-        own.get_mutable_abstract_parameter(self._command_index).set_value(command)
-
-    def _calc_desired_state(self, context: Context, output: BasicVector) -> None:
-        command: _Command = context.get_abstract_parameter(self._command_index).get_value()
-        q = command.q_hold.copy()
-        v = np.zeros_like(q)
-        if command.trajectory is not None:
-            traj = command.trajectory
-            t = context.get_time()
-            t_clamped = min(max(t, traj.start_time()), traj.end_time())
-            q[command.rows] = traj.value(t_clamped).ravel()
-            if traj.start_time() <= t <= traj.end_time():
-                v[command.rows] = command.derivative.value(t).ravel()
-        output.SetFromVector(np.concatenate([q, v]))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -611,44 +417,3 @@ def _add_camera(builder: DiagramBuilder, scene_graph: SceneGraph, scenario: Scen
     return sensor
 
 
-def _body_extent(
-    plant: MultibodyPlant, scene_graph: SceneGraph, body: RigidBody
-) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The bounding box of a body's collision geometries in its frame: extent, low and
-    high corners."""
-    inspector = scene_graph.model_inspector()
-    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
-    for gid in plant.GetCollisionGeometriesForBody(body):
-        shape = inspector.GetShape(gid)
-        X_BG = inspector.GetPoseInFrame(gid)
-        if isinstance(shape, Box):
-            half = 0.5 * np.array([shape.width(), shape.depth(), shape.height()])
-        elif isinstance(shape, Cylinder):
-            half = np.array([shape.radius(), shape.radius(), 0.5 * shape.length()])
-        else:
-            continue
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-        p = corners @ X_BG.rotation().matrix().T + X_BG.translation()
-        lo, hi = np.minimum(lo, p.min(0)), np.maximum(hi, p.max(0))
-    return hi - lo, lo, hi
-
-
-def check_models(plant: MultibodyPlant, scene_graph: SceneGraph, models: SceneModels, scenario: Scenario) -> None:
-    """Check that the models' geometry matches the sizes the scenario states (the layouts and
-    the true predicates use the scenario's numbers)."""
-    where = scenario.source_path or "scenario"
-    tol = 1e-3
-    size, _, hi = _body_extent(plant, scene_graph, plant.GetBodyByName("table_top", models.table))
-    if np.any(np.abs(size[:2] - scenario.table.size) > tol) or abs(hi[2]) > tol:
-        raise ScenarioError("table.size", f"the table model's top is {size[:2].round(3).tolist()} m with its "
-                            f"top at z = {hi[2]:.3f} in its frame; the scenario says {scenario.table.size}", path=where)
-    size, lo, hi = _body_extent(plant, scene_graph, plant.GetBodyByName("shelf", models.shelf))
-    if np.any(np.abs(size[:2] - scenario.shelf.size) > tol) or abs(hi[2]) > tol or abs(-lo[2] - scenario.shelf.height) > tol:
-        raise ScenarioError("shelf", f"the shelf model is {size.round(3).tolist()} m (top at {hi[2]:.3f}); the "
-                            f"scenario says size {scenario.shelf.size}, height {scenario.shelf.height}", path=where)
-    for i, obj in enumerate(scenario.objects):
-        size, _, _ = _body_extent(plant, scene_graph, plant.GetBodyByName("body", models.objects[obj.name]))
-        expected = np.asarray(scenario.kinds[obj.kind].size)
-        if np.any(np.abs(size - expected) > tol):
-            raise ScenarioError(f"objects[{i}]", f"{obj.file} is {size.round(4).tolist()} m, but kind "
-                                f"{obj.kind!r} says {expected.tolist()}", path=where)

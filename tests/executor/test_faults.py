@@ -26,7 +26,8 @@ from executor.world.scenario import SCENARIOS_DIR, ScenarioError, load_scenario,
 from executor.world.tasks import ShelfPose, bottom_z, location, satisfies
 from executor.teachers import load_teachers
 from executor.verdicts import SUCCESSES
-from executor.world.diagram import PAD_GEOMETRY, build_world
+from executor.world.models import PAD_GEOMETRY
+from executor.world.diagram import build_world
 from perception.state import Dataset
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
