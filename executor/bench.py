@@ -145,7 +145,7 @@ class Bench:
     def scenes(self) -> list[dict[str, Any]]:
         """Per seeded layout: its context, perceiver, frame and perceived state."""
         from executor.world.layout import sample_layout
-        from executor.perception_eval import make_perceiver
+        from executor.world.camera import make_perceiver
 
         out = []
         for k in range(self.layouts):

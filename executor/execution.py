@@ -30,7 +30,7 @@ The robot's decisions use perception only. The simulator's ground truth is read 
 grading alone: the true verdicts, which objects were disturbed, and the names in the
 report. Every object not done says the stage that failed and why.
 
-The camera is the scenario's (`executor.perception_eval.Camera`), with its injected
+The camera is the scenario's (`executor.world.camera.Camera`), with its injected
 faults: a lost frame is captured again, up to `capture_attempts` times, before the
 perception fails (the object's stage "perceive", or "verify" at the end).
 """
@@ -489,7 +489,7 @@ class _Execution(PlacementRules):
         scene: PlanningScene,
         replay: Any,
     ) -> None:
-        from executor.perception_eval import Camera, make_perceiver
+        from executor.world.camera import Camera, make_perceiver
 
         super().__init__(world.scenario, params)
         self.world = world

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from executor.world.layout import LayoutError, sample_layout
-from executor.perception_eval import make_perceiver
+from executor.world.camera import make_perceiver
 from executor.progress import progress_bar
 from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.parallel import cached, run_jobs

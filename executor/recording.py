@@ -9,7 +9,7 @@ be drawn loses that one demonstration, with the reason. What perception cannot u
 seen, a frame the camera lost) is dropped with the reason, as the paper's experimenters
 dropped examples.
 
-The camera carries the scenario's injected faults (`executor.perception_eval.Camera`),
+The camera carries the scenario's injected faults (`executor.world.camera.Camera`),
 drawn from a generator of their own per teacher, so that a teacher's layouts and choices
 are the same with and without them: a demonstration whose W(tS) or W(tE) frame is lost is
 still demonstrated, then dropped.
@@ -35,7 +35,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 
 from executor.world.layout import LayoutError, sample_layout
-from executor.perception_eval import Camera, calibrate, make_perceiver, match_beliefs
+from executor.world.camera import Camera, calibrate, make_perceiver, match_beliefs
 from executor.parallel import cached, run_jobs
 from executor import PROJECT_ROOT
 from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
@@ -214,7 +214,6 @@ _SOURCES = (
     "executor/teachers.py",
     # The whole world room: the scenario, tasks, layouts, the Drake diagram, the camera.
     "executor/world/*.py",
-    "executor/perception_eval.py",
     "models/**/*.sdf",
 )
 

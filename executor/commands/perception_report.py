@@ -49,7 +49,8 @@ def run(args: argparse.Namespace) -> int:
     if args.out.exists() and not args.out.is_dir():
         raise UserError(f"--out {args.out} is a file; give a folder for perception.json")
 
-    from executor.perception_eval import CameraNoise, calibrate, evaluate_perception
+    from executor.world.camera import CameraNoise, calibrate
+    from executor.perception_eval import evaluate_perception
     from executor.run_folder import claim_out
     from executor.world.scenario import load_scenario
     from executor.world.diagram import build_world

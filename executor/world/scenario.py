@@ -170,7 +170,7 @@ class FaultSpec:
     random draws are added, no property of the world changes).
 
     The camera's faults apply to every frame the robot captures of a scene (what
-    perception reads, `executor.perception_eval.Camera`); their random draws come from
+    perception reads, `executor.world.camera.Camera`); their random draws come from
     their own generator, seeded by the run's seed, so that layouts and every other choice
     stay those of the seed. The ground truth (poses, grading) is never perturbed.
     """

@@ -10,7 +10,7 @@ shelf's frame of each sampled shelf pose.
 import numpy as np
 
 from executor.world.layout import sample_layout, sample_shelf_pose
-from executor.perception_eval import make_perceiver
+from executor.world.camera import make_perceiver
 from executor.world.tasks import qualifies, region, source_region, true_region
 from executor.world.diagram import World
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal

@@ -20,7 +20,7 @@ import pytest
 
 from executor.execution import ExecutionParams, execute_task
 from executor.world.layout import Layout, LayoutError, room_in_region, sample_layout
-from executor.perception_eval import Camera, make_perceiver, match_beliefs
+from executor.world.camera import Camera, make_perceiver, match_beliefs
 from executor.recording import record_dataset
 from executor.world.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml
 from executor.world.tasks import ShelfPose, bottom_z, location, satisfies

@@ -9,9 +9,10 @@ import pytest
 
 from executor import perception_eval
 from executor.cli import main
+from executor.world.camera import make_perceiver, match_beliefs, opencv_hue
+from executor.world.diagram import build_world
 from executor.world.layout import sample_layout
 from executor.world.scenario import load_scenario
-from executor.world.diagram import build_world
 
 REQUIRED = (
     "scenes",
@@ -45,7 +46,7 @@ def scenes(world, scenario):
     for seed in (11, 12, 13):
         layout = sample_layout(scenario, np.random.default_rng(seed))
         world.apply_layout(context, layout)
-        perceiver = perception_eval.make_perceiver(world, context)
+        perceiver = make_perceiver(world, context)
         out.append((layout, perceiver.perceive(*world.render(context))))
     return out
 
@@ -54,7 +55,7 @@ def test_every_object_is_found_within_a_centimetre(scenes, scenario):
     errors, offsets = [], []
     for layout, state in scenes:
         truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
-        matches = perception_eval.match_beliefs(state.beliefs, truths)
+        matches = match_beliefs(state.beliefs, truths)
         assert len(state) == len(truths) == len(matches), state.issues
         assert not any(b.merged for b in state)
         for belief_id, name in matches.items():
@@ -75,7 +76,7 @@ def test_shape_colour_height_and_shelf(scenes, scenario):
         truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
         # An object partly hidden behind the shelf's edge has a cut footprint (and says so).
         hidden = {issue.split()[1] for issue in state.issues if "partly hidden" in issue}
-        for belief_id, name in perception_eval.match_beliefs(state.beliefs, truths).items():
+        for belief_id, name in match_beliefs(state.beliefs, truths).items():
             if belief_id in hidden:
                 continue
             belief, spec = state.belief(belief_id), scenario.object(name)
@@ -85,7 +86,7 @@ def test_shape_colour_height_and_shelf(scenes, scenario):
             assert belief["width"][0] == pytest.approx(ideal.width, abs=0.003), name
             assert belief["height"][0] == pytest.approx(ideal.height, abs=0.003), name
             assert belief["corners"][0] in ((7, 8) if kind.shape == "cylinder_z" else (4,)), name
-            hue_bin = int(perception_eval.opencv_hue(scenario.colours[spec.colour]) * 16 // 180)
+            hue_bin = int(opencv_hue(scenario.colours[spec.colour]) * 16 // 180)
             assert int(np.argmax(belief["hue"])) == hue_bin, name
             top = X[2, 3] + 0.5 * kind.size[2] - scenario.table.top_z
             assert belief.top_height == pytest.approx(top, abs=0.003), name
