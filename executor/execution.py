@@ -48,6 +48,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 from scipy.optimize import linear_sum_assignment
 
+from executor.goal_reach import check_goal_reachable
 from executor.grasping import (
     Grasp,
     GraspError,
@@ -57,7 +58,6 @@ from executor.grasping import (
     grasp_candidates,
     place_pose,
 )
-from executor.world.layout import room_in_region
 from executor.motion import (
     MotionParams,
     Move,
@@ -72,24 +72,22 @@ from executor.motion import (
 )
 from executor.placement import (
     Fitting,
-    Footprint,
     Placement,
     PlacementCandidate,
-    Support,
     choose_placement,
-    from_frame,
     leave_room_first,
     placement_candidates,
     satisfies_placement,
 )
-from executor.goal_reach import check_goal_reachable
 from executor.planning import PlanningError, edge_is_free
-from executor.world.tasks import ShelfPose, in_task, marker_polygon, satisfies, target_signed_distance, true_region
-from executor.timing import to_piecewise_polynomial
-from executor.room import Room, fit_in_turn, true_region_candidates
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, MovedAside, ObjectResult, Skipped
+from executor.room import Room, fit_in_turn, true_region_candidates
+from executor.timing import to_piecewise_polynomial
 from executor.verdicts import FAILED, SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
 from executor.world.diagram import World
+from executor.world.footprints import Footprint, Support, from_frame
+from executor.world.layout import room_in_region
+from executor.world.tasks import ShelfPose, in_task, marker_polygon, satisfies, target_signed_distance, true_region
 from learning.goal import CRITERION, GoalEvaluation, GoalTerm, TaskGoal
 from perception.state import Belief, WorldState
 

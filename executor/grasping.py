@@ -30,7 +30,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 
 from executor.ik import top_down_pose
 from executor.motion import HeldObject, Obstacle
-from executor.placement import Footprint
+from executor.world.footprints import Footprint
 from executor.world.scenario import Scenario
 from perception.state import Belief
 

@@ -11,92 +11,16 @@ counting each reason so a failure can say why.
 """
 
 import dataclasses
-import math
 from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
 from executor.planning import PlanningError
+from executor.world.footprints import Footprint, Pose2, Support, from_frame, to_frame, where_it_fits
 from learning.goal import GoalTerm
 
 FloatArray = npt.NDArray[np.float64]
-Pose2 = tuple[float, float, float]  # (x, y, yaw) on the table plane
-
-
-def to_frame(pose: Pose2, p_W: npt.ArrayLike) -> FloatArray:
-    """Points (n, 2) in W expressed in the frame whose pose in W is `pose`."""
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    d = np.atleast_2d(np.asarray(p_W, dtype=np.float64)) - [x, y]
-    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
-
-
-def from_frame(pose: Pose2, p_F: npt.ArrayLike) -> FloatArray:
-    """Points (n, 2) given in the frame `pose`, expressed in W."""
-    x, y, yaw = pose
-    c, s = math.cos(yaw), math.sin(yaw)
-    P = np.atleast_2d(np.asarray(p_F, dtype=np.float64))
-    return np.column_stack([x + c * P[:, 0] - s * P[:, 1], y + s * P[:, 0] + c * P[:, 1]])
-
-
-@dataclasses.dataclass(frozen=True)
-class Footprint:
-    """A rectangle on the table plane: centre, side lengths (along its own x and y), yaw."""
-
-    x: float
-    y: float
-    length: float
-    width: float
-    yaw: float = 0.0
-
-    @property
-    def pose(self) -> Pose2:
-        return (self.x, self.y, self.yaw)
-
-    def corners(self) -> FloatArray:
-        hx, hy = self.length / 2, self.width / 2
-        return from_frame(self.pose, [[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
-
-    def contains_points(self, p_W: npt.ArrayLike, *, margin: float = 0.0) -> npt.NDArray[np.bool_]:
-        """Which points lie inside, at least `margin` from the edges."""
-        p = to_frame(self.pose, p_W)
-        return (np.abs(p[:, 0]) <= self.length / 2 - margin) & (np.abs(p[:, 1]) <= self.width / 2 - margin)
-
-    def inside(self, other: "Footprint", *, margin: float = 0.0) -> bool:
-        """Whether this rectangle lies within `other`, at least `margin` from its edges."""
-        return bool(np.all(other.contains_points(self.corners(), margin=margin)))
-
-    def overlaps(self, other: "Footprint", *, clearance: float = 0.0) -> bool:
-        """Whether the rectangles come closer than `clearance` (separating-axis test on
-        the rectangles grown by clearance / 2 each)."""
-        a, b = self.grown(clearance / 2), other.grown(clearance / 2)
-        # Bounding circles of the grown rectangles first: most pairs are far apart.
-        reach = 0.5 * (math.hypot(a.length, a.width) + math.hypot(b.length, b.width))
-        if math.hypot(self.x - other.x, self.y - other.y) > reach:
-            return False
-        ca, cb = a.corners(), b.corners()
-        for yaw in (a.yaw, a.yaw + math.pi / 2, b.yaw, b.yaw + math.pi / 2):
-            axis = np.array([math.cos(yaw), math.sin(yaw)])
-            pa, pb = ca @ axis, cb @ axis
-            if pa.max() < pb.min() or pb.max() < pa.min():
-                return False
-        return True
-
-    def grown(self, by: float) -> "Footprint":
-        return dataclasses.replace(self, length=self.length + 2 * by, width=self.width + 2 * by)
-
-    def moved(self, x: float, y: float, yaw: float | None = None) -> "Footprint":
-        return dataclasses.replace(self, x=x, y=y, yaw=self.yaw if yaw is None else yaw)
-
-
-@dataclasses.dataclass(frozen=True)
-class Support:
-    """A surface objects can rest on: its top rectangle and height (z in W)."""
-
-    name: str
-    top: Footprint
-    z: float
 
 
 @dataclasses.dataclass(frozen=True)
@@ -245,28 +169,9 @@ def choose_placement(
     # The cheap geometry of every candidate at every turn at once; reachability (IK) is
     # asked, in order, only where the footprint is supported and free.
     P = np.array([c.p_W for c in candidates], dtype=np.float64).reshape(-1, 2)
-    yaws = footprint.yaw + np.asarray(turns, dtype=np.float64)
-    support_of = np.full(len(P), -1)
-    for k in range(len(supports) - 1, -1, -1):
-        support_of[supports[k].top.contains_points(P)] = k
-    half = np.array([footprint.length / 2, footprint.width / 2])
-    supported = np.zeros((len(P), len(yaws)), dtype=bool)
-    for k, sup in enumerate(supports):
-        rows = support_of == k
-        if rows.any():
-            supported[rows] = _inside(P[rows], yaws, half, sup.top, edge_margin)
-    free = np.ones_like(supported)
-    for obstacle in obstacles:
-        free &= ~_overlaps(P, yaws, half, obstacle, clearance)
-    if hand is not None:
-        hx, hy, h_length, h_width, h_yaw = hand
-        h_half = np.array([h_length / 2, h_width / 2])
-        for j, yaw in enumerate(yaws):
-            # The fingers' centre at each candidate, turned with the object.
-            c, s = math.cos(yaw), math.sin(yaw)
-            centres = P + np.array([c * hx - s * hy, s * hx + c * hy])
-            for obstacle in obstacles if hand_obstacles is None else hand_obstacles:
-                free[:, j] &= ~_overlaps(centres, np.array([yaw + h_yaw]), h_half, obstacle, hand_clearance)[:, 0]
+    support_of, supported, free = where_it_fits(
+        P, footprint, supports, obstacles, turns=turns, clearance=clearance, edge_margin=edge_margin, hand=hand,
+        hand_clearance=hand_clearance, hand_obstacles=hand_obstacles)
     # A candidate counts once, by the furthest test any of its turns reached.
     # The search gives up after `max_reach_checks` candidates whose last turn was out of reach.
     stages = ("overhangs", "collides", "unreachable")
@@ -297,44 +202,6 @@ def choose_placement(
         + (f": {detail}" if detail else "")
         + ")",
     )
-
-
-def _axes(yaws: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Unit x and y axes (..., 2) of rectangles turned by `yaws`."""
-    c, s = np.cos(yaws), np.sin(yaws)
-    return np.stack([c, s], axis=-1), np.stack([-s, c], axis=-1)
-
-
-def _inside(P: FloatArray, yaws: FloatArray, half: FloatArray, top: Footprint, margin: float) -> npt.NDArray[np.bool_]:
-    """(n, t): whether the rectangle of half sides `half` centred at each of P (n, 2) and
-    turned to each of `yaws` (t,) lies within `top`, at least `margin` from its edges
-    (the same test as `Footprint.inside`, for all at once)."""
-    ex, ey = _axes(yaws)
-    signs = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]], dtype=np.float64)
-    # Corners (n, t, 4, 2) in W, then in the top's frame.
-    offsets = signs[None, :, 0, None] * half[0] * ex[:, None, :] + signs[None, :, 1, None] * half[1] * ey[:, None, :]
-    corners = P[:, None, None, :] + offsets[None]
-    tx, ty = _axes(np.array(top.yaw))
-    d = corners - np.array([top.x, top.y])
-    u, v = d @ tx, d @ ty
-    return np.all((np.abs(u) <= top.length / 2 - margin) & (np.abs(v) <= top.width / 2 - margin), axis=-1)
-
-
-def _overlaps(P: FloatArray, yaws: FloatArray, half: FloatArray, other: Footprint, clearance: float) -> npt.NDArray[np.bool_]:
-    """(n, t): whether the rectangles (as in `_inside`) come closer than `clearance` to
-    `other`: the separating-axis test of `Footprint.overlaps`, for all at once."""
-    grow = clearance / 2
-    ha = half + grow
-    hb = np.array([other.length / 2 + grow, other.width / 2 + grow])
-    ax, ay = _axes(yaws)                       # (t, 2)
-    bx, by = _axes(np.array(other.yaw))        # (2,)
-    d = np.array([other.x, other.y]) - P       # (n, 2)
-    separated = np.zeros((len(P), len(yaws)), dtype=bool)
-    for n in (ax, ay, np.broadcast_to(bx, ax.shape), np.broadcast_to(by, ax.shape)):
-        ra = ha[0] * np.abs(np.sum(ax * n, axis=-1)) + ha[1] * np.abs(np.sum(ay * n, axis=-1))    # (t,)
-        rb = hb[0] * np.abs(n @ bx) + hb[1] * np.abs(n @ by)                                     # (t,)
-        separated |= np.abs(d @ n.T) > (ra + rb)[None, :]
-    return ~separated
 
 
 @dataclasses.dataclass(frozen=True)

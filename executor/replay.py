@@ -28,7 +28,7 @@ import numpy.typing as npt
 from pydrake.geometry import Box, Cylinder, Mesh, Meshcat, Rgba, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 
-from executor.placement import from_frame
+from executor.world.footprints import from_frame
 from executor.world.scenario import Scenario, TaskSpec
 from executor.world.tasks import ShelfPose, true_region
 from learning.goal import TaskGoal

@@ -24,9 +24,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from executor.grasping import ObjectEstimate
-from executor.world.layout import Layout, resting_footprint
-from executor.placement import Footprint, PlacementCandidate, Support, choose_placement
+from executor.placement import PlacementCandidate, choose_placement
 from executor.planning import PlanningError
+from executor.world.footprints import Footprint, Support
+from executor.world.layout import Layout, resting_footprint
 from executor.world.tasks import ObjectTruth, Region, ShelfPose, in_task, satisfies, true_region
 
 if TYPE_CHECKING:

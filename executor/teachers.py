@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 import numpy.typing as npt
 
-from executor.world.layout import convex_distance, footprint, polygon_inside
+from executor.world.footprints import convex_distance, polygon_inside
+from executor.world.layout import footprint
 from executor.world.scenario import SCENARIOS_DIR, Scenario, ScenarioError, load_typed_file
 from executor.world.tasks import (
     ObjectTruth,

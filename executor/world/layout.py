@@ -24,8 +24,15 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import numpy.typing as npt
 
-from executor.placement import Footprint, PlacementCandidate, Support, choose_placement
-from executor.planning import PlanningError
+from executor.world.footprints import (
+    Footprint,
+    Support,
+    convex_distance,
+    inscribed_radius,
+    outline_inside_at,
+    polygon_inside,
+    where_it_fits,
+)
 from executor.world.tasks import (
     ObjectTruth,
     Region,
@@ -203,49 +210,11 @@ def room_in_region(
         obstacles.append(Footprint(shelf.x, shelf.y, *scenario.shelf.size, shelf.yaw))
     lo, hi = area.bounds()
     grid = np.array([[x, y] for x in np.arange(lo[0], hi[0], 0.01) for y in np.arange(lo[1], hi[1], 0.01)])
-    grid = grid[np.asarray(area.signed_distance(grid)) > 0]
-    candidates = [PlacementCandidate(p, 0.0, 0.0) for p in grid]
-    try:
-        choose_placement(candidates, Footprint(0.0, 0.0, *size), [Support("support", support, 0.0)], obstacles,
-                         clearance=clearance, edge_margin=clearance, turns=tuple(k * math.pi / 6 for k in range(6)))
-    except PlanningError:
-        return False
-    return True
-
-
-def convex_distance(A: FloatArray, B: FloatArray) -> float:
-    """Distance between two convex polygons; 0 when they overlap."""
-    if _overlap(A, B):
-        return 0.0
-    return min(_points_to_polygon_edges(A, B), _points_to_polygon_edges(B, A))
-
-
-def _overlap(A: FloatArray, B: FloatArray) -> bool:
-    # Separating-axis test over both polygons' edge normals.
-    for poly in (A, B):
-        edges = np.roll(poly, -1, axis=0) - poly
-        normals = np.column_stack([-edges[:, 1], edges[:, 0]])
-        pa, pb = A @ normals.T, B @ normals.T
-        if np.any((pa.max(axis=0) < pb.min(axis=0)) | (pb.max(axis=0) < pa.min(axis=0))):
-            return False
-    return True
-
-
-def _points_to_polygon_edges(points: FloatArray, poly: FloatArray) -> float:
-    A, B = poly, np.roll(poly, -1, axis=0)
-    AB = B - A
-    AP = points[:, None, :] - A[None]
-    t = np.clip(np.einsum("nkd,kd->nk", AP, AB) / np.einsum("kd,kd->k", AB, AB), 0.0, 1.0)
-    return float(np.linalg.norm(points[:, None, :] - (A[None] + t[..., None] * AB[None]), axis=2).min())
-
-
-def polygon_inside(inner: FloatArray, outer: FloatArray, margin: float) -> bool:
-    """Whether every vertex of `inner` lies at least `margin` inside convex `outer` (CCW)."""
-    edges = np.roll(outer, -1, axis=0) - outer
-    normals = np.column_stack([edges[:, 1], -edges[:, 0]])  # outward for CCW
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    offsets = np.einsum("kd,kd->k", normals, outer)
-    return bool(np.all(inner @ normals.T <= offsets - margin))
+    grid = grid[np.asarray(area.signed_distance(grid)) > 0].reshape(-1, 2)
+    _, supported, free = where_it_fits(grid, Footprint(0.0, 0.0, *size), [Support("support", support, 0.0)],
+                                       obstacles, turns=tuple(k * math.pi / 6 for k in range(6)),
+                                       clearance=clearance, edge_margin=clearance)
+    return bool(np.any(supported & free))
 
 
 def sample_shelf_pose(scenario: "Scenario", rng: np.random.Generator) -> ShelfPose:
@@ -422,7 +391,7 @@ def _pack(
     def add(outline: FloatArray, centre: FloatArray) -> None:
         footprints.append(outline)
         circles.append((centre, float(np.linalg.norm(outline - centre, axis=1).max())))
-        inner.append((centre, _inscribed_radius(outline, centre)))
+        inner.append((centre, inscribed_radius(outline, centre)))
 
     for name, X in placed.items():
         add(footprint(resting_kind(scenario, name), X[:2, 3], math.atan2(X[1, 0], X[0, 0])), X[:2, 3])
@@ -437,8 +406,8 @@ def _pack(
             shape = footprint(kind, np.zeros(2), yaw)
             # Necessary conditions first, for all spots at once: the footprint inside its
             # support, and no disc inside it overlapping a disc inside another footprint.
-            ok = _inside_mask(grid, shape, outer, margin)
-            own = _inscribed_radius(shape, np.zeros(2))
+            ok = outline_inside_at(grid, shape, outer, margin)
+            own = inscribed_radius(shape, np.zeros(2))
             for centre, radius in inner:
                 ok &= np.hypot(*(grid - centre).T) >= own + radius
             for k in np.flatnonzero(ok):
@@ -456,21 +425,6 @@ def _pack(
         poses[name] = _resting_pose(scenario, name, kind, p, yaw, surface)
         add(footprint(kind, p, yaw), p)
     return poses
-
-
-def _inside_mask(points: FloatArray, shape: FloatArray, outer: FloatArray, margin: float) -> npt.NDArray[np.bool_]:
-    """`polygon_inside` of the outline `shape` (about the origin) moved to each point."""
-    edges = np.roll(outer, -1, axis=0) - outer
-    normals = np.column_stack([edges[:, 1], -edges[:, 0]])
-    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
-    offsets = np.einsum("kd,kd->k", normals, outer)
-    reach = (shape @ normals.T).max(axis=0)  # how far the outline extends along each normal
-    return np.all(points @ normals.T + reach <= offsets - margin, axis=1)
-
-
-def _inscribed_radius(outline: FloatArray, centre: FloatArray) -> float:
-    """Radius of the largest disc about `centre` inside the convex `outline`."""
-    return _points_to_polygon_edges(np.asarray(centre, dtype=np.float64)[None], outline)
 
 
 def _assign(

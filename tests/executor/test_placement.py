@@ -7,17 +7,14 @@ import pytest
 
 from executor.placement import (
     Fitting,
-    Footprint,
     PlacementCandidate,
-    Support,
     choose_placement,
-    from_frame,
     leave_room_first,
     placement_candidates,
     satisfies_placement,
-    to_frame,
 )
 from executor.planning import PlanningError
+from executor.world.footprints import Footprint, Support, from_frame, to_frame
 from learning.goal import EXPECTATION, GoalTerm
 from learning.model import PerceptModel
 
@@ -107,9 +104,9 @@ def test_footprint_geometry():
 
 
 def test_the_batched_geometry_agrees_with_the_footprint_tests():
-    # choose_placement tests every candidate at every turn at once; it must say what
+    # where_it_fits tests every candidate at every turn at once; it must say what
     # Footprint.inside and Footprint.overlaps say of each one.
-    from executor.placement import _inside, _overlaps
+    from executor.world.footprints import _inside, _overlaps
 
     rng = np.random.default_rng(1)
     for _ in range(200):

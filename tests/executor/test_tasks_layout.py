@@ -7,7 +7,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from executor.world.layout import Layout, LayoutError, convex_distance, footprint, sample_layout
+from executor.world.footprints import convex_distance
+from executor.world.layout import Layout, LayoutError, footprint, sample_layout
 from executor.world.scenario import load_scenario
 from executor.world.tasks import (
     ObjectTruth,

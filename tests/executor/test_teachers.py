@@ -5,12 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from executor.world.layout import sample_layout
 from executor.recording import Recorder, record_dataset
-from executor.world.scenario import SCENARIOS_DIR, ScenarioError, load_scenario
-from executor.world.tasks import satisfies
 from executor.teachers import NothingToDemonstrate, TeacherProfile, choose_object, choose_target, load_teachers
 from executor.teaching import teach_task, write_teaching
+from executor.world.layout import sample_layout
+from executor.world.scenario import SCENARIOS_DIR, ScenarioError, load_scenario
+from executor.world.tasks import satisfies
 from learning import ConceptLibrary, TaskGoal
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
@@ -69,7 +69,8 @@ def test_target_lands_in_the_region_near_the_preferred_spot(scenario):
     # Among other objects the spot stays clear of them.
     others = [o for o in objects if o is not moved]
     X = choose_target(moved, others, "T2", scenario, layout.shelf, TeacherProfile(name="t"), rng)
-    from executor.world.layout import convex_distance, footprint
+    from executor.world.footprints import convex_distance
+    from executor.world.layout import footprint
 
     outline = footprint(scenario.kinds["teabag"], X[:2, 3], math.atan2(X[1, 0], X[0, 0]))
     for o in others:
