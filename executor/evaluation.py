@@ -356,7 +356,8 @@ def without_timing(document: dict[str, Any]) -> dict[str, Any]:
     out = {k: v for k, v in document.items() if k not in TIMING_KEYS}
     out["reports"] = [
         {**{k: v for k, v in r.items() if k != "timing"},
-         "objects": [{k: v for k, v in o.items() if k != "planning_s"} for o in r["objects"]]}
+         **{part: [{k: v for k, v in o.items() if k != "planning_s"} for o in r.get(part, [])]
+            for part in ("objects", "moved_aside")}}
         for r in document.get("reports", [])
     ]
     return out

@@ -98,7 +98,10 @@ def check(reference_dir: Path, keep: Path | None) -> int:
             path = reference_dir / f"{task}.json"
             if not path.exists():
                 raise SystemExit(f"no reference {path}: run 'record {reference_dir}' first")
-            found = differences(json.loads(path.read_text()), comparable(evaluate(task, scratch / task)))
+            # The reference is filtered again, in case `without_timing` has learned of more
+            # wall-clock fields since it was recorded.
+            reference = comparable(json.loads(path.read_text()))
+            found = differences(reference, comparable(evaluate(task, scratch / task)))
             if found:
                 differing += 1
                 print(f"{task}: DIFFERS at {len(found)} keys, first:")
