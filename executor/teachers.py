@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from executor.world.footprints import convex_distance, polygon_inside
 from executor.world.layout import footprint
-from executor.world.scenario import SCENARIOS_DIR, Scenario, ScenarioError, load_typed_file
+from executor.world.scenario import SCENARIOS_DIR, Scenario
 from executor.world.tasks import (
     ObjectTruth,
     ShelfPose,
@@ -33,6 +33,7 @@ from executor.world.tasks import (
     table_polygon,
     true_region,
 )
+from executor.world.typed_yaml import ScenarioError, load_typed_file
 
 DEFAULT_TEACHERS = SCENARIOS_DIR / "teachers.yaml"
 CHOICES = ("farthest", "nearest", "random")

@@ -161,7 +161,8 @@ def _edit_scenario(edits) -> str:
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(edits=line_edits)
 def test_scenario_loader(tmp_path, edits):
-    from executor.world.scenario import ScenarioError, load_scenario
+    from executor.world.typed_yaml import ScenarioError
+    from executor.world.scenario import load_scenario
 
     path = tmp_path / "edited.scenario.yaml"
     path.write_text(_edit_scenario(edits))
@@ -178,7 +179,7 @@ def test_scenario_loader(tmp_path, edits):
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(text=st.text(max_size=120))
 def test_teachers_loader(tmp_path, text):
-    from executor.world.scenario import ScenarioError
+    from executor.world.typed_yaml import ScenarioError
     from executor.teachers import load_teachers
 
     path = tmp_path / "teachers.yaml"

@@ -47,8 +47,9 @@ from executor.world.models import (
     exclude_shelf_table_collisions,
     scale_finger_friction,
 )
-from executor.world.scenario import Scenario, ScenarioError
+from executor.world.scenario import Scenario
 from executor.world.tasks import ObjectTruth, ShelfPose
+from executor.world.typed_yaml import ScenarioError
 from perception.camera import CameraModel
 
 FloatArray = npt.NDArray[np.float64]

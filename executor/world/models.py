@@ -33,7 +33,8 @@ from pydrake.multibody.parsing import (
 from pydrake.multibody.plant import CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, ModelInstanceIndex, PlanarJoint, RigidBody
 
-from executor.world.scenario import MODELS_PACKAGE_XML, Scenario, ScenarioError
+from executor.world.scenario import MODELS_PACKAGE_XML, Scenario
+from executor.world.typed_yaml import ScenarioError
 
 FloatArray = npt.NDArray[np.float64]
 

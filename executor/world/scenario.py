@@ -18,7 +18,6 @@ import dataclasses as dc
 import difflib
 import math
 import os
-import typing
 from pathlib import Path
 from typing import Any
 
@@ -28,7 +27,7 @@ from pydrake.multibody.plant import MultibodyPlantConfig
 from pydrake.systems.sensors import CameraConfig
 
 from executor import PROJECT_ROOT
-from perception.files import DataFormatError
+from executor.world.typed_yaml import ScenarioError, check_document, yaml_error
 
 # Where the repository keeps its models and scenarios.
 MODELS_PACKAGE_XML = PROJECT_ROOT / "models" / "package.xml"
@@ -41,10 +40,6 @@ SOURCES = ("table", "shelf")
 REGIONS = ("shelf_top", "table_left", "table_right", "table")
 CONTACT_MODELS = ("hydroelastic_with_fallback", "hydroelastic", "point")
 CONTACT_APPROXIMATIONS = ("lagged", "sap", "similar")
-
-
-class ScenarioError(DataFormatError):
-    """A scenario file that cannot be used; the message names the file and the key."""
 
 
 @dc.dataclass(kw_only=True)
@@ -286,7 +281,7 @@ def load_scenario(path: str | os.PathLike | None = None, *, overrides: str | Non
         raise ScenarioError("file", problem, path=file)
     scenario = _load_file(file, chain=())
     if overrides:
-        _check_document(overrides, where=f"{file} (overrides)")
+        check_document(overrides, where=f"{file} (overrides)", schema=Scenario)
         scenario = _load_typed(overrides, f"{file} (overrides)", defaults=scenario)
     scenario.source_path = str(file)
     _resolve_files(scenario, file.parent)
@@ -300,7 +295,7 @@ def _load_file(file: Path, *, chain: tuple[Path, ...]) -> Scenario:
         raise ScenarioError("base", f"the scenarios' bases form a cycle: {' -> '.join(map(str, chain + (file,)))}",
                             path=file)
     text = file.read_text(encoding="utf-8")
-    document = _check_document(text, where=file)
+    document = check_document(text, where=file, schema=Scenario)
     defaults = Scenario()
     base = document.get("base") if isinstance(document, dict) else None
     if base:
@@ -459,17 +454,9 @@ def _load_typed(text: str, where: str | os.PathLike, *, defaults: Scenario) -> S
         return yaml_load_typed(schema=Scenario, data=text, defaults=copy.deepcopy(defaults))
     except yaml.YAMLError as err:
         # E.g. a tag (!name) where the schema has no variant to choose.
-        raise _yaml_error(err, where) from None
+        raise yaml_error(err, where) from None
     except (RuntimeError, ValueError, TypeError) as err:
         raise ScenarioError("document", f"cannot load the scenario: {err}", path=where) from None
-
-
-def _yaml_error(err: yaml.YAMLError, where: str | os.PathLike) -> "ScenarioError":
-    """A YAML parser's or constructor's error as the product's, at its line and column."""
-    mark = getattr(err, "problem_mark", None)
-    at = f"line {mark.line + 1} column {mark.column + 1}" if mark else "document"
-    problem = getattr(err, "problem", None) or str(err)
-    return ScenarioError(at, f"malformed YAML ({problem})", path=where)
 
 
 def _resolve_files(scenario: Scenario, folder: Path) -> None:
@@ -488,140 +475,6 @@ def _resolve_files(scenario: Scenario, folder: Path) -> None:
         obj.file = resolve(obj.file)
 
 
-# --- The key check: yaml_load_typed says "The fields ['x'] were unknown to the schema"
-# without saying where; this walk over the document names the key's full path.
-
-
-class _Tagged:
-    """A YAML node written with a tag (`!Rpy {deg: [...]}`): the tag and its value."""
-
-    def __init__(self, tag: str, value: Any) -> None:
-        self.tag = tag
-        self.value = value
-
-
-class _TagKeepingLoader(yaml.SafeLoader):
-    pass
-
-
-def _construct_tagged(loader: yaml.SafeLoader, suffix: str, node: yaml.Node) -> _Tagged:
-    if isinstance(node, yaml.MappingNode):
-        value: Any = loader.construct_mapping(node, deep=True)
-    elif isinstance(node, yaml.SequenceNode):
-        value = loader.construct_sequence(node, deep=True)
-    else:
-        value = loader.construct_scalar(node)
-    return _Tagged(suffix, value)
-
-
-_TagKeepingLoader.add_multi_constructor("!", _construct_tagged)
-
-
-def load_typed_file(schema: type, path: str | os.PathLike, *, what: str = "settings") -> Any:
-    """Load a YAML file into a dataclass `schema` (every field defaulted) with the same
-    checks as a scenario: a missing file, malformed YAML, an unknown or misspelt key or a
-    value of the wrong type raise ScenarioError naming the file and the key."""
-    file = Path(path)
-    if not file.is_file():
-        problem = f"no such {what} file" if not file.exists() else "expected a file, found a folder"
-        raise ScenarioError("file", problem, path=file)
-    text = file.read_text(encoding="utf-8")
-    _check_document(text, where=file, schema=schema)
-    try:
-        return yaml_load_typed(schema=schema, data=text, defaults=schema())
-    except yaml.YAMLError as err:
-        raise _yaml_error(err, file) from None
-    except (RuntimeError, ValueError, TypeError) as err:
-        raise ScenarioError("document", f"cannot load the {what}: {err}", path=file) from None
-
-
-def _check_document(text: str, *, where: str | os.PathLike, schema: type = Scenario) -> Any:
-    try:
-        document = yaml.load(text, Loader=_TagKeepingLoader)
-    except yaml.YAMLError as err:
-        raise _yaml_error(err, where) from None
-    if document is None:
-        return {}
-    if not isinstance(document, dict):
-        raise ScenarioError("document", f"expected a mapping of {schema.__name__} keys, got "
-                            f"{type(document).__name__}", path=where)
-    _check_node(document, schema, "", where)
-    return document
-
-
-def _fields_of(schema: Any) -> dict[str, Any] | None:
-    if dc.is_dataclass(schema):
-        hints = typing.get_type_hints(schema)
-        return {f.name: hints[f.name] for f in dc.fields(schema)}
-    fields = getattr(schema, "__fields__", None)
-    if fields is not None:
-        return {f.name: f.type for f in fields}
-    return None
-
-
-def _check_node(node: Any, schema: Any, path: str, where: str | os.PathLike) -> None:
-    if isinstance(node, _Tagged):
-        options = typing.get_args(schema) if typing.get_origin(schema) is typing.Union else (schema,)
-        chosen = [t for t in options if getattr(t, "__name__", None) == node.tag]
-        if chosen:
-            _check_node(node.value, chosen[0], path, where)
-        return
-    origin = typing.get_origin(schema)
-    if origin is typing.Union:
-        options = [t for t in typing.get_args(schema) if t is not type(None)]
-        if node is not None and len(options) == 1:
-            _check_node(node, options[0], path, where)
-        elif isinstance(node, dict):
-            # An untagged mapping selects the variant's first alternative.
-            _check_node(node, options[0], path, where)
-        return
-    if origin is list:
-        if not isinstance(node, list):
-            raise ScenarioError(path or "document", f"expected a list, got {_describe(node)}", path=where)
-        (item,) = typing.get_args(schema)
-        for i, value in enumerate(node):
-            _check_node(value, item, f"{path}[{i}]", where)
-        return
-    if origin is dict:
-        if not isinstance(node, dict):
-            raise ScenarioError(path or "document", f"expected a mapping, got {_describe(node)}", path=where)
-        _, item = typing.get_args(schema)
-        for key, value in node.items():
-            _check_node(value, item, f"{path}.{key}" if path else str(key), where)
-        return
-    if schema in (float, int):
-        if isinstance(node, bool) or not isinstance(node, (int, float)) or (schema is int and isinstance(node, float)):
-            raise ScenarioError(path, f"expected {'an integer' if schema is int else 'a number'}, got "
-                                f"{_describe(node)}", path=where)
-        return
-    if schema is str:
-        if not isinstance(node, str):
-            raise ScenarioError(path, f"expected a string, got {_describe(node)}", path=where)
-        return
-    if schema is bool:
-        if not isinstance(node, bool):
-            raise ScenarioError(path, f"expected true or false, got {_describe(node)}", path=where)
-        return
-    fields = _fields_of(schema)
-    if fields is None:
-        return
-    if not isinstance(node, dict):
-        raise ScenarioError(path or "document", f"expected a mapping with keys {', '.join(fields)}, got "
-                            f"{_describe(node)}", path=where)
-    for key, value in node.items():
-        full = f"{path}.{key}" if path else str(key)
-        if key not in fields:
-            close = difflib.get_close_matches(str(key), list(fields), n=1)
-            hint = f"did you mean {close[0]!r}? " if close else ""
-            raise ScenarioError(full, f"unknown key; {hint}valid keys here: {', '.join(fields)}", path=where)
-        _check_node(value, fields[key], full, where)
-
-
-def _describe(node: Any) -> str:
-    text = repr(node.value if isinstance(node, _Tagged) else node)
-    return text if len(text) <= 50 else text[:47] + "..."
-
-
 __all__ = [
     "DEFAULT_SCENARIO",
     "MODELS_PACKAGE_XML",
@@ -631,12 +484,10 @@ __all__ = [
     "ObjectSpec",
     "RobotSpec",
     "Scenario",
-    "ScenarioError",
     "ShelfSpec",
     "TableSpec",
     "TaskSpec",
     "load_scenario",
-    "load_typed_file",
     "scenario_from_yaml",
     "scenario_to_yaml",
     "validate",

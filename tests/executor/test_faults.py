@@ -19,15 +19,16 @@ import numpy as np
 import pytest
 
 from executor.execution import ExecutionParams, execute_task
-from executor.world.layout import Layout, LayoutError, room_in_region, sample_layout
-from executor.world.camera import Camera, make_perceiver, match_beliefs
 from executor.recording import record_dataset
-from executor.world.scenario import SCENARIOS_DIR, ScenarioError, load_scenario, scenario_from_yaml, scenario_to_yaml
-from executor.world.tasks import ShelfPose, bottom_z, location, satisfies
 from executor.teachers import load_teachers
 from executor.verdicts import SUCCESSES
-from executor.world.models import PAD_GEOMETRY
+from executor.world.camera import Camera, make_perceiver, match_beliefs
 from executor.world.diagram import build_world
+from executor.world.layout import Layout, LayoutError, room_in_region, sample_layout
+from executor.world.models import PAD_GEOMETRY
+from executor.world.scenario import SCENARIOS_DIR, load_scenario, scenario_from_yaml, scenario_to_yaml
+from executor.world.tasks import ShelfPose, bottom_z, location, satisfies
+from executor.world.typed_yaml import ScenarioError
 from perception.state import Dataset
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
-from executor.world.scenario import DEFAULT_SCENARIO, SCENARIOS_DIR, ScenarioError, load_scenario, validate
 from executor.world.diagram import build_world
+from executor.world.scenario import DEFAULT_SCENARIO, SCENARIOS_DIR, load_scenario, validate
+from executor.world.typed_yaml import ScenarioError
 
 SCENARIO_FILES = sorted(SCENARIOS_DIR.glob("*.scenario.yaml"))
 

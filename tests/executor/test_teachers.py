@@ -9,8 +9,9 @@ from executor.recording import Recorder, record_dataset
 from executor.teachers import NothingToDemonstrate, TeacherProfile, choose_object, choose_target, load_teachers
 from executor.teaching import teach_task, write_teaching
 from executor.world.layout import sample_layout
-from executor.world.scenario import SCENARIOS_DIR, ScenarioError, load_scenario
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
 from executor.world.tasks import satisfies
+from executor.world.typed_yaml import ScenarioError
 from learning import ConceptLibrary, TaskGoal
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
