@@ -17,7 +17,7 @@ Sections (`--only NAME`, repeatable):
 - pick_and_place: one execution of T1 (a marker onto the shelf) with its taught goal on a
   seeded layout with one marker: its wall time and planning time.
 - planners: the same path queries planned by the product's planner and by Drake's
-  KinematicTrajectoryOptimization (executor.trajopt): success, time, and the least
+  KinematicTrajectoryOptimization (executor.motion.trajopt): success, time, and the least
   clearance on a dense check of each path.
 
 Figures are medians; the machine's other work makes them noisy (about ±30 %).
@@ -137,7 +137,7 @@ class Bench:
 
     @functools.cached_property
     def scene(self):
-        from executor.motion import PlanningScene
+        from executor.motion.scene import PlanningScene
 
         return PlanningScene(self.scenario, params=self.params.motion, seed=self.seed)
 
@@ -179,8 +179,8 @@ class Bench:
         objects on the table, above the table in front of the arm for those on the shelf."""
         from pydrake.math import RigidTransform
 
-        from executor.grasping import GraspError, estimate_object, grasp_candidates, place_pose
-        from executor.motion import SceneState
+        from executor.motion.grasping import GraspError, estimate_object, grasp_candidates, place_pose
+        from executor.motion.scene import SceneState
         from executor.world.tasks import ShelfPose
 
         state = scene["state"]
@@ -247,7 +247,7 @@ class Bench:
 
     def plan(self, query: Query) -> np.ndarray:
         """The product's path for a query (9 rows per waypoint)."""
-        from executor.planning import plan_path
+        from executor.motion.planning import plan_path
 
         rows = self.scene.arm_rows(query.arm)
         path7 = plan_path(query.start[:7], query.goal[:7], self.validity(query), self.scene.lower[rows[:7]],
@@ -257,7 +257,7 @@ class Bench:
     @functools.cached_property
     def paths(self) -> list[tuple[Query, np.ndarray]]:
         """Each query's path, planned once (for the timing section)."""
-        from executor.planning import PlanningError
+        from executor.motion.planning import PlanningError
 
         out = []
         for query in self.path_queries:
@@ -364,7 +364,7 @@ def bench_ik(bench: Bench) -> dict[str, float]:
 def bench_path(bench: Bench) -> dict[str, float]:
     """Each query planned `repeats` times; "search" queries are those whose straight edge
     collides (RRTConnect + shortcuts)."""
-    from executor.planning import PlanningError
+    from executor.motion.planning import PlanningError
 
     every, search, waypoints = [], [], []
     solved = runs = straight = 0
@@ -396,7 +396,7 @@ def bench_path(bench: Bench) -> dict[str, float]:
 def bench_timing(bench: Bench) -> dict[str, float]:
     """Ruckig's rest-to-rest timing of each planned path at the transit speed, sampled
     every 5 ms (`time_path`), as `plan_motion` times a move."""
-    from executor.timing import time_path
+    from executor.motion.timing import time_path
 
     seconds, per_edge, durations = [], [], []
     for query, path in bench.paths:
@@ -452,8 +452,8 @@ def bench_planners(bench: Bench) -> dict[str, float]:
     "search" figures are over the queries whose straight edge collides; path length (rad)
     over the queries both planners succeeded on.
     """
-    from executor.planning import PlanningError, densify, edge_is_free
-    from executor.trajopt import KtoParams, path_clearance, plan_kto
+    from executor.motion.planning import PlanningError, densify, edge_is_free
+    from executor.motion.trajopt import KtoParams, path_clearance, plan_kto
 
     scene = bench.scene
     queries = bench.path_queries[: bench.queries]

@@ -49,14 +49,14 @@ from typing import Any
 import numpy as np
 
 from executor.execution import ExecutionParams, PlacementRules, execute_task
-from executor.world.layout import Layout, LayoutError, sample_layout
-from executor.motion import PlanningScene
+from executor.motion.scene import PlanningScene
 from executor.parallel import cached, run_jobs
 from executor.results import ExecutionReport, ObjectResult, task_figures
 from executor.room import scene_room
-from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.verdicts import ALMOST, CLEARLY, FAILED, VERDICTS
 from executor.world.diagram import build_world
+from executor.world.layout import Layout, LayoutError, sample_layout
+from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from learning.goal import TaskGoal
 from perception.files import write_json_atomic, write_text_atomic
 

@@ -6,12 +6,12 @@ planning-integrated executor on the scene in `context`:
 1. Select: perceive the scene; the beliefs that satisfy hC and do not yet satisfy hE are
    the work, nearest to a shoulder first.
 2. Place: candidates at the prototype of hE's location models, then outward by decreasing
-   activation (executor.placement), rejecting footprints that collide, overhang their
+   activation (executor.motion.placement), rejecting footprints that collide, overhang their
    support or cannot be reached (IK with the grasp's hand-object pose).
-3. Grasp from the belief (executor.grasping); key poses by IK, either arm, chosen by
+3. Grasp from the belief (executor.motion.grasping); key poses by IK, either arm, chosen by
    reachability and then motion length.
 4. Move: open, approach, descend, close, lift, transit, lower, open, retreat, return, each
-   planned, timed and densely re-checked (executor.motion).
+   planned, timed and densely re-checked (executor.motion.scene).
 5. Simulate with contact physics (friction grasp). The fingers' opening tells a dropped
    or missed object (they close past its width); the arm then backs off, the scene is
    perceived again and a new grasp is tried, up to `max_attempts`.
@@ -48,8 +48,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 from scipy.optimize import linear_sum_assignment
 
-from executor.goal_reach import check_goal_reachable
-from executor.grasping import (
+from executor.motion.goal_reach import check_goal_reachable
+from executor.motion.grasping import (
     Grasp,
     GraspError,
     GraspParams,
@@ -58,7 +58,17 @@ from executor.grasping import (
     grasp_candidates,
     place_pose,
 )
-from executor.motion import (
+from executor.motion.placement import (
+    Fitting,
+    Placement,
+    PlacementCandidate,
+    choose_placement,
+    leave_room_first,
+    placement_candidates,
+    satisfies_placement,
+)
+from executor.motion.planning import PlanningError, edge_is_free
+from executor.motion.scene import (
     MotionParams,
     Move,
     Obstacle,
@@ -70,19 +80,9 @@ from executor.motion import (
     plan_motion,
     straight_line_via,
 )
-from executor.placement import (
-    Fitting,
-    Placement,
-    PlacementCandidate,
-    choose_placement,
-    leave_room_first,
-    placement_candidates,
-    satisfies_placement,
-)
-from executor.planning import PlanningError, edge_is_free
+from executor.motion.timing import to_piecewise_polynomial
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, MovedAside, ObjectResult, Skipped
 from executor.room import Room, fit_in_turn, true_region_candidates
-from executor.timing import to_piecewise_polynomial
 from executor.verdicts import FAILED, SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
 from executor.world.diagram import World
 from executor.world.footprints import Footprint, Support, from_frame

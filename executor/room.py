@@ -23,9 +23,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from executor.grasping import ObjectEstimate
-from executor.placement import PlacementCandidate, choose_placement
-from executor.planning import PlanningError
+from executor.motion.grasping import ObjectEstimate
+from executor.motion.placement import PlacementCandidate, choose_placement
+from executor.motion.planning import PlanningError
 from executor.world.footprints import Footprint, Support
 from executor.world.layout import Layout, resting_footprint
 from executor.world.tasks import ObjectTruth, Region, ShelfPose, in_task, satisfies, true_region

@@ -36,7 +36,7 @@ def test_hundred_executions_in_one_process_keep_memory_steady(capsys, record_pro
     from executor.evaluation import DEFAULT_TIME_STEP
     from executor.execution import ExecutionParams, execute_task
     from executor.world.layout import sample_layout
-    from executor.motion import PlanningScene
+    from executor.motion.scene import PlanningScene
     from executor.world.scenario import load_scenario
     from executor.world.diagram import build_world
     from tests.executor.goal_fixtures import ground_truth_goal_fixture

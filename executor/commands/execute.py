@@ -145,7 +145,7 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
 def run(args: argparse.Namespace) -> int:
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.evaluation import run_scene
-    from executor.goal_reach import UnreachableGoalError
+    from executor.motion.goal_reach import UnreachableGoalError
     from executor.world.layout import LayoutError
     from executor.run_folder import claim_out
     from executor.world.scenario import load_scenario

@@ -2,7 +2,7 @@
 and the objects, added from the scenario's model files and checked against its sizes.
 
 The simulation (`executor.world.diagram`) and the planning copies of the scene
-(`executor.motion`) add the same models with `add_scene_models`.
+(`executor.motion.scene`) add the same models with `add_scene_models`.
 """
 
 import dataclasses

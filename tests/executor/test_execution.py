@@ -15,13 +15,13 @@ import pytest
 import umsgpack
 
 from executor.execution import ExecutionParams, execute_task
-from executor.ik import top_down_pose
-from executor.world.layout import Layout
-from executor.motion import Move, Obstacle, PlanningScene, SceneState, plan_motion
-from executor.world.scenario import SCENARIOS_DIR, load_scenario
-from executor.world.tasks import ShelfPose, satisfies
+from executor.motion.ik import top_down_pose
+from executor.motion.scene import Move, Obstacle, PlanningScene, SceneState, plan_motion
 from executor.verdicts import SUCCESSES
 from executor.world.diagram import build_world
+from executor.world.layout import Layout
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.world.tasks import ShelfPose, satisfies
 from tests.executor.browser import assert_scene_drawn
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 

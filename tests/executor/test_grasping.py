@@ -1,11 +1,11 @@
-"""Grasps from a perceived object, best first (`executor.grasping.grasp_candidates`)."""
+"""Grasps from a perceived object, best first (`executor.motion.grasping.grasp_candidates`)."""
 
 import math
 
 import numpy as np
 import pytest
 
-from executor.grasping import FINGER_DEPTH, GraspParams, ObjectEstimate, grasp_candidates
+from executor.motion.grasping import FINGER_DEPTH, GraspParams, ObjectEstimate, grasp_candidates
 
 
 def _estimate(length: float, width: float, yaw: float = 0.3) -> ObjectEstimate:

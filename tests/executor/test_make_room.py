@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from executor.execution import ExecutionParams, execute_task
-from executor.world.layout import sample_layout
-from executor.placement import satisfies_placement
-from executor.world.scenario import load_scenario
+from executor.motion.placement import satisfies_placement
 from executor.verdicts import SUCCESSES
 from executor.world.diagram import build_world
+from executor.world.layout import sample_layout
+from executor.world.scenario import load_scenario
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from executor.ik import top_down_pose
-from executor.motion import HeldObject, Move, Obstacle, PlanningScene, SceneState, plan_motion
-from executor.planning import PlanningError, first_collision_batch
+from executor.motion.ik import top_down_pose
+from executor.motion.planning import PlanningError, first_collision_batch
+from executor.motion.scene import HeldObject, Move, Obstacle, PlanningScene, SceneState, plan_motion
 from executor.world.scenario import load_scenario
 from executor.world.tasks import ShelfPose
 

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from executor.planning import PlannerParams, PlanningError, edge_is_free, first_collision, plan_path
-from executor.timing import JointLimits, time_path
+from executor.motion.planning import PlannerParams, PlanningError, edge_is_free, first_collision, plan_path
+from executor.motion.timing import JointLimits, time_path
 
 
 def wall_with_gap(q: np.ndarray) -> bool:
@@ -38,7 +38,7 @@ def test_a_path_depends_only_on_its_query_and_seed():
     # before (a scene evaluated after others, or alone on a worker, plans the same).
     script = (
         "import numpy as np\n"
-        "from executor.planning import PlannerParams, plan_path\n"
+        "from executor.motion.planning import PlannerParams, plan_path\n"
         "from tests.executor.test_motion_core import wall_with_gap\n"
         "params = PlannerParams(edge_step=0.005)\n"
         "if {before}:\n"

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from executor.placement import (
+from executor.motion.placement import (
     Fitting,
     PlacementCandidate,
     choose_placement,
@@ -13,7 +13,7 @@ from executor.placement import (
     placement_candidates,
     satisfies_placement,
 )
-from executor.planning import PlanningError
+from executor.motion.planning import PlanningError
 from executor.world.footprints import Footprint, Support, from_frame, to_frame
 from learning.goal import EXPECTATION, GoalTerm
 from learning.model import PerceptModel

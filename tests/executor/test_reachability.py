@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from executor.ik import GraspIk, top_down_pose
+from executor.motion.ik import GraspIk, top_down_pose
 from executor.world.scenario import load_scenario
 from executor.world.tasks import ShelfPose, region
 

@@ -5,14 +5,13 @@ import math
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
 from pydrake.trajectories import PiecewisePolynomial
 
-from executor.ik import GraspIk, top_down_pose
+from executor.motion.ik import GraspIk, top_down_pose
+from executor.world.diagram import build_world
 from executor.world.layout import Layout
 from executor.world.scenario import SCENARIOS_DIR, load_scenario
 from executor.world.tasks import ShelfPose
-from executor.world.diagram import build_world
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
 # Pads are 2.5 cm tall around G; keep their lower edge this far above the table.

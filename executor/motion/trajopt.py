@@ -1,6 +1,6 @@
 """Drake's kinematic trajectory optimisation on the planning scene, for comparison only.
 
-The product plans paths with OMPL's RRTConnect (executor.planning, docs/design.md §8). `make bench`
+The product plans paths with OMPL's RRTConnect (executor.motion.planning, docs/design.md §8). `make bench`
 compares it on the same queries with `KinematicTrajectoryOptimization` (KTO): a B-spline
 of the checker plant's positions with the moving arm's joints free and everything else
 (the other arm, the fingers, the shelf's planar joint) held by equal bounds, position and
@@ -24,8 +24,8 @@ from pydrake.planning import KinematicTrajectoryOptimization, RobotCollisionType
 from pydrake.solvers import SnoptSolver, SolverOptions
 from pydrake.trajectories import BsplineTrajectory
 
-from executor.motion import PlanningScene
-from executor.planning import densify
+from executor.motion.planning import densify
+from executor.motion.scene import PlanningScene
 
 FloatArray = npt.NDArray[np.float64]
 

@@ -5,7 +5,7 @@ world: Drake's `SceneGraphCollisionChecker` over it (the shelf on its planar joi
 by its joint positions), the perceived objects added as boxes on the world body, and a
 held object added as a box on the gripper's frame, so that it moves with the hand and
 inherits the hand's collision filters (it never collides with its own fingers). Key poses
-are top-down gripper poses (`executor.ik.top_down_pose`) solved by `PlanningScene.solve_ik` and checked
+are top-down gripper poses (`executor.motion.ik.top_down_pose`) solved by `PlanningScene.solve_ik` and checked
 against the perceived objects too.
 
 Key poses are solved in two stages: first without collision constraints from several seeds
@@ -15,8 +15,8 @@ with Drake's minimum-distance constraint, from the colliding solutions.
 
 `plan_motion` turns a sequence of `Move`s (a path to plan, or a straight edge, each with
 its collision scene and speed) into one timed trajectory of one arm's 7 joints and 2
-fingers: OMPL's RRTConnect + simplification per move (executor.planning), ruckig
-rest-to-rest per edge with phase synchronisation (executor.timing), then a dense re-check
+fingers: OMPL's RRTConnect + simplification per move (executor.motion.planning), ruckig
+rest-to-rest per edge with phase synchronisation (executor.motion.timing), then a dense re-check
 of every timed sample against the move's own scene. Every failure raises `PlanningError`
 with the stage ("path:transit", "check:lower", ...).
 """
@@ -34,12 +34,19 @@ from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver, SolverOptions
 
-from executor.ik import IkResult
-from executor.planning import PlannerParams, PlanningError, densify, edge_is_free, first_collision_batch, plan_path
+from executor.motion.ik import IkResult
+from executor.motion.planning import (
+    PlannerParams,
+    PlanningError,
+    densify,
+    edge_is_free,
+    first_collision_batch,
+    plan_path,
+)
+from executor.motion.timing import JointLimits, TimedPath, TimingError, time_path
+from executor.world.models import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
 from executor.world.scenario import Scenario
 from executor.world.tasks import ShelfPose
-from executor.timing import JointLimits, TimedPath, TimingError, time_path
-from executor.world.models import ARM_JOINTS, FINGER_JOINTS, add_scene_models, exclude_shelf_table_collisions
 
 FloatArray = npt.NDArray[np.float64]
 

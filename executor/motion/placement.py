@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from executor.planning import PlanningError
+from executor.motion.planning import PlanningError
 from executor.world.footprints import Footprint, Pose2, Support, from_frame, to_frame, where_it_fits
 from learning.goal import GoalTerm
 

@@ -11,7 +11,7 @@ reaches; nearer regions that are still out of reach fail later, explained, at "p
 
 import numpy as np
 
-from executor.motion import PlanningScene
+from executor.motion.scene import PlanningScene
 from learning.goal import TaskGoal
 from learning.model import PerceptModel
 
