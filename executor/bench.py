@@ -180,7 +180,7 @@ class Bench:
         from pydrake.math import RigidTransform
 
         from executor.motion.grasping import GraspError, estimate_object, grasp_candidates, place_pose
-        from executor.motion.scene import SceneState
+        from executor.motion.collision import SceneState
         from executor.world.tasks import ShelfPose
 
         state = scene["state"]

@@ -48,6 +48,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 from scipy.optimize import linear_sum_assignment
 
+from executor.motion.collision import Obstacle, SceneState
 from executor.motion.goal_reach import check_goal_reachable
 from executor.motion.grasping import (
     Grasp,
@@ -58,6 +59,8 @@ from executor.motion.grasping import (
     grasp_candidates,
     place_pose,
 )
+from executor.motion.moves import Move, TimedMotion, first_contact, joint_distance, plan_motion, straight_line_via
+from executor.motion.params import MotionParams
 from executor.motion.placement import (
     Fitting,
     Placement,
@@ -68,18 +71,7 @@ from executor.motion.placement import (
     satisfies_placement,
 )
 from executor.motion.planning import PlanningError, edge_is_free
-from executor.motion.scene import (
-    MotionParams,
-    Move,
-    Obstacle,
-    PlanningScene,
-    SceneState,
-    TimedMotion,
-    first_contact,
-    joint_distance,
-    plan_motion,
-    straight_line_via,
-)
+from executor.motion.scene import PlanningScene
 from executor.motion.timing import to_piecewise_polynomial
 from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, MovedAside, ObjectResult, Skipped
 from executor.room import Room, fit_in_turn, true_region_candidates

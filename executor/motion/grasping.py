@@ -28,8 +28,8 @@ import numpy as np
 import numpy.typing as npt
 from pydrake.math import RigidTransform, RotationMatrix
 
+from executor.motion.collision import HeldObject, Obstacle
 from executor.motion.ik import top_down_pose
-from executor.motion.scene import HeldObject, Obstacle
 from executor.world.footprints import Footprint
 from executor.world.scenario import Scenario
 from perception.state import Belief

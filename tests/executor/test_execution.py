@@ -15,8 +15,10 @@ import pytest
 import umsgpack
 
 from executor.execution import ExecutionParams, execute_task
+from executor.motion.collision import Obstacle, SceneState
 from executor.motion.ik import top_down_pose
-from executor.motion.scene import Move, Obstacle, PlanningScene, SceneState, plan_motion
+from executor.motion.moves import Move, plan_motion
+from executor.motion.scene import PlanningScene
 from executor.verdicts import SUCCESSES
 from executor.world.diagram import build_world
 from executor.world.layout import Layout

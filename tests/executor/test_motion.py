@@ -7,9 +7,11 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
+from executor.motion.collision import HeldObject, Obstacle, SceneState
 from executor.motion.ik import top_down_pose
+from executor.motion.moves import Move, plan_motion
 from executor.motion.planning import PlanningError, first_collision_batch
-from executor.motion.scene import HeldObject, Move, Obstacle, PlanningScene, SceneState, plan_motion
+from executor.motion.scene import PlanningScene
 from executor.world.scenario import load_scenario
 from executor.world.tasks import ShelfPose
 
