@@ -39,7 +39,7 @@ import numpy as np
 from perception.files import write_json_atomic
 
 # The task of the pick-and-place runs and the seed its goal is taught with (T1's
-# demonstrations are recorded once and cached, see executor.recording).
+# demonstrations are recorded once and cached, see executor.teaching.recording).
 PICK_TASK = "T1"
 TEACH_SEED = 0
 
@@ -274,7 +274,7 @@ class Bench:
         from executor.execution import execute_task
         from executor.world.layout import sample_layout
         from executor.world.tasks import qualifies
-        from executor.teaching import teach_task
+        from executor.teaching.teaching import teach_task
 
         print(f"bench: teaching {PICK_TASK} (its demonstrations are recorded once, then cached) ...",
               file=sys.stderr, flush=True)

@@ -23,15 +23,15 @@ from typing import Any
 
 import numpy as np
 
-from executor.world.layout import LayoutError, sample_layout
-from executor.world.camera import make_perceiver
-from executor.progress import progress_bar
-from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.parallel import cached, run_jobs
+from executor.progress import progress_bar
+from executor.teaching.recording import DEFAULT_CACHE, Recorder, record_dataset
+from executor.teaching.teachers import TeacherSet, load_teachers
+from executor.teaching.teaching import teach_task
+from executor.world.camera import make_perceiver
+from executor.world.layout import LayoutError, sample_layout
 from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from executor.world.tasks import in_task, satisfies
-from executor.teachers import TeacherSet, load_teachers
-from executor.teaching import teach_task
 from learning.concepts import ConceptLibrary
 from learning.goal import TaskGoal
 from learning.learner import GoalLearner, Selection

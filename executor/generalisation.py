@@ -28,10 +28,10 @@ from executor.experiment import (
     score_heldout,
 )
 from executor.parallel import cached, run_jobs
-from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
+from executor.teaching.recording import DEFAULT_CACHE, Recorder, record_dataset
+from executor.teaching.teachers import TeacherSet
+from executor.teaching.teaching import teach_task
 from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
-from executor.teachers import TeacherSet
-from executor.teaching import teach_task
 from learning.concepts import ConceptLibrary
 from learning.demonstration import analyse_demonstrations
 from learning.learner import DemonstrationTable, GoalLearner

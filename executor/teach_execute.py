@@ -29,11 +29,11 @@ import numpy as np
 from executor.evaluation import DEFAULT_TIME_STEP, scene_job
 from executor.execution import ExecutionParams
 from executor.parallel import run_jobs
-from executor.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.results import ExecutionReport, task_figures
+from executor.teaching.recording import DEFAULT_CACHE, Recorder, record_dataset
+from executor.teaching.teachers import TeacherSet, load_teachers
+from executor.teaching.teaching import source_library
 from executor.world.scenario import Scenario, scenario_to_yaml
-from executor.teachers import TeacherSet, load_teachers
-from executor.teaching import source_library
 from learning.goal import TaskGoal
 from learning.learner import GoalLearner, NoUsableDemonstrationsError
 from perception.files import write_json_atomic

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import pytest
 
-from executor.cli import main
-from executor.recording import Recorder, dataset_key, record_dataset
 from executor import PROJECT_ROOT
+from executor.cli import main
+from executor.teaching.recording import Recorder, dataset_key, record_dataset
+from executor.teaching.teachers import load_teachers
 from executor.world.scenario import SCENARIOS_DIR, load_scenario
-from executor.teachers import load_teachers
 from learning import ConceptLibrary
 from learning.concepts import library_lock
 from learning.synthetic import make_demonstrations

@@ -180,7 +180,7 @@ def test_scenario_loader(tmp_path, edits):
 @given(text=st.text(max_size=120))
 def test_teachers_loader(tmp_path, text):
     from executor.world.typed_yaml import ScenarioError
-    from executor.teachers import load_teachers
+    from executor.teaching.teachers import load_teachers
 
     path = tmp_path / "teachers.yaml"
     path.write_text(text)

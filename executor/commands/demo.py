@@ -50,11 +50,11 @@ def run(args: argparse.Namespace) -> int:
     from executor.evaluation import run_scene
     from executor.figures import concept_figure
     from executor.progress import progress_bar
-    from executor.recording import Recorder
+    from executor.teaching.recording import Recorder
     from executor.run_folder import claim_out
     from executor.world.scenario import load_scenario
-    from executor.teachers import load_teachers
-    from executor.teaching import teach_task, write_teaching
+    from executor.teaching.teachers import load_teachers
+    from executor.teaching.teaching import teach_task, write_teaching
     from learning.concepts import ConceptLibrary
 
     if args.t5_demos < 1:

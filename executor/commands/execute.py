@@ -114,7 +114,7 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
         return goal, {"goal": str(args.goal)}
     from executor.progress import progress_bar
     from executor.run_folder import claim_out
-    from executor.teaching import source_library, teach_task
+    from executor.teaching.teaching import source_library, teach_task
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
 

@@ -146,10 +146,10 @@ def run(args: argparse.Namespace) -> int:
 
     from executor.cli import UserError
     from executor.experiment import ExperimentConfig, run_experiment
-    from executor.recording import DEFAULT_CACHE
+    from executor.teaching.recording import DEFAULT_CACHE
     from executor.run_folder import claim_out
     from executor.world.scenario import load_scenario
-    from executor.teachers import load_teachers
+    from executor.teaching.teachers import load_teachers
 
     scenario = load_scenario(args.scenario)
     teachers = load_teachers(args.teachers_file)
@@ -210,7 +210,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     from executor.execution import ExecutionParams
     from executor.world.scenario import load_scenario
     from executor.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
-    from executor.teachers import load_teachers
+    from executor.teaching.teachers import load_teachers
 
     scenario = load_scenario(args.scenario)
     teachers = load_teachers(args.teachers_file)
@@ -267,9 +267,9 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
 
     from executor.cli import UserError
     from executor.generalisation import GeneralisationConfig, run_generalisation
-    from executor.recording import DEFAULT_CACHE
+    from executor.teaching.recording import DEFAULT_CACHE
     from executor.world.scenario import SCENARIOS_DIR, load_scenario
-    from executor.teachers import load_teachers
+    from executor.teaching.teachers import load_teachers
 
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")
     extra = Path(args.teachers_file) if args.teachers_file else SCENARIOS_DIR / "unusual_teachers.yaml"

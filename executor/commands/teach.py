@@ -50,8 +50,8 @@ def run(args: argparse.Namespace) -> int:
     from executor.commands.execute import require_task
     from executor.run_folder import claim_out
     from executor.world.scenario import load_scenario
-    from executor.teachers import load_teachers
-    from executor.teaching import teach_task, with_merged_ids, write_teaching
+    from executor.teaching.teachers import load_teachers
+    from executor.teaching.teaching import teach_task, with_merged_ids, write_teaching
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
     from perception.percepts import BASE_PERCEPTS

@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 from executor.execution import ExecutionParams, execute_task
-from executor.recording import record_dataset
-from executor.teachers import load_teachers
+from executor.teaching.recording import record_dataset
+from executor.teaching.teachers import load_teachers
 from executor.verdicts import SUCCESSES
 from executor.world.camera import Camera, make_perceiver, match_beliefs
 from executor.world.diagram import build_world

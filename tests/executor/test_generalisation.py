@@ -7,8 +7,8 @@ import pytest
 
 from executor.experiment import HeldoutObjects, heldout_score, score_heldout
 from executor.generalisation import GeneralisationConfig, run_generalisation
+from executor.teaching.teachers import TeacherSet, load_teachers
 from executor.world.scenario import SCENARIOS_DIR, load_scenario
-from executor.teachers import TeacherSet, load_teachers
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
 from learning.model import PerceptModel
 

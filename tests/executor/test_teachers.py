@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from executor.recording import Recorder, record_dataset
-from executor.teachers import NothingToDemonstrate, TeacherProfile, choose_object, choose_target, load_teachers
-from executor.teaching import teach_task, write_teaching
+from executor.teaching.recording import Recorder, record_dataset
+from executor.teaching.teachers import NothingToDemonstrate, TeacherProfile, choose_object, choose_target, load_teachers
+from executor.teaching.teaching import teach_task, write_teaching
 from executor.world.layout import sample_layout
 from executor.world.scenario import SCENARIOS_DIR, load_scenario
 from executor.world.tasks import satisfies
@@ -109,6 +109,14 @@ def test_recorded_demonstrations_are_usable_seeded_and_cached(scenario, recorder
     assert again.to_json() == ds.to_json()
 
 
+def test_the_dataset_cache_keys_on_files_that_exist():
+    # A source moved without its glob would leave the cache blind to its changes.
+    from executor import PROJECT_ROOT
+    from executor.teaching.recording import _SOURCES
+
+    assert all(list(PROJECT_ROOT.glob(pattern)) for pattern in _SOURCES), _SOURCES
+
+
 def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
     library = ConceptLibrary()
     result = teach_task("T1", scenario=scenario, seed=1, library=library, transfer=False, teacher_names=["ann"],
@@ -126,7 +134,7 @@ def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
 
 def test_a_teacher_with_no_free_spot_first_clears_objects_the_task_does_not_concern():
     from executor.world.tasks import qualifies, rests_in, true_region
-    from executor.teachers import make_room
+    from executor.teaching.teachers import make_room
 
     scenario = load_scenario(SCENARIOS_DIR / "generalisation.scenario.yaml")
     hugger = next(t for t in load_teachers(SCENARIOS_DIR / "unusual_teachers.yaml").teachers if t.name == "hugger")
@@ -152,7 +160,7 @@ def test_a_teacher_with_no_free_spot_first_clears_objects_the_task_does_not_conc
 
 
 def test_a_layout_that_cannot_be_drawn_drops_one_demonstration(scenario, recorder, monkeypatch):
-    import executor.recording as recording
+    import executor.teaching.recording as recording
     from executor.world.layout import LayoutError
     from perception.state import DroppedDemonstration
 

@@ -19,9 +19,9 @@ import pytest
 from executor.cli import main
 from executor.evaluation import EvaluationReport, evaluate_task, scene_layout
 from executor.results import ExecutionReport, ExecutionTiming, ObjectResult, task_figures
-from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.teaching.teaching import teach_task
+from executor.world.scenario import load_scenario
 from executor.world.tasks import in_task, satisfies
-from executor.teaching import teach_task
 
 
 

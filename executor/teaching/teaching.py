@@ -12,10 +12,10 @@ import os
 from collections.abc import Sequence
 from pathlib import Path
 
-from executor.labels import label_concepts
-from executor.recording import DEFAULT_CACHE, Progress, Recorder, record_dataset
+from executor.teaching.labels import label_concepts
+from executor.teaching.recording import DEFAULT_CACHE, Progress, Recorder, record_dataset
+from executor.teaching.teachers import TeacherSet
 from executor.world.scenario import Scenario
-from executor.teachers import TeacherSet
 from learning.concepts import Concept, ConceptLibrary, MergeResult
 from learning.goal import GoalTerm, TaskGoal
 from learning.learner import GoalLearner

@@ -6,7 +6,7 @@ one, or any), and puts it in the target region around a personal preferred spot 
 personal spread and way of turning it. The profiles live in scenarios/teachers.yaml.
 
 The choices are numpy only; recording what the robot sees of a demonstration (rendering,
-physics, perception) is executor/recording.py.
+physics, perception) is executor/teaching/recording.py.
 
 No `from __future__ import annotations` here: the profiles are loaded with yaml_load_typed.
 """

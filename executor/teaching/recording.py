@@ -34,12 +34,9 @@ import numpy as np
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 
-from executor.world.layout import LayoutError, sample_layout
-from executor.world.camera import Camera, calibrate, make_perceiver, match_beliefs
-from executor.parallel import cached, run_jobs
 from executor import PROJECT_ROOT
-from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
-from executor.teachers import (
+from executor.parallel import cached, run_jobs
+from executor.teaching.teachers import (
     NothingToDemonstrate,
     TeacherProfile,
     TeacherSet,
@@ -48,7 +45,10 @@ from executor.teachers import (
     load_teachers,
     make_room,
 )
+from executor.world.camera import Camera, calibrate, make_perceiver, match_beliefs
 from executor.world.diagram import World, build_world
+from executor.world.layout import LayoutError, sample_layout
+from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
 from learning.demonstration import analyse_demonstration
 from perception.calibration import Calibration
 from perception.files import DataFormatError, remove_stale_temporaries
@@ -210,8 +210,8 @@ def _perception_problems(state: WorldState, belief_id: str, which: str) -> list[
 # when none of them changed since it was recorded.
 _SOURCES = (
     "perception/*.py",
-    "executor/recording.py",
-    "executor/teachers.py",
+    "executor/teaching/recording.py",
+    "executor/teaching/teachers.py",
     # The whole world room: the scenario, tasks, layouts, the Drake diagram, the camera.
     "executor/world/*.py",
     "models/**/*.sdf",
