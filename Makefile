@@ -24,7 +24,7 @@ test: $(STAMP)
 	$(PY) -m pytest -q $(ARGS)
 
 bench: $(STAMP)
-	$(PY) -m executor.bench $(ARGS)
+	$(PY) -m executor.experiments.bench $(ARGS)
 
 soak: $(STAMP)
 	$(PY) -m pytest -q -m slow tests/test_soak.py $(ARGS)

@@ -250,7 +250,7 @@ class ExecutionReport:
             the learned and in the true region (`executor.room`); None when it did not run
             or the shelf was not seen.
         redrawn: how many layouts the seed drew before this scene's and set aside, their
-            true region having no room for all their work (`executor.evaluation.scene_layout`).
+            true region having no room for all their work (`executor.experiments.evaluation.scene_layout`).
         moved_aside: the bystanders moved out of a selected object's way, in order.
     """
 

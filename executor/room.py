@@ -14,7 +14,7 @@ fewer than a cleverer arrangement would.
 
 `scene_room` does the same for a layout before it is executed, from the simulator's ground
 truth (the objects' true footprints, the task's true work): the check that keeps scenes
-whose true region cannot hold their work out of an evaluation (`executor.evaluation`).
+whose true region cannot hold their work out of an evaluation (`executor.experiments.evaluation`).
 """
 
 import dataclasses

@@ -5,7 +5,7 @@ For each of the paper's tasks T1-T5 it runs
     grounded evaluate --task T --scenes 5 --seed 0 --workers 2 --out DIR/T
 
 (goals taught on the spot, the product's defaults) and compares each evaluation.json with the
-reference's, the wall-clock figures left out (`executor.evaluation.without_timing`). Every run is
+reference's, the wall-clock figures left out (`executor.experiments.evaluation.without_timing`). Every run is
 seeded, so a restructuring that changes no behaviour gives identical documents however loaded the
 machine is.
 
@@ -52,7 +52,7 @@ def evaluate(task: str, out: Path) -> dict[str, Any]:
 def comparable(document: dict[str, Any]) -> dict[str, Any]:
     """What must be identical between two runs of the same seeds: the document without its
     wall-clock figures and without the path of the scenario file (which names the checkout)."""
-    from executor.evaluation import without_timing
+    from executor.experiments.evaluation import without_timing
 
     return {k: v for k, v in without_timing(document).items() if k != "scenario"}
 

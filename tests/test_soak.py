@@ -1,6 +1,6 @@
 """Soak: 100 consecutive executions in one process, on one world and planning scene.
 
-As `grounded evaluate` runs scenes (executor.evaluation reuses one World and one
+As `grounded evaluate` runs scenes (executor.experiments.evaluation reuses one World and one
 PlanningScene per process): a new context and seeded layout of T1 per execution, the goal
 a ground-truth fixture. Nothing may crash, and the resident memory may grow by less than
 10 % from the 10th execution to the 100th (the first ones fill caches: renderer, checker
@@ -33,7 +33,7 @@ def resident_kib() -> int:
 
 def test_hundred_executions_in_one_process_keep_memory_steady(capsys, record_property):
     pytest.importorskip("pydrake")
-    from executor.evaluation import DEFAULT_TIME_STEP
+    from executor.experiments.evaluation import DEFAULT_TIME_STEP
     from executor.execution import ExecutionParams, execute_task
     from executor.world.layout import sample_layout
     from executor.motion.scene import PlanningScene

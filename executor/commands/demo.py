@@ -47,8 +47,8 @@ def run(args: argparse.Namespace) -> int:
 
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.commands.execute import object_table
-    from executor.evaluation import run_scene
-    from executor.figures import concept_figure
+    from executor.experiments.evaluation import run_scene
+    from executor.experiments.figures import concept_figure
     from executor.progress import progress_bar
     from executor.teaching.recording import Recorder
     from executor.run_folder import claim_out

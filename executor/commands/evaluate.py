@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
 
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.commands.execute import execution_params, load_goal
-    from executor.evaluation import evaluate_task
+    from executor.experiments.evaluation import evaluate_task
     from executor.motion.goal_reach import UnreachableGoalError
     from executor.world.layout import LayoutError
     from executor.progress import progress_bar

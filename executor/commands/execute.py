@@ -42,7 +42,7 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
     """--goal, --library, --no-transfer, --time-step, --scenes-with-room and --leave-others, shared with
     `grounded evaluate`."""
     from executor.commands import options
-    from executor.evaluation import DEFAULT_TIME_STEP
+    from executor.experiments.evaluation import DEFAULT_TIME_STEP
 
     parser.add_argument(
         "--goal", default=None, metavar="FILE",
@@ -144,7 +144,7 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
 
 def run(args: argparse.Namespace) -> int:
     from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
-    from executor.evaluation import run_scene
+    from executor.experiments.evaluation import run_scene
     from executor.motion.goal_reach import UnreachableGoalError
     from executor.world.layout import LayoutError
     from executor.run_folder import claim_out

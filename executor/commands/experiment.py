@@ -53,7 +53,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _register_generalisation(which)
 
 
-# The teach-execute protocol's defaults, as its help states them (executor.teach_execute
+# The teach-execute protocol's defaults, as its help states them (executor.experiments.teach_execute
 # holds them; that module imports Drake, which building the parser must not, and
 # tests/executor/test_teach_execute.py checks that the two agree).
 TEACH_EXECUTE_DEFAULTS = {"tasks": "T3,T4,T5", "demos": "1,2,3,5,all", "orderings": 3, "scenes": 3}
@@ -145,7 +145,7 @@ def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executor.cli import UserError
-    from executor.experiment import ExperimentConfig, run_experiment
+    from executor.experiments.experiment import ExperimentConfig, run_experiment
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.run_folder import claim_out
     from executor.world.scenario import load_scenario
@@ -209,7 +209,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     from executor.cli import UserError
     from executor.execution import ExecutionParams
     from executor.world.scenario import load_scenario
-    from executor.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
+    from executor.experiments.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
     from executor.teaching.teachers import load_teachers
 
     scenario = load_scenario(args.scenario)
@@ -266,7 +266,7 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executor.cli import UserError
-    from executor.generalisation import GeneralisationConfig, run_generalisation
+    from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.world.scenario import SCENARIOS_DIR, load_scenario
     from executor.teaching.teachers import load_teachers

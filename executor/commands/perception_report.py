@@ -50,7 +50,7 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--out {args.out} is a file; give a folder for perception.json")
 
     from executor.world.camera import CameraNoise, calibrate
-    from executor.perception_eval import evaluate_perception
+    from executor.experiments.perception_eval import evaluate_perception
     from executor.run_folder import claim_out
     from executor.world.scenario import load_scenario
     from executor.world.diagram import build_world

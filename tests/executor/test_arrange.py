@@ -13,11 +13,11 @@ import dataclasses
 
 import pytest
 
-from executor.evaluation import scene_layout
 from executor.execution import ExecutionParams, execute_task
-from executor.world.scenario import load_scenario
+from executor.experiments.evaluation import scene_layout
 from executor.verdicts import SUCCESSES
 from executor.world.diagram import build_world
+from executor.world.scenario import load_scenario
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
 SEED = 15

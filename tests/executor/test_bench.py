@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("pydrake")
 
-from executor.bench import SECTIONS, Bench, format_table, main  # noqa: E402
+from executor.experiments.bench import SECTIONS, Bench, format_table, main  # noqa: E402
 from executor.motion.trajopt import KtoParams  # noqa: E402
 
 CHEAP = ("perception", "ik", "path", "timing", "planners")

@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from executor.experiment import HeldoutObjects, heldout_score, score_heldout
-from executor.generalisation import GeneralisationConfig, run_generalisation
+from executor.experiments.experiment import HeldoutObjects, heldout_score, score_heldout
+from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
 from executor.teaching.teachers import TeacherSet, load_teachers
 from executor.world.scenario import SCENARIOS_DIR, load_scenario
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal

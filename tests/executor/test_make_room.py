@@ -81,7 +81,7 @@ def test_a_bystander_on_the_goals_support_is_pushed_along_it_when_nothing_off_it
     shelf and the book in its middle leave no spot for the two markers still to do, and the
     table outside hE's region has no free spot for the book. It is moved along the shelf
     instead, to a spot that leaves room for both markers, and the first is placed."""
-    from executor.evaluation import scene_layout
+    from executor.experiments.evaluation import scene_layout
     from executor.teaching.teaching import teach_task
 
     scenario = load_scenario()

@@ -8,12 +8,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from executor import evaluation
-from executor.evaluation import EvaluationReport, scene_layout
 from executor.execution import ExecutionParams, PlacementRules
-from executor.world.layout import LayoutError, sample_layout
+from executor.experiments import evaluation
+from executor.experiments.evaluation import EvaluationReport, scene_layout
 from executor.results import ExecutionReport, ExecutionTiming, MovedAside, ObjectResult
 from executor.room import Room, scene_room, true_region_candidates
+from executor.world.layout import LayoutError, sample_layout
 from executor.world.scenario import load_scenario
 from executor.world.tasks import Region, polygon_signed_distance, rectangle
 

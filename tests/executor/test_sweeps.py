@@ -2,9 +2,9 @@
 
 import pytest
 
-from executor.evaluation import evaluate_task, without_timing
-from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.experiments.evaluation import evaluate_task, without_timing
 from executor.world.diagram import build_world
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"

@@ -8,8 +8,8 @@ import pytest
 
 from executor.cli import main
 from executor.commands.experiment import TEACH_EXECUTE_DEFAULTS
+from executor.experiments.teach_execute import TeachExecuteConfig, parse_demos
 from executor.world.scenario import SCENARIOS_DIR
-from executor.teach_execute import TeachExecuteConfig, parse_demos
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from executor import perception_eval
 from executor.cli import main
+from executor.experiments import perception_eval
 from executor.world.camera import make_perceiver, match_beliefs, opencv_hue
 from executor.world.diagram import build_world
 from executor.world.layout import sample_layout

@@ -26,8 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from executor.evaluation import DEFAULT_TIME_STEP, scene_job
 from executor.execution import ExecutionParams
+from executor.experiments.evaluation import DEFAULT_TIME_STEP, scene_job
 from executor.parallel import run_jobs
 from executor.results import ExecutionReport, task_figures
 from executor.teaching.recording import DEFAULT_CACHE, Recorder, record_dataset
@@ -199,7 +199,7 @@ def run_teach_execute(
     }
     out = Path(out)
     write_json_atomic(out / "teach_execute.json", document)
-    from executor.figures import teach_execute_figure
+    from executor.experiments.figures import teach_execute_figure
 
     teach_execute_figure(document, out / "fig_teach_execute.png")
     return document

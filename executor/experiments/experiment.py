@@ -251,7 +251,7 @@ def run_experiment(
     write_json_atomic(out / "results.json", results)
     library.save(out / "concepts.json")
     write_text_atomic(out / "table1.md", table1_markdown(results))
-    from executor.figures import concept_figure, learning_curve_figure
+    from executor.experiments.figures import concept_figure, learning_curve_figure
 
     learning_curve_figure(results, out / "fig5_learning_curve.png", teachers=config.curve_teachers)
     concept_figure(library, {t: datasets[t] for t in SOURCE_TASKS}, scenario, out / "fig4_concepts.png")

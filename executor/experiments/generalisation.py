@@ -20,13 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from executor.experiment import (
-    SOURCE_TASKS,
-    HeldoutObjects,
-    heldout_score,
-    observe_heldout,
-    score_heldout,
-)
+from executor.experiments.experiment import SOURCE_TASKS, HeldoutObjects, heldout_score, observe_heldout, score_heldout
 from executor.parallel import cached, run_jobs
 from executor.teaching.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.teaching.teachers import TeacherSet
@@ -178,7 +172,7 @@ def run_generalisation(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     write_json_atomic(out / "generalisation.json", document)
-    from executor.figures import generalisation_figure
+    from executor.experiments.figures import generalisation_figure
 
     generalisation_figure(document, out / "generalisation.png")
     return document

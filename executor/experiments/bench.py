@@ -1,6 +1,6 @@
 """`make bench`: timing of the whole chain, each figure a median over repeated runs.
 
-Run on demand (not part of the tests): `make bench` or `python -m executor.bench`.
+Run on demand (not part of the tests): `make bench` or `python -m executor.experiments.bench`.
 Writes bench.json (or --out) and prints a table.
 
 Sections (`--only NAME`, repeatable):
@@ -124,7 +124,7 @@ class Bench:
 
     @functools.cached_property
     def world(self):
-        from executor.evaluation import DEFAULT_TIME_STEP
+        from executor.experiments.evaluation import DEFAULT_TIME_STEP
         from executor.world.diagram import build_world
 
         return build_world(self.scenario, time_step=DEFAULT_TIME_STEP)
@@ -544,7 +544,7 @@ def _finite_or_none(value: float) -> float | None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m executor.bench", description=__doc__,
+    parser = argparse.ArgumentParser(prog="python -m executor.experiments.bench", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--only", choices=list(SECTIONS), action="append", help="run only these sections")
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure (default 5)")
