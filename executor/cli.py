@@ -12,18 +12,11 @@ import sys
 from collections.abc import Sequence
 
 from executor import __version__
-
-EXIT_OK = 0
-EXIT_PARTIAL = 1
-EXIT_BAD_INPUT = 2
+from executor.commands.usage import EXIT_BAD_INPUT, EXIT_OK, UserError
 
 # Each command lives in executor/commands/<module>.py with `register(subparsers)`; the
 # module is imported only to build the parser, heavy imports happen inside `run`.
 COMMANDS = ("demo", "teach", "execute", "evaluate", "experiment", "render", "perception_report", "replay", "concepts")
-
-
-class UserError(Exception):
-    """Bad usage or bad input: printed as one clear message, exit code 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,8 +65,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    # `python -m executor.cli`: run the main of the module the commands import, so that the
-    # UserError they raise is the class caught there (this file runs as __main__, a copy).
-    from executor.cli import main as _main
-
-    sys.exit(_main())
+    sys.exit(main())

@@ -23,7 +23,7 @@ import os
 import time
 from pathlib import Path
 
-from executor.cli import UserError
+from executor.commands.usage import UserError
 from perception.locking import FileLock, LockTimeout, describe_holder
 
 RUN_LOCK = ".grounded-run"

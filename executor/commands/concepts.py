@@ -40,7 +40,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from learning.concepts import DEFAULT_UNINFORMATIVE, Concept, ConceptLibrary
 
     def line(library: ConceptLibrary, c: Concept) -> str:

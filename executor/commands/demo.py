@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.commands.execute import object_table
     from executor.experiments.evaluation import run_scene
     from executor.experiments.figures import concept_figure

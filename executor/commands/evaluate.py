@@ -42,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.commands.execute import execution_params, load_goal
     from executor.experiments.evaluation import evaluate_task
     from executor.motion.goal_reach import UnreachableGoalError

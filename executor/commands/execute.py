@@ -81,7 +81,7 @@ def execution_params(args: argparse.Namespace) -> Any:
 def require_task(scenario: Any, task: str) -> None:
     """The task must be the scenario's, and some object of the scenario must qualify for it
     (else no scene of it can be laid out, taught or executed)."""
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from executor.world.tasks import qualifies
 
     if task not in scenario.tasks:
@@ -98,7 +98,7 @@ def require_task(scenario: Any, task: str) -> None:
 
 def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, Any]]:
     """The goal to carry out and where it came from: --goal FILE, or taught now."""
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from learning.goal import TaskGoal
 
     require_task(scenario, args.task)
@@ -143,7 +143,7 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
 
 
 def run(args: argparse.Namespace) -> int:
-    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.experiments.evaluation import run_scene
     from executor.motion.goal_reach import UnreachableGoalError
     from executor.world.layout import LayoutError

@@ -144,7 +144,7 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from executor.experiments.experiment import ExperimentConfig, run_experiment
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.run_folder import claim_out
@@ -206,7 +206,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from executor.execution import ExecutionParams
     from executor.world.scenario import load_scenario
     from executor.experiments.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
@@ -265,7 +265,7 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.world.scenario import SCENARIOS_DIR, load_scenario

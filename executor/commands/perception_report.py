@@ -42,7 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
 
     if args.scenes < 1:
         raise UserError(f"--scenes {args.scenes} must be at least 1")

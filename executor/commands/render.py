@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
 
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from executor.world.layout import LayoutError, sample_layout
     from executor.run_folder import claim_out
     from executor.world.scenario import load_scenario

@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
 
     folder = Path(args.dir)
     replay = folder / "replay.html"

@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from executor.progress import progress_bar
     from executor.commands.execute import require_task
     from executor.run_folder import claim_out
