@@ -73,7 +73,7 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
 
 def execution_params(args: argparse.Namespace) -> Any:
     """The execution's parameters from the command line (--leave-others)."""
-    from executor.execution import ExecutionParams
+    from executor.execution.pipeline import ExecutionParams
 
     return ExecutionParams(make_room=0) if args.leave_others else ExecutionParams()
 

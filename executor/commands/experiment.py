@@ -207,7 +207,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executor.commands.usage import UserError
-    from executor.execution import ExecutionParams
+    from executor.execution.pipeline import ExecutionParams
     from executor.world.scenario import load_scenario
     from executor.experiments.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
     from executor.teaching.teachers import load_teachers

@@ -131,7 +131,7 @@ class Bench:
 
     @functools.cached_property
     def params(self):
-        from executor.execution import ExecutionParams
+        from executor.execution.pipeline import ExecutionParams
 
         return ExecutionParams()
 
@@ -174,7 +174,7 @@ class Bench:
         return result
 
     def _key_poses(self, scene: dict[str, Any]) -> list[Query]:
-        """As the executor builds them (executor.execution `grasp_option`, `place_solution`):
+        """As the executor builds them (executor.execution.pipeline `grasp_option`, `place_solution`):
         the first grasp of each object with the nearer arm; pre-place above the shelf for
         objects on the table, above the table in front of the arm for those on the shelf."""
         from pydrake.math import RigidTransform
@@ -271,7 +271,7 @@ class Bench:
     def executions(self) -> list[Any]:
         """`repeats` executions of T1 with its taught goal, each on a seeded layout with one
         marker (and every object that T1 leaves alone): one pick-and-place each."""
-        from executor.execution import execute_task
+        from executor.execution.pipeline import execute_task
         from executor.world.layout import sample_layout
         from executor.world.tasks import qualifies
         from executor.teaching.teaching import teach_task

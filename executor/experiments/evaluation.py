@@ -35,7 +35,7 @@ The figures are over the whole task (docs/design.md, "Measures"):
 - realtime_factor_median: median over scenes of simulated time per wall second spent
   simulating, at the plant's time step;
 - room: how many of the selected objects fit, put down in thought at each scene's start, in
-  the learned and in the true region (`executor.room`): what bounds the selected objects'
+  the learned and in the true region (`executor.execution.room`): what bounds the selected objects'
   success when the robot moves nothing the goal does not select (`make_room=0`).
 """
 
@@ -48,12 +48,12 @@ from typing import Any
 
 import numpy as np
 
-from executor.execution import ExecutionParams, PlacementRules, execute_task
+from executor.execution.pipeline import ExecutionParams, PlacementRules, execute_task
+from executor.execution.results import ExecutionReport, ObjectResult, task_figures
+from executor.execution.room import scene_room
+from executor.execution.verdicts import ALMOST, CLEARLY, FAILED, VERDICTS
 from executor.motion.scene import PlanningScene
 from executor.parallel import cached, run_jobs
-from executor.results import ExecutionReport, ObjectResult, task_figures
-from executor.room import scene_room
-from executor.verdicts import ALMOST, CLEARLY, FAILED, VERDICTS
 from executor.world.diagram import build_world
 from executor.world.layout import Layout, LayoutError, sample_layout
 from executor.world.scenario import Scenario, scenario_from_yaml, scenario_to_yaml
@@ -81,7 +81,7 @@ def scene_layout(
     aside: the seed's first random layout, as the scenario draws it. With
     `scenes_with_room` (and no fault filling the target on purpose), the first of the seed's
     layouts whose true region holds all the task's work, put down in thought with the
-    executor's rules from the ground truth (`executor.room.scene_room`).
+    executor's rules from the ground truth (`executor.execution.room.scene_room`).
 
     Raises:
         LayoutError: with `scenes_with_room`, no layout with room in `SCENE_DRAWS` draws.
@@ -140,7 +140,7 @@ def run_scene(
     """
     from pydrake.geometry import Meshcat
 
-    from executor.replay import ReplayRecorder
+    from executor.execution.replay import ReplayRecorder
 
     meshcat = Meshcat() if replay else None
     world = build_world(scenario, meshcat=meshcat, time_step=time_step)
@@ -186,7 +186,7 @@ class EvaluationReport:
 
     @property
     def figures(self) -> dict[str, Any]:
-        """The whole-task figures of every scene together (`executor.results.task_figures`)."""
+        """The whole-task figures of every scene together (`executor.execution.results.task_figures`)."""
         return task_figures(self.objects)
 
     @property

@@ -26,10 +26,10 @@ from typing import Any
 
 import numpy as np
 
-from executor.execution import ExecutionParams
+from executor.execution.pipeline import ExecutionParams
+from executor.execution.results import ExecutionReport, task_figures
 from executor.experiments.evaluation import DEFAULT_TIME_STEP, scene_job
 from executor.parallel import run_jobs
-from executor.results import ExecutionReport, task_figures
 from executor.teaching.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.teaching.teachers import TeacherSet, load_teachers
 from executor.teaching.teaching import source_library

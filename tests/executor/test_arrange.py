@@ -13,9 +13,9 @@ import dataclasses
 
 import pytest
 
-from executor.execution import ExecutionParams, execute_task
+from executor.execution.pipeline import ExecutionParams, execute_task
+from executor.execution.verdicts import SUCCESSES
 from executor.experiments.evaluation import scene_layout
-from executor.verdicts import SUCCESSES
 from executor.world.diagram import build_world
 from executor.world.scenario import load_scenario
 from tests.executor.goal_fixtures import ground_truth_goal_fixture

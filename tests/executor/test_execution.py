@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 import umsgpack
 
-from executor.execution import ExecutionParams, execute_task
+from executor.execution.pipeline import ExecutionParams, execute_task
+from executor.execution.verdicts import SUCCESSES
 from executor.motion.collision import Obstacle, SceneState
 from executor.motion.ik import top_down_pose
 from executor.motion.moves import Move, plan_motion
 from executor.motion.scene import PlanningScene
-from executor.verdicts import SUCCESSES
 from executor.world.diagram import build_world
 from executor.world.layout import Layout
 from executor.world.scenario import SCENARIOS_DIR, load_scenario
@@ -70,7 +70,7 @@ def run(scenario, goal, layout, tmp_path_factory):
     """Execute T2 on the layout with a Meshcat recording; the world's final state too."""
     from pydrake.geometry import Meshcat
 
-    from executor.replay import ReplayRecorder
+    from executor.execution.replay import ReplayRecorder
 
     meshcat = Meshcat()
     world = build_world(scenario, meshcat=meshcat)

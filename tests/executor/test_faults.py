@@ -18,10 +18,10 @@ import math
 import numpy as np
 import pytest
 
-from executor.execution import ExecutionParams, execute_task
+from executor.execution.pipeline import ExecutionParams, execute_task
+from executor.execution.verdicts import SUCCESSES
 from executor.teaching.recording import record_dataset
 from executor.teaching.teachers import load_teachers
-from executor.verdicts import SUCCESSES
 from executor.world.camera import Camera, make_perceiver, match_beliefs
 from executor.world.diagram import build_world
 from executor.world.layout import Layout, LayoutError, room_in_region, sample_layout

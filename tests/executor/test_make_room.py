@@ -13,9 +13,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from executor.execution import ExecutionParams, execute_task
+from executor.execution.pipeline import ExecutionParams, execute_task
+from executor.execution.verdicts import SUCCESSES
 from executor.motion.placement import satisfies_placement
-from executor.verdicts import SUCCESSES
 from executor.world.diagram import build_world
 from executor.world.layout import sample_layout
 from executor.world.scenario import load_scenario

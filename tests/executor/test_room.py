@@ -1,4 +1,4 @@
-"""The true region's spots for putting the work down in thought (`executor.room`), how an
+"""The true region's spots for putting the work down in thought (`executor.execution.room`), how an
 evaluation sums the room, and the ground-truth check that sets aside layouts without room
 before they are executed; the count itself is checked end to end in test_execution.py (an
 open table: all fit) and test_faults.py (a full region: none fit)."""
@@ -8,11 +8,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from executor.execution import ExecutionParams, PlacementRules
+from executor.execution.pipeline import ExecutionParams, PlacementRules
+from executor.execution.results import ExecutionReport, ExecutionTiming, MovedAside, ObjectResult
+from executor.execution.room import Room, scene_room, true_region_candidates
 from executor.experiments import evaluation
 from executor.experiments.evaluation import EvaluationReport, scene_layout
-from executor.results import ExecutionReport, ExecutionTiming, MovedAside, ObjectResult
-from executor.room import Room, scene_room, true_region_candidates
 from executor.world.layout import LayoutError, sample_layout
 from executor.world.scenario import load_scenario
 from executor.world.tasks import Region, polygon_signed_distance, rectangle

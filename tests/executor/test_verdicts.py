@@ -2,7 +2,7 @@
 
 import pytest
 
-from executor.verdicts import VerdictThresholds, learned_verdict, true_verdict
+from executor.execution.verdicts import VerdictThresholds, learned_verdict, true_verdict
 
 
 @pytest.mark.parametrize(

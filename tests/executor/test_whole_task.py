@@ -17,8 +17,8 @@ import numpy as np
 import pytest
 
 from executor.cli import main
+from executor.execution.results import ExecutionReport, ExecutionTiming, ObjectResult, task_figures
 from executor.experiments.evaluation import EvaluationReport, evaluate_task, scene_layout
-from executor.results import ExecutionReport, ExecutionTiming, ObjectResult, task_figures
 from executor.teaching.teaching import teach_task
 from executor.world.scenario import load_scenario
 from executor.world.tasks import in_task, satisfies

@@ -48,6 +48,17 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context
 from scipy.optimize import linear_sum_assignment
 
+from executor.execution.results import (
+    STAGES,
+    Disturbance,
+    ExecutionReport,
+    ExecutionTiming,
+    MovedAside,
+    ObjectResult,
+    Skipped,
+)
+from executor.execution.room import Room, fit_in_turn, true_region_candidates
+from executor.execution.verdicts import FAILED, SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
 from executor.motion.collision import Obstacle, SceneState
 from executor.motion.goal_reach import check_goal_reachable
 from executor.motion.grasping import (
@@ -73,9 +84,6 @@ from executor.motion.placement import (
 from executor.motion.planning import PlanningError, edge_is_free
 from executor.motion.scene import PlanningScene
 from executor.motion.timing import to_piecewise_polynomial
-from executor.results import STAGES, Disturbance, ExecutionReport, ExecutionTiming, MovedAside, ObjectResult, Skipped
-from executor.room import Room, fit_in_turn, true_region_candidates
-from executor.verdicts import FAILED, SUCCESSES, VerdictThresholds, learned_verdict, true_verdict
 from executor.world.diagram import World
 from executor.world.footprints import Footprint, Support, from_frame
 from executor.world.layout import room_in_region
@@ -399,7 +407,7 @@ class PlacementRules:
     """The geometry of putting objects down, from the scenario and the execution's
     parameters alone: the supports and their fixtures, the turns tried, the clearances and
     the fingers' room. An execution follows these rules, and so does the check of a
-    scene's room before it is executed (`executor.room.scene_room`)."""
+    scene's room before it is executed (`executor.execution.room.scene_room`)."""
 
     def __init__(self, scenario: Any, params: ExecutionParams) -> None:
         self.scenario = scenario
@@ -1140,7 +1148,7 @@ class _Execution(PlacementRules):
                     shelf: ShelfPose) -> Callable[[Footprint, Support], bool]:
         """A check of a spot for a bystander moved along the goal's support: with it there,
         every object of `aside.to_place` still fits the goal's region, put down in thought
-        one after another (`executor.room.fit_in_turn`); and `aside.keeps`, if any."""
+        one after another (`executor.execution.room.fit_in_turn`); and `aside.keeps`, if any."""
         estimates = {o.belief_id: o for o in others}
         ids = [i for i in aside.to_place if i in estimates]
         candidates = self.goal_candidates(shelf)
@@ -1206,7 +1214,7 @@ class _Execution(PlacementRules):
 
     def room(self, work: Sequence[Track], state: WorldState) -> Room | None:
         """How many of the work fit, put down in thought in the learned and in the true
-        region (`executor.room`); None when the shelf was not seen."""
+        region (`executor.execution.room`); None when the shelf was not seen."""
         try:
             shelf = self.shelf_of(state)
         except ExecutionFailure:
@@ -1630,7 +1638,7 @@ def execute_task(
         seed: seeds every random choice (placement sampling, IK restarts, OMPL).
         params: execution parameters.
         scene: a planning scene of the world to reuse (built when None, ~0.5 s).
-        replay: an `executor.replay.ReplayRecorder` on the world's Meshcat, or None.
+        replay: an `executor.execution.replay.ReplayRecorder` on the world's Meshcat, or None.
 
     Returns:
         The report: per selected object its stage, reason, attempts and both verdicts,

@@ -31,7 +31,7 @@ from executor.world.layout import Layout, resting_footprint
 from executor.world.tasks import ObjectTruth, Region, ShelfPose, in_task, satisfies, true_region
 
 if TYPE_CHECKING:
-    from executor.execution import PlacementRules
+    from executor.execution.pipeline import PlacementRules
     from executor.world.scenario import Scenario
 
 

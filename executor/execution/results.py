@@ -8,8 +8,8 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from executor.room import Room
-from executor.verdicts import SUCCESSES
+from executor.execution.room import Room
+from executor.execution.verdicts import SUCCESSES
 
 # The stages an object can end in, and what each means.
 STAGES = {
@@ -247,7 +247,7 @@ class ExecutionReport:
         failure: why the execution could not start at all (e.g. "perceive: the camera lost
             every frame ..."), None when it ran.
         room: how many of the selected objects fit, put down in thought at the start, in
-            the learned and in the true region (`executor.room`); None when it did not run
+            the learned and in the true region (`executor.execution.room`); None when it did not run
             or the shelf was not seen.
         redrawn: how many layouts the seed drew before this scene's and set aside, their
             true region having no room for all their work (`executor.experiments.evaluation.scene_layout`).
