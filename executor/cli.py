@@ -42,7 +42,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return EXIT_BAD_INPUT
-    from executor.run_folder import release_claims
+    from executor.commands.run_folder import release_claims
     from perception.files import DataFormatError
 
     code: int | None = None

@@ -350,7 +350,7 @@ def test_two_commands_started_together_on_one_out_one_is_refused(tmp_path, datas
 def test_demo_without_out_claims_a_new_timestamped_folder(tmp_path, monkeypatch):
     import argparse
 
-    from executor import run_folder
+    from executor.commands import run_folder
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(run_folder.time, "strftime", lambda fmt, *_: fmt.replace("%Y%m%d-%H%M%S", "20260101-120000"))

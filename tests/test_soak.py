@@ -34,7 +34,8 @@ def resident_kib() -> int:
 def test_hundred_executions_in_one_process_keep_memory_steady(capsys, record_property):
     pytest.importorskip("pydrake")
     from executor.experiments.evaluation import DEFAULT_TIME_STEP
-    from executor.execution.pipeline import ExecutionParams, execute_task
+    from executor.execution.params import ExecutionParams
+    from executor.execution.pipeline import execute_task
     from executor.world.layout import sample_layout
     from executor.motion.scene import PlanningScene
     from executor.world.scenario import load_scenario

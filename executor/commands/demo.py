@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.experiments.figures import concept_figure
     from executor.progress import progress_bar
     from executor.teaching.recording import Recorder
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
     from executor.teaching.teachers import load_teachers
     from executor.teaching.teaching import teach_task, write_teaching

@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.motion.goal_reach import UnreachableGoalError
     from executor.world.layout import LayoutError
     from executor.progress import progress_bar
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
     from perception.files import write_json_atomic
 

@@ -73,7 +73,7 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
 
 def execution_params(args: argparse.Namespace) -> Any:
     """The execution's parameters from the command line (--leave-others)."""
-    from executor.execution.pipeline import ExecutionParams
+    from executor.execution.params import ExecutionParams
 
     return ExecutionParams(make_room=0) if args.leave_others else ExecutionParams()
 
@@ -113,14 +113,14 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
             )
         return goal, {"goal": str(args.goal)}
     from executor.progress import progress_bar
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
     from executor.teaching.teaching import source_library, teach_task
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
 
     sources = scenario.tasks[args.task].transfer_from
     library = ConceptLibrary.load(args.library) if args.library else None
-    # The --out folder is claimed before teaching, which takes a while (see executor.run_folder).
+    # The --out folder is claimed before teaching, which takes a while (see executor.commands.run_folder).
     claim_out(args)
     if library is not None:
         where = str(args.library)
@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.experiments.evaluation import run_scene
     from executor.motion.goal_reach import UnreachableGoalError
     from executor.world.layout import LayoutError
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)

@@ -147,7 +147,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.commands.usage import UserError
     from executor.experiments.experiment import ExperimentConfig, run_experiment
     from executor.teaching.recording import DEFAULT_CACHE
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
     from executor.teaching.teachers import load_teachers
 
@@ -207,7 +207,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executor.commands.usage import UserError
-    from executor.execution.pipeline import ExecutionParams
+    from executor.execution.params import ExecutionParams
     from executor.world.scenario import load_scenario
     from executor.experiments.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
     from executor.teaching.teachers import load_teachers
@@ -236,7 +236,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
         raise UserError(str(err)) from None
     params = ExecutionParams(make_room=0) if args.leave_others else ExecutionParams()
     from executor.progress import progress_bar
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
 
     claim_out(args)
     start = time.perf_counter()
@@ -291,7 +291,7 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
         if unknown or not tasks:
             raise UserError(f"--tasks {args.tasks}: unknown tasks {unknown}; the scenario's tasks are "
                             f"{', '.join(scenario.tasks)}")
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
 
     claim_out(args)
     start = time.perf_counter()

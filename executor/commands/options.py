@@ -20,7 +20,7 @@ def add_out(
     default: str | None = None,
     help_text: str = "folder to write the results into",
 ) -> None:
-    """--out DIR and --overwrite (see `executor.run_folder`)."""
+    """--out DIR and --overwrite (see `executor.commands.run_folder`)."""
     help_text += f" (default {default})" if default else ""
     help_text += "; a new or empty one, unless --overwrite"
     parser.add_argument("--out", required=required and default is None, default=default, metavar="DIR", help=help_text)

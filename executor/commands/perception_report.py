@@ -51,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
 
     from executor.world.camera import CameraNoise, calibrate
     from executor.experiments.perception_eval import evaluate_perception
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
     from executor.world.diagram import build_world
     from perception.files import write_json_atomic

@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
 
     from executor.commands.usage import UserError
     from executor.world.layout import LayoutError, sample_layout
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
     from executor.world.diagram import build_world
     from perception.files import write_bytes_atomic, write_json_atomic

@@ -81,7 +81,8 @@ def _live(document: dict, goal_path) -> int:
     from pydrake.geometry import Meshcat
 
     from executor.experiments.evaluation import SCENES_WITH_ROOM, scene_layout
-    from executor.execution.pipeline import ExecutionParams, execute_task
+    from executor.execution.params import ExecutionParams
+    from executor.execution.pipeline import execute_task
     from executor.world.scenario import load_scenario
     from executor.world.diagram import build_world
     from learning.goal import TaskGoal

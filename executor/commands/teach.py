@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.commands.usage import UserError
     from executor.progress import progress_bar
     from executor.commands.execute import require_task
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
     from executor.teaching.teachers import load_teachers
     from executor.teaching.teaching import teach_task, with_merged_ids, write_teaching

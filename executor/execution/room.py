@@ -25,13 +25,13 @@ import numpy as np
 
 from executor.motion.grasping import ObjectEstimate
 from executor.motion.placement import PlacementCandidate, choose_placement
+from executor.motion.placement_rules import PlacementRules
 from executor.motion.planning import PlanningError
 from executor.world.footprints import Footprint, Support
 from executor.world.layout import Layout, resting_footprint
 from executor.world.tasks import ObjectTruth, Region, ShelfPose, in_task, satisfies, true_region
 
 if TYPE_CHECKING:
-    from executor.execution.pipeline import PlacementRules
     from executor.world.scenario import Scenario
 
 
@@ -67,7 +67,7 @@ def true_region_candidates(area: Region, *, depth: float, step: float = 0.005) -
 
 
 def fit_in_turn(
-    rules: "PlacementRules",
+    rules: PlacementRules,
     ids: list[str],
     estimates: dict[str, ObjectEstimate],
     candidates: list[PlacementCandidate],
@@ -95,20 +95,21 @@ def fit_in_turn(
     return fitted
 
 
-def scene_room(rules: "PlacementRules", layout: Layout, task: str) -> Room:
+def scene_room(rules: PlacementRules, layout: Layout, task: str, *, depth: float) -> Room:
     """Ground truth: how many of a layout's true work (the objects in the task and not yet
     satisfying it) fit its true region, put down in thought as `Room.true_region` is (in
     the order, and from the edge or the middle, that fits the most), from the objects'
-    true footprints. `learned_region` is not asked here and is 0."""
+    true footprints, each spot at least `depth` (m) inside the region. `learned_region` is
+    not asked here and is 0."""
     scenario = rules.scenario
     spec = scenario.task(task)
     shelf = layout.shelf
     truths = layout.truths(scenario)
-    margin = rules.params.grasp.extent_margin
+    margin = rules.grasp.extent_margin
     estimates = {t.name: _truth_estimate(t, scenario, layout.supports[t.name], margin) for t in truths}
     work = [t.name for t in truths if in_task(t, spec, scenario, shelf) and not satisfies(t, spec, scenario, shelf)]
     support = rules.supports(shelf)["shelf" if spec.target == "shelf_top" else "table"]
-    spots = true_region_candidates(true_region(spec, scenario, shelf), depth=rules.params.thresholds.clearly_distance)
+    spots = true_region_candidates(true_region(spec, scenario, shelf), depth=depth)
     # First-free in one order can block a spot another order leaves, and the deepest spot
     # first can split the region where one against its edge would not: both ways round,
     # every order of the work (a handful of objects) until one fits them all.

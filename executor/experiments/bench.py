@@ -131,7 +131,7 @@ class Bench:
 
     @functools.cached_property
     def params(self):
-        from executor.execution.pipeline import ExecutionParams
+        from executor.execution.params import ExecutionParams
 
         return ExecutionParams()
 
@@ -174,7 +174,7 @@ class Bench:
         return result
 
     def _key_poses(self, scene: dict[str, Any]) -> list[Query]:
-        """As the executor builds them (executor.execution.pipeline `grasp_option`, `place_solution`):
+        """As the executor builds them (executor.execution.grasp `grasp_option`, `place_solution`):
         the first grasp of each object with the nearer arm; pre-place above the shelf for
         objects on the table, above the table in front of the arm for those on the shelf."""
         from pydrake.math import RigidTransform

@@ -48,10 +48,12 @@ from typing import Any
 
 import numpy as np
 
-from executor.execution.pipeline import ExecutionParams, PlacementRules, execute_task
+from executor.execution.params import ExecutionParams
+from executor.execution.pipeline import execute_task
 from executor.execution.results import ExecutionReport, ObjectResult, task_figures
 from executor.execution.room import scene_room
 from executor.execution.verdicts import ALMOST, CLEARLY, FAILED, VERDICTS
+from executor.motion.placement_rules import PlacementRules
 from executor.motion.scene import PlanningScene
 from executor.parallel import cached, run_jobs
 from executor.world.diagram import build_world
@@ -87,12 +89,12 @@ def scene_layout(
         LayoutError: with `scenes_with_room`, no layout with room in `SCENE_DRAWS` draws.
     """
     rng = np.random.default_rng(seed)
-    rules = PlacementRules(scenario, params)
+    rules = PlacementRules(scenario, params.placement, params.grasp)
     for redrawn in range(SCENE_DRAWS):
         layout = sample_layout(scenario, rng, task=task)
         if not scenes_with_room or scenario.faults.fill_target:
             return layout, 0
-        room = scene_room(rules, layout, task)
+        room = scene_room(rules, layout, task, depth=params.thresholds.clearly_distance)
         if room.true_region == room.objects:
             return layout, redrawn
     raise LayoutError(

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from executor.execution.pipeline import ExecutionParams
+from executor.execution.params import ExecutionParams
 from executor.execution.results import ExecutionReport, task_figures
 from executor.experiments.evaluation import DEFAULT_TIME_STEP, scene_job
 from executor.parallel import run_jobs

@@ -1,4 +1,4 @@
-"""Placements arranged for the arms that carry the objects still to do (`_Execution.arrange`).
+"""Placements arranged for the arms that carry the objects still to do (`executor.execution.arrange`).
 
 The scene of seed 15 for T1 (markers on the shelf): the shelf turned 20 degrees, a red tea
 bag in its middle and the green marker already lying across its right part, and two markers
@@ -13,7 +13,8 @@ import dataclasses
 
 import pytest
 
-from executor.execution.pipeline import ExecutionParams, execute_task
+from executor.execution.params import ExecutionParams
+from executor.execution.pipeline import execute_task
 from executor.execution.verdicts import SUCCESSES
 from executor.experiments.evaluation import scene_layout
 from executor.world.diagram import build_world

@@ -9,7 +9,7 @@ import pytest
 
 from executor.cli import build_parser, main
 from executor.commands.execute import execution_params
-from executor.execution.pipeline import ExecutionParams
+from executor.execution.params import ExecutionParams
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
 from learning.model import PerceptModel
 

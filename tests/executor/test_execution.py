@@ -14,7 +14,8 @@ import numpy as np
 import pytest
 import umsgpack
 
-from executor.execution.pipeline import ExecutionParams, execute_task
+from executor.execution.params import ExecutionParams
+from executor.execution.pipeline import execute_task
 from executor.execution.verdicts import SUCCESSES
 from executor.motion.collision import Obstacle, SceneState
 from executor.motion.ik import top_down_pose

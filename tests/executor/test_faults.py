@@ -18,7 +18,8 @@ import math
 import numpy as np
 import pytest
 
-from executor.execution.pipeline import ExecutionParams, execute_task
+from executor.execution.params import ExecutionParams
+from executor.execution.pipeline import execute_task
 from executor.execution.verdicts import SUCCESSES
 from executor.teaching.recording import record_dataset
 from executor.teaching.teachers import load_teachers

@@ -13,7 +13,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from executor.execution.pipeline import ExecutionParams, execute_task
+from executor.execution.params import ExecutionParams
+from executor.execution.pipeline import execute_task
 from executor.execution.verdicts import SUCCESSES
 from executor.motion.placement import satisfies_placement
 from executor.world.diagram import build_world

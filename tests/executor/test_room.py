@@ -8,11 +8,12 @@ import dataclasses
 import numpy as np
 import pytest
 
-from executor.execution.pipeline import ExecutionParams, PlacementRules
+from executor.execution.params import ExecutionParams
 from executor.execution.results import ExecutionReport, ExecutionTiming, MovedAside, ObjectResult
 from executor.execution.room import Room, scene_room, true_region_candidates
 from executor.experiments import evaluation
 from executor.experiments.evaluation import EvaluationReport, scene_layout
+from executor.motion.placement_rules import PlacementRules
 from executor.world.layout import LayoutError, sample_layout
 from executor.world.scenario import load_scenario
 from executor.world.tasks import Region, polygon_signed_distance, rectangle
@@ -79,14 +80,25 @@ def test_an_evaluation_counts_the_objects_moved_aside_and_their_planning():
 # --- Scenes with room for their work.
 
 
+# Scenes are put down in thought with the executor's default rules, each spot deep enough
+# inside the true region to be graded clearly.
+PARAMS = ExecutionParams()
+DEPTH = PARAMS.thresholds.clearly_distance
+
+
+def _rules(scenario) -> PlacementRules:
+    return PlacementRules(scenario, PARAMS.placement, PARAMS.grasp)
+
+
 @pytest.fixture(scope="module")
 def world_t3():
     """The default world, its rules, and the first seed whose first T3 layout has a shelf
     too full for the green tea bag still on the table (seed 5 with today's layouts)."""
     scenario = load_scenario()
-    rules = PlacementRules(scenario, ExecutionParams())
+    rules = _rules(scenario)
     for seed in range(40):
-        room = scene_room(rules, sample_layout(scenario, np.random.default_rng(seed), task="T3"), "T3")
+        layout = sample_layout(scenario, np.random.default_rng(seed), task="T3")
+        room = scene_room(rules, layout, "T3", depth=DEPTH)
         if room.true_region < room.objects:
             return scenario, rules, seed
     raise AssertionError("no T3 layout of seeds 0-39 lacks room: the layouts no longer crowd the shelf")
@@ -95,12 +107,13 @@ def world_t3():
 def test_the_ground_truth_room_counts_the_true_work(world_t3):
     scenario, rules, full_seed = world_t3
     # T3's work is the green tea bag the layout leaves on the table (the other is on the shelf).
-    room = scene_room(rules, sample_layout(scenario, np.random.default_rng(full_seed), task="T3"), "T3")
+    layout = sample_layout(scenario, np.random.default_rng(full_seed), task="T3")
+    room = scene_room(rules, layout, "T3", depth=DEPTH)
     assert (room.objects, room.learned_region, room.true_region) == (1, 0, 0)
     # On an empty shelf every layout's work fits; the fill_target fault packs it full.
     filled = load_scenario(overrides="faults: {fill_target: true}")
-    room = scene_room(PlacementRules(filled, ExecutionParams()),
-                      sample_layout(filled, np.random.default_rng(0), task="T3"), "T3")
+    layout = sample_layout(filled, np.random.default_rng(0), task="T3")
+    room = scene_room(_rules(filled), layout, "T3", depth=DEPTH)
     assert room.objects == 1 and room.true_region == 0
 
 
@@ -108,7 +121,7 @@ def test_with_scenes_with_room_a_layout_without_room_is_set_aside_and_the_seed_d
     scenario, rules, full_seed = world_t3
     layout, redrawn = scene_layout(scenario, "T3", full_seed, scenes_with_room=True)
     assert redrawn >= 1
-    room = scene_room(rules, layout, "T3")
+    room = scene_room(rules, layout, "T3", depth=DEPTH)
     assert room.objects >= 1 and room.true_region == room.objects
     # The same seed draws the same scene; without --scenes-with-room it is the first layout.
     again, redrawn_again = scene_layout(scenario, "T3", full_seed, scenes_with_room=True)

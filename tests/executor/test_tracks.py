@@ -1,4 +1,4 @@
-"""Following objects between perceptions (`executor.execution.pipeline.match_tracks`).
+"""Following objects between perceptions (`executor.execution.tracks.match_tracks`).
 
 A grasp that slipped leaves the object where it was, where the hand was taking it, or
 somewhere on the way; the track must find it there, or the object is reported lost
@@ -10,7 +10,7 @@ the way to a relay came to rest on a tea bag 27 cm off it).
 
 import numpy as np
 
-from executor.execution.pipeline import Track, match_tracks
+from executor.execution.tracks import Track, match_tracks
 from perception.state import Belief, WorldState
 
 
