@@ -20,7 +20,7 @@ from executor.execution.simulate import hand_way, run_plan
 from executor.execution.state import Execution
 from executor.execution.tracks import Track, match_tracks
 from executor.motion.grasping import ObjectEstimate, grasp_candidates
-from executor.motion.placement import choose_placement
+from executor.motion.placement import Placement, choose_placement
 from executor.motion.planning import PlanningError
 from executor.world.footprints import Footprint, Support
 from executor.world.tasks import ShelfPose
@@ -52,11 +52,12 @@ def make_room(run: Execution, track: Track, tracks: list[Track], work: Sequence[
     others = [e for i, e in estimates.items() if i != target.belief_id]
     q_start = run.world.command_source.desired_state(run.context)[: len(run.q_home)]
     reasons = []
-    for blocker in blockers(run, target, bystanders, others, failure.stage, shelf, q_start):
+    for blocker, freed in blockers(run, target, bystanders, others, failure.stage, shelf, q_start):
         aside = by_id[blocker.belief_id]
-        keeps = None
         if failure.stage == "ik":
             keeps = keeps_grasp(run, target, blocker, others, shelf, q_start)
+        else:
+            keeps = keeps_spot(run, freed)
         t_plan = time.perf_counter()
         try:
             to_place = (track.belief.id,) + tuple(t.belief.id for t in run.pending if t.belief is not None)
@@ -91,13 +92,14 @@ def blockers(
     stage: str,
     shelf: ShelfPose,
     q_start: FloatArray,
-) -> list[ObjectEstimate]:
-    """The bystanders without which `target` would have what it lacked, best first: for
-    "place", a free spot in the goal's region where the bystander lies (the first in
-    activation order first); for "ik", a grasp that an arm reaches (the nearest first).
-    At most `PlacementParams.aside_candidates` are checked."""
+) -> list[tuple[ObjectEstimate, Placement | None]]:
+    """The bystanders without which `target` would have what it lacked, best first, each
+    with the spot its removal frees: for "place", a free spot in the goal's region where
+    the bystander lies (the first in activation order first); for "ik", a grasp that an
+    arm reaches (the nearest first; no spot). At most
+    `PlacementParams.aside_candidates` are checked."""
     pp = run.params.placement
-    found: list[tuple[float, ObjectEstimate]] = []
+    found: list[tuple[float, ObjectEstimate, Placement | None]] = []
     if stage == "place":
         support = target_support(run, shelf)
         candidates = goal_candidates(run, shelf)
@@ -126,7 +128,7 @@ def blockers(
                     **run.rules.fit(hand, obstacles, support, shelf))
             except PlanningError:
                 continue
-            found.append((next(k for k in near if candidates[k] is spot.candidate), bystander))
+            found.append((next(k for k in near if candidates[k] is spot.candidate), bystander, spot))
             if len(found) >= pp.aside_candidates:
                 break
     elif stage == "ik":
@@ -141,12 +143,24 @@ def blockers(
                 arm_options(run, target, grasps, shelf, q_start, obstacles)
             except ExecutionFailure:
                 continue
-            found.append((math.dist(bystander.p_W, target.p_W), bystander))
-    return [b for _, b in sorted(found, key=lambda f: f[0])]
+            found.append((math.dist(bystander.p_W, target.p_W), bystander, None))
+    return [(b, spot) for _, b, spot in sorted(found, key=lambda f: f[0])]
 
 
-def keeps_grasp(run: Execution, target: ObjectEstimate, blocker: ObjectEstimate,
-                others: list[ObjectEstimate], shelf: ShelfPose, q_start: FloatArray) -> Callable[[Footprint, Support], bool]:
+def keeps_spot(run: Execution, freed: Placement) -> Callable[[Footprint, Support], bool]:
+    """Whether a bystander put down at a spot keeps clear of the spot its removal freed
+    for the selected object (with the fingers' room): else it would be put back in the
+    way, as near where it lay as it can be."""
+    margin = run.params.placement.aside_margin
+
+    def keeps(placed: Footprint, support: Support) -> bool:
+        return support.name != freed.support.name or not placed.overlaps(freed.footprint, clearance=margin)
+
+    return keeps
+
+
+def keeps_grasp(run: Execution, target: ObjectEstimate, blocker: ObjectEstimate, others: list[ObjectEstimate],
+                shelf: ShelfPose, q_start: FloatArray) -> Callable[[Footprint, Support], bool]:
     """Whether `blocker`, put down at a spot, leaves `target` a grasp that an arm reaches."""
     grasps = grasp_candidates(target, run.params.grasp)
     around = tuple(o.obstacle() for o in others if o is not blocker)

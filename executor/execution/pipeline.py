@@ -196,21 +196,27 @@ def _attempt(
         ExecutionFailure: the stage and reason it could not be done.
     """
     moved: list[str] = []
+    # A bystander that slipped from the hand on its way out lies somewhere new: the object is
+    # tried again from a new perception, and that bystander may be moved again.
+    slipped: list[MovedAside] = []
     while True:
         try:
             _handle(run, track, tracks, state, outcome)
             return
         except ExecutionFailure as err:
-            if err.stage not in ("place", "ik") or len(moved) >= run.params.make_room:
-                raise
-            aside = make_room(run, track, tracks, work, err, tried=moved)
+            aside = None
+            if err.stage in ("place", "ik") and len(moved) + len(slipped) < run.params.make_room:
+                aside = make_room(run, track, tracks, work, err, tried=moved)
             if aside is None:
-                raise
+                if not slipped:
+                    raise
+                notes = "; ".join(f"moving {m.id} out of its way failed: {m.reason}" for m in slipped)
+                raise ExecutionFailure(err.stage, f"{err.reason}; {notes}") from None
             asides.append(aside)
-            moved.append(aside.id)
-            if aside.stage != "done":
-                raise ExecutionFailure(err.stage, f"{err.reason}; moving {aside.id} out of its way failed: "
-                                       f"{aside.reason}") from None
+            if aside.stage == "done":
+                moved.append(aside.id)
+            else:
+                slipped.append(aside)
         state = None
 
 
