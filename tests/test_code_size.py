@@ -18,6 +18,7 @@ ALLOWED: dict[str, str] = {
     "learning/concepts.py::ConceptLibrary": _NOT_YET_SPLIT,
     "learning/learner.py": _NOT_YET_SPLIT,
     "learning/learner.py::GoalLearner": _NOT_YET_SPLIT,
+    "perception/calibration.py::Calibration": _NOT_YET_SPLIT,
     "perception/pipeline.py::Perceiver": _NOT_YET_SPLIT,
 }
 

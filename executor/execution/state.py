@@ -97,7 +97,7 @@ def open_execution(
     task_spec = world.scenario.task(task)
     # The camera's injected faults draw from their own stream of the seed.
     camera = Camera(world, np.random.default_rng([seed, CAMERA_STREAM]))
-    perceiver = make_perceiver(world, context, camera=camera)
+    perceiver = make_perceiver(world)
     if replay is not None:
         replay.start()
     simulator = world.make_simulator(context)

@@ -1,10 +1,11 @@
-"""Perception against the simulator's ground truth: occlusion, metrics.
+"""Perception against the simulator's ground truth: the metrics of `grounded perception-report`.
 
-`evaluate_perception(...)` renders seeded random layouts, runs the pipeline on each
-(`executor.world.camera.make_perceiver`), matches the beliefs to the objects' true poses and
-measures what `grounded perception-report` prints (docs/design.md §3): recall, precision,
-location and size errors, corner counts, hue peaks, the pipeline's time per frame, and each
-percept's noise.
+The pipeline is set up as the rest of the executor sets it up (`executor.world.camera`),
+the ground truth comes from `executor.experiments.perception_truth`.
+`evaluate_perception(...)` renders seeded random layouts, runs the pipeline on each,
+matches the beliefs to the objects' true poses and measures what `grounded
+perception-report` prints (docs/design.md §3): recall, precision, location and size
+errors, corner counts, hue peaks, the pipeline's time per frame, and each percept's noise.
 
 Ground truth of the shape percepts is the percept of the exact footprint (rectangle or
 disc, `perception.features.polygon_shape`), so the size error measures perception, not
@@ -18,90 +19,52 @@ import time
 from collections.abc import Callable
 from typing import Any
 
-import cv2
 import numpy as np
 import numpy.typing as npt
 from pydrake.systems.framework import Context
 
-from executor.world.camera import CameraNoise, calibrate, match_beliefs, opencv_hue, perception_params
+from executor.experiments.perception_truth import (
+    CONTACT_SHARE,
+    FULLY_VISIBLE_SHARE,
+    Visibility,
+    footprint_polygon,
+    visible_shares,
+    with_contacts,
+)
+from executor.world.camera import (
+    CameraNoise,
+    calibrate,
+    match_beliefs,
+    opencv_hue,
+    perception_params,
+)
 from executor.world.diagram import World
 from executor.world.layout import Layout, sample_layout
-from executor.world.scenario import KindSpec, Scenario
+from executor.world.scenario import Scenario
 from executor.world.tasks import ShelfPose
 from perception.calibration import Calibration
-from perception.camera import CameraModel
 from perception.features import polygon_shape
 from perception.percepts import BASE_PERCEPTS, PerceptSet
-from perception.pipeline import Perceiver
+from perception.pipeline import EmptyTable, Perceiver
 from perception.state import WorldState
 
 FloatArray = npt.NDArray[np.float64]
 
-# An object is occluded when less than this share of its silhouette shows its own label.
+
+# `recall` counts the objects at least this share visible (`recall_all` every one in view).
 VISIBLE_SHARE = 0.9
+
+
+# The report's bins of visible share.
+VISIBILITY_BINS = ("100%", "50-100%", "under 50%")
+
+
+# The report's situations of an object.
+SITUATIONS = ("on the table, clear", "on the shelf", "against the shelf's side", "touching another object")
+
+
 # Runs of the pipeline per frame for its timing (the best one counts).
 TIMING_RUNS = 3
-
-
-def footprint_polygon(kind: KindSpec, X_WO: npt.ArrayLike, *, sides: int = 64) -> FloatArray:
-    """The exact outline (k, 2) on the table plane of an object resting on a face: a
-    rectangle for boxes and lying cylinders, a disc (as a `sides`-gon) for upright ones.
-    An object knocked over (its frame's z axis not the most vertical) rests on another
-    face: the rectangle of its two horizontal axes, or the disc of a cylinder on its end."""
-    X = np.asarray(X_WO, dtype=np.float64)
-    centre = X[:2, 3]
-    up = int(np.argmax(np.abs(X[2, :3])))
-    if up != 2:
-        axis = {"cylinder_z": 2, "cylinder_x": 0}.get(kind.shape)
-        if up == axis:
-            diameter = kind.size[(axis + 1) % 3]
-            angles = np.arange(sides) * 2.0 * math.pi / sides
-            return centre + 0.5 * diameter * np.column_stack([np.cos(angles), np.sin(angles)])
-        i, j = (k for k in range(3) if k != up)
-        hi, hj = 0.5 * kind.size[i] * X[:2, i], 0.5 * kind.size[j] * X[:2, j]
-        return centre + np.array([-hi - hj, hi - hj, hi + hj, -hi + hj])
-    if kind.shape == "cylinder_z":
-        angles = np.arange(sides) * 2.0 * math.pi / sides
-        return centre + 0.5 * kind.size[0] * np.column_stack([np.cos(angles), np.sin(angles)])
-    hx, hy = 0.5 * kind.size[0], 0.5 * kind.size[1]
-    corners = np.array([[-hx, -hy], [hx, -hy], [hx, hy], [-hx, hy]])
-    return centre + corners @ X[:2, :2].T
-
-
-def silhouette_points(kind: KindSpec, X_WO: npt.ArrayLike, *, sides: int = 32) -> FloatArray:
-    """Points (n, 3) in W whose projections' convex hull is the object's silhouette."""
-    X = np.asarray(X_WO, dtype=np.float64)
-    hx, hy, hz = 0.5 * np.asarray(kind.size, dtype=np.float64)
-    if kind.shape == "box":
-        local = np.array(list(itertools.product((-hx, hx), (-hy, hy), (-hz, hz))))
-    else:
-        angles = np.arange(sides) * 2.0 * math.pi / sides
-        c, s = np.cos(angles), np.sin(angles)
-        if kind.shape == "cylinder_z":
-            ring = np.column_stack([hx * c, hy * s])
-            local = np.vstack([np.column_stack([ring, np.full(sides, z)]) for z in (-hz, hz)])
-        else:
-            ring = np.column_stack([hy * c, hz * s])
-            local = np.vstack([np.column_stack([np.full(sides, x), ring]) for x in (-hx, hx)])
-    return local @ X[:3, :3].T + X[:3, 3]
-
-
-def visible_shares(
-    world: World, context: Context, camera: CameraModel, labels: npt.NDArray[np.int32]
-) -> dict[str, float]:
-    """Each placed object's share of its silhouette that the camera sees (by the label
-    image): 1 for a fully visible object, less when occluded or out of view."""
-    out = {}
-    for name, X in world.object_poses(context).items():
-        kind = world.scenario.kinds[world.scenario.object(name).kind]
-        uv = camera.project(silhouette_points(kind, X.GetAsMatrix4()))
-        hull = cv2.convexHull(np.rint(uv).astype(np.int32).reshape(-1, 1, 2))
-        expected = max(cv2.contourArea(hull), 1.0)
-        mask = np.zeros(labels.shape, np.uint8)
-        cv2.fillConvexPoly(mask, hull, 1)
-        seen = np.count_nonzero((labels == world.object_label(name)) & (mask > 0))
-        out[name] = float(min(1.0, seen / expected))
-    return out
 
 
 @dataclasses.dataclass(frozen=True)
@@ -112,7 +75,10 @@ class ObjectRecord:
         scene: the scene's index.
         name: the object's name; kind and colour as in the scenario.
         support: "table" or "shelf".
-        visible_share: share of its silhouette the camera sees.
+        visible_share: share of its silhouette the camera sees (`Visibility.share`).
+        in_view: some of its silhouette lies inside the image.
+        contact: what the report's layout slid it against: "shelf", another object's
+            name, or "" (clear of everything, as a seeded layout has it).
         true_xy: its true (x, y) in W; true_shelf_xy the same in the true shelf frame.
         true_width, true_height, true_area: the percepts of its exact footprint.
         hue_bin: the hue bin of its colour.
@@ -125,6 +91,8 @@ class ObjectRecord:
     colour: str
     support: str
     visible_share: float
+    in_view: bool
+    contact: str
     true_xy: tuple[float, float]
     true_shelf_xy: tuple[float, float]
     true_width: float
@@ -141,7 +109,24 @@ class ObjectRecord:
         return self.visible_share >= VISIBLE_SHARE
 
     @property
+    def visibility_bin(self) -> str:
+        """Which of `VISIBILITY_BINS` its visible share falls in."""
+        if self.visible_share >= FULLY_VISIBLE_SHARE:
+            return "100%"
+        return "50-100%" if self.visible_share >= 0.5 else "under 50%"
+
+    @property
+    def situation(self) -> str:
+        """Which of `SITUATIONS` it is in."""
+        if self.contact == "shelf":
+            return "against the shelf's side"
+        if self.contact:
+            return "touching another object"
+        return "on the shelf" if self.support == "shelf" else "on the table, clear"
+
+    @property
     def found(self) -> bool:
+        """A belief matched it (one-to-one: a blob of two objects matches only one)."""
         return self.values is not None
 
     def location_error(self) -> float:
@@ -181,6 +166,8 @@ def evaluate_perception(
     world: World | None = None,
     percepts: PerceptSet = BASE_PERCEPTS,
     noise: "CameraNoise | None" = None,
+    empty_table: EmptyTable | None = None,
+    contact_share: float = CONTACT_SHARE,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, Any], EvaluationData]:
     """Render `scenes` seeded random layouts, perceive each and compare with the truth.
@@ -195,9 +182,13 @@ def evaluate_perception(
         seed: seed of the layouts (scene i uses the i-th draw of one seeded generator).
         world: a world built from `scenario` (default: built here).
         percepts: the base percepts to compute.
-        noise: sensor noise added to every rendered frame (background frames included), as
-            a real camera has; None for the scenario's injected noise (`faults.pixel_noise`,
-            `faults.depth_noise`: none by default, the renderer's exact images).
+        noise: sensor noise added to every rendered frame, as a real camera has; None for
+            the scenario's injected noise (`faults.pixel_noise`, `faults.depth_noise`:
+            none by default, the renderer's exact images).
+        empty_table: frames of the empty table taken once for the session
+            (`empty_table_capture`), or None: the pipeline gets the calibration alone.
+        contact_share: the share of scenes with an object slid against the shelf's side,
+            and (drawn apart) with two objects slid together (`with_contacts`).
         progress: called with (scenes done, scenes) after each scene.
 
     Returns:
@@ -218,13 +209,17 @@ def evaluate_perception(
     # The sensor's own generator: layouts stay those of the seed with or without noise.
     sensor = CameraNoise(scenario.faults.pixel_noise, scenario.faults.depth_noise) if noise is None else noise
     noise_rng = np.random.default_rng([seed, 1])
+    # The contacts' own generator too: the seed's layouts are those of any contact share.
+    contact_rng = np.random.default_rng([seed, 2])
     data = EvaluationData()
     for scene in range(scenes):
-        layout = sample_layout(scenario, rng)
+        layout, contacts = with_contacts(scenario, sample_layout(scenario, rng), contact_rng, share=contact_share)
         world.apply_layout(context, layout)
-        background_rgb, background_depth = sensor.apply(*world.render_background(context), noise_rng)
-        perceiver = Perceiver(calibration, background_rgb, background_depth, percepts=percepts, params=params)
-        rgb, depth = sensor.apply(*world.render(context), noise_rng)
+        # A new perceiver per scene, as a recording or an execution makes one; it gets the
+        # session's calibration (and empty-table frames) and the scene's frames, nothing else.
+        perceiver = Perceiver(calibration, empty_table=empty_table, percepts=percepts, params=params)
+        exact_rgb, exact_depth = world.render(context)
+        rgb, depth = sensor.apply(exact_rgb, exact_depth, noise_rng)
         labels = world.render_labels(context)
         # The pipeline's own time: the first run straight after the render (caches cold),
         # and the best of that and two more, which leaves out what other processes on the
@@ -240,13 +235,15 @@ def evaluate_perception(
         data.frame_ms.append(min(runs))
         data.frame_cpu_ms.append(min(cpu))
         data.issues.extend(f"scene {scene}: {issue}" for issue in state.issues)
-        shares = visible_shares(world, context, camera, labels)
-        matches = _record_scene(data, scene, scenario, layout, state, shares, hue_bins)
+        shares = visible_shares(world, context, camera, labels, exact_depth)
+        matches = _record_scene(data, scene, scenario, layout, contacts, state, shares, hue_bins)
         _record_shelf(data, state, layout.shelf)
-        _record_unmoved(data, world, context, layout, perceiver, state, matches, rng, sensor, noise_rng)
+        _record_unmoved(data, world, context, layout, contacts, shares, perceiver, state, matches, rng, sensor,
+                        noise_rng)
         if progress is not None:
             progress(scene + 1, scenes)
     summary = summarise(data, scenes=scenes, seed=seed, scenario=scenario, calibration=calibration, percepts=percepts)
+    summary["background"] = perceiver.background
     summary["camera_noise"] = dataclasses.asdict(sensor)
     return summary, data
 
@@ -256,8 +253,9 @@ def _record_scene(
     scene: int,
     scenario: Scenario,
     layout: Layout,
+    contacts: dict[str, str],
     state: WorldState,
-    shares: dict[str, float],
+    shares: dict[str, Visibility],
     hue_bins: int,
 ) -> dict[str, str]:
     truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
@@ -280,7 +278,9 @@ def _record_scene(
                 kind=spec.kind,
                 colour=spec.colour,
                 support=support,
-                visible_share=shares.get(name, 0.0),
+                visible_share=shares[name].share if name in shares else 0.0,
+                in_view=shares[name].in_view if name in shares else False,
+                contact=contacts.get(name, ""),
                 true_xy=(float(X[0, 3]), float(X[1, 3])),
                 true_shelf_xy=tuple(float(v) for v in layout.shelf.to_shelf(np.asarray(X)[:2, 3])),
                 true_width=ideal.width,
@@ -310,6 +310,8 @@ def _record_unmoved(
     world: World,
     context: Context,
     layout: Layout,
+    contacts: dict[str, str],
+    shares: dict[str, Visibility],
     perceiver: Perceiver,
     state: WorldState,
     matches: dict[str, str],
@@ -317,7 +319,9 @@ def _record_unmoved(
     sensor: "CameraNoise",
     noise_rng: np.random.Generator,
 ) -> None:
-    """Take one object away, perceive again, and record how the others' percepts moved."""
+    """Take one object away, perceive again, and record how the others' percepts moved
+    (of the objects wholly visible and clear of the rest: one touching or hidden by the
+    removed one rightly changes)."""
     names = list(layout.poses)
     if len(names) < 2:
         return
@@ -333,7 +337,9 @@ def _record_unmoved(
     truths = {name: np.asarray(X)[:2, 3] for name, X in rest.poses.items()}
     after_matches = {name: belief_id for belief_id, name in match_beliefs(after.beliefs, truths).items()}
     for belief_id, name in matches.items():
-        if name == removed or name not in after_matches:
+        if name == removed or name not in after_matches or name in contacts:
+            continue
+        if name not in shares or shares[name].share < FULLY_VISIBLE_SHARE:
             continue
         before, later = state.belief(belief_id), after.belief(after_matches[name])
         for percept, value in before.values.items():
@@ -361,7 +367,9 @@ def _rate(hits: int, total: int) -> float | None:
 
 
 def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) -> dict[str, dict[str, Any]]:
-    """Each percept's measured noise, next to its threshold eps.
+    """Each percept's measured noise, next to its threshold eps, over the objects wholly
+    visible (`FULLY_VISIBLE_SHARE`) and clear of the others and of the shelf: a neighbour
+    or the shelf's edge cutting a footprint is no sensor noise.
 
     - Appearance percepts (width, height, corners, area, hue) should not change when an
       object moves: their noise is the distribution of ||v_i - v_j|| over pairs of
@@ -377,7 +385,7 @@ def percept_noise(data: EvaluationData, percepts: PerceptSet = BASE_PERCEPTS) ->
     count is a whole number compared with ||dv|| > eps: its recommendation is the largest
     change seen (at least 1), so that noise never counts as a change.
     """
-    found = [r for r in data.objects if r.found and r.visible and not r.merged]
+    found = [r for r in data.objects if r.found and r.visibility_bin == "100%" and not r.merged and not r.contact]
     kind_of = {r.name: r.kind for r in data.objects}
     out: dict[str, dict[str, Any]] = {}
     for name in percepts:
@@ -438,19 +446,28 @@ def summarise(
 ) -> dict[str, Any]:
     """The report's figures (JSON types only).
 
-    recall counts the objects the camera sees (not occluded, `VISIBLE_SHARE`); precision
-    the beliefs that match some object. Errors are over the matched visible objects.
+    `recall_all` counts every object in view, however little of it shows; `by_visibility`
+    the same by visible share (`VISIBILITY_BINS`); `recall` only the objects at least
+    `VISIBLE_SHARE` visible. Matching is one-to-one, so a blob of two touching objects is
+    one hit and one miss. `precision` counts the beliefs that match some object. The
+    errors, corner counts and hue peaks are over the hits of every visibility, except
+    beliefs flagged merged (perception says their percepts are no one object's; the
+    executor and the recorder do not use them).
     frame_ms_median is the median over frames of the pipeline's best of `TIMING_RUNS` runs
     on the frame; frame_ms_first_run_median that of the first run alone;
     frame_cpu_ms_median the processor time of the process during the best run (all its
     threads), which does not grow when other processes keep the processors busy.
     """
-    visible = [r for r in data.objects if r.visible]
-    found = [r for r in visible if r.found]
+    in_view = [r for r in data.objects if r.in_view]
+    visible = [r for r in in_view if r.visible]
+    hits = [r for r in in_view if r.found]
+    found = [r for r in hits if not r.merged]
     location = [r.location_error() for r in found]
     size = [r.size_error() for r in found]
     teabags = [r for r in found if r.kind == "teabag"]
     hue_ok = [int(np.argmax(r.values["hue"])) == r.hue_bin for r in found if "hue" in r.values]
+    by_visibility = {name: _group([r for r in in_view if r.visibility_bin == name]) for name in VISIBILITY_BINS}
+    by_situation = {name: _group([r for r in in_view if r.situation == name]) for name in SITUATIONS}
     kinds = {}
     for kind in sorted({r.kind for r in data.objects}):
         of_kind = [r for r in found if r.kind == kind]
@@ -458,8 +475,8 @@ def summarise(
             continue
         corners = [int(round(r.values["corners"][0])) for r in of_kind]
         kinds[kind] = {
-            "found": len(of_kind),
-            "visible": sum(r.kind == kind for r in visible),
+            "found": sum(r.kind == kind for r in hits),
+            "in_view": sum(r.kind == kind for r in in_view),
             "location_error_median_m": float(np.median([r.location_error() for r in of_kind])),
             "width_bias_m": float(np.mean([r.values["width"][0] - r.true_width for r in of_kind])),
             "height_bias_m": float(np.mean([r.values["height"][0] - r.true_height for r in of_kind])),
@@ -475,9 +492,13 @@ def summarise(
         "seed": seed,
         "scenes": scenes,
         "objects": len(data.objects),
+        "objects_in_view": len(in_view),
         "objects_visible": len(visible),
         "beliefs": data.beliefs,
-        "recall": _rate(len(found), len(visible)),
+        "recall_all": _rate(len(hits), len(in_view)),
+        "by_visibility": by_visibility,
+        "by_situation": by_situation,
+        "recall": _rate(sum(r.found for r in visible), len(visible)),
         "precision": _rate(data.beliefs - data.unmatched_beliefs, data.beliefs),
         "merged_beliefs": data.merged_beliefs,
         "location_error_median_m": _quantiles(location)["median"],
@@ -505,12 +526,25 @@ def summarise(
     return summary
 
 
-# The issue's acceptance figures: (key, comparison, bound).
+def _group(records: list[ObjectRecord]) -> dict[str, Any]:
+    """Recall, merged hits and location errors of some objects."""
+    errors = [r.location_error() for r in records if r.found and not r.merged]
+    return {
+        "objects": len(records),
+        "found": sum(r.found for r in records),
+        "merged": sum(r.found and r.merged for r in records),
+        "recall": _rate(sum(r.found for r in records), len(records)),
+        "location_error_median_m": _quantiles(errors)["median"],
+        "location_error_p95_m": _quantiles(errors)["p95"],
+    }
+
+
+# The acceptance figures (docs/design.md §3): (key, comparison, bound).
 TARGETS = (
-    ("recall", ">=", 0.98),
+    ("recall_all", ">=", 0.97),
     ("precision", ">=", 0.98),
-    ("location_error_median_m", "<=", 0.01),
-    ("location_error_p95_m", "<=", 0.02),
+    ("location_error_median_m", "<=", 0.005),
+    ("location_error_p95_m", "<=", 0.015),
     ("teabag_four_corners_rate", ">=", 0.95),
     ("hue_peak_accuracy", ">=", 0.99),
     ("frame_ms_median", "<=", 15.0),

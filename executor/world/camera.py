@@ -1,11 +1,14 @@
-"""The overhead camera as the robot reads it, and the perception pipeline set up for a scene.
+"""The overhead camera as the robot reads it, and the perception pipeline set up for a session.
 
-`make_perceiver(world, context)` is how the rest of the executor gets a perception
-pipeline for a scene: it calibrates the overhead camera to the table (the homography of
-record, `perception.calibration`) and renders the background frame of the fixtures at
-the scene's shelf pose. `Camera` adds the scenario's injected faults to the world's frames;
-`match_beliefs` pairs what perception saw with the simulator's objects (for grading and
-recording only, never for the robot's decisions).
+`make_perceiver(world)` is how the rest of the executor gets a perception pipeline: it
+calibrates the overhead camera to the table (the homography of record, with the table
+top's outline and the shelf's known box, `perception.calibration`) once for the session.
+It takes no scene: the pipeline sees a scene only through the frames it is given, as a
+real robot's camera would (no frame rendered with objects hidden or the shelf where the
+simulator knows it stands). `empty_table_capture` takes the frames of the empty table a
+person would take once at calibration. `Camera` adds the scenario's injected faults to the
+world's frames; `match_beliefs` pairs what perception saw with the simulator's objects (for
+grading and recording only, never for the robot's decisions).
 """
 
 import dataclasses
@@ -19,16 +22,20 @@ from scipy.optimize import linear_sum_assignment
 
 from executor.world.diagram import World
 from executor.world.scenario import Scenario
-from perception.calibration import Calibration, ShelfSpec
+from executor.world.tasks import ShelfPose
+from perception.calibration import Calibration, ShelfSpec, TableSpec
 from perception.percepts import BASE_PERCEPTS, PerceptSet
-from perception.pipeline import Perceiver, PerceptionParams
+from perception.pipeline import EmptyTable, Perceiver, PerceptionParams
 from perception.segmentation import SegmentationParams
 from perception.state import Belief
 
 FloatArray = npt.NDArray[np.float64]
 
+
 # A belief further than this from every object matches none (m).
 MATCH_GATE_M = 0.05
+
+
 # The hue window around the marker's colour in which the marker is searched (OpenCV units).
 MARKER_HUE_HALF_WIDTH = 10
 
@@ -49,6 +56,12 @@ def shelf_spec(scenario: Scenario) -> ShelfSpec:
     )
 
 
+def table_spec(scenario: Scenario) -> TableSpec:
+    """What perception knows of the scenario's table: its top's outline."""
+    t = scenario.table
+    return TableSpec(centre=(float(t.center_xy[0]), float(t.center_xy[1])), size=(float(t.size[0]), float(t.size[1])))
+
+
 def opencv_hue(rgb: npt.ArrayLike) -> float:
     """OpenCV's hue (0-180) of an RGB colour given in [0, 1]."""
     pixel = np.clip(np.rint(np.asarray(rgb, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8).reshape(1, 1, 3)
@@ -65,46 +78,52 @@ def perception_params(scenario: Scenario) -> PerceptionParams:
 
 
 def calibrate(world: World) -> Calibration:
-    """The overhead camera's calibration to the table plane, from the world's camera."""
+    """The overhead camera's calibration to the table plane, from the world's camera, with
+    the fixtures' known dimensions (the table top, the shelf and its marker)."""
     return Calibration.from_camera(
         world.camera_model(),
         world.scenario.table.top_z,
         shelf=shelf_spec(world.scenario),
+        table=table_spec(world.scenario),
     )
 
 
 def make_perceiver(
     world: World,
-    context: Context,
     *,
     calibration: Calibration | None = None,
     percepts: PerceptSet = BASE_PERCEPTS,
     params: PerceptionParams | None = None,
-    camera: "Camera | None" = None,
 ) -> Perceiver:
-    """A perception pipeline for the scene in `context`: its background frame is the
-    fixtures alone at the context's shelf pose (rendered now, objects hidden).
+    """A perception pipeline for the world's camera. It is given the session's
+    calibration and nothing of any scene: every scene reaches it only as the frames the
+    camera captures (`Camera.capture`, `World.render`).
 
     Args:
         world: the simulated world.
-        context: a root context holding the scene (the shelf where it stands).
         calibration: the camera's calibration (default: `calibrate(world)`).
         percepts: the base percepts to compute.
         params: pipeline parameters (default: `perception_params(world.scenario)`).
-        camera: the camera that takes the background frame, with its injected faults
-            (default: the renderer's exact frame).
     """
-    if camera is None:
-        background_rgb, background_depth = world.render_background(context)
-    else:
-        background_rgb, background_depth = camera.background(context)
     return Perceiver(
         calibrate(world) if calibration is None else calibration,
-        background_rgb,
-        background_depth,
         percepts=percepts,
         params=perception_params(world.scenario) if params is None else params,
     )
+
+
+# Where the shelf is put for the empty-table capture: off the table, out of the camera's view.
+SHELF_PUT_AWAY = ShelfPose(3.0, 3.0, 0.0)
+
+
+def empty_table_capture(world: World) -> EmptyTable:
+    """Frames of the empty table as a person would take them once at calibration: the
+    shelf carried away, no objects, the robot at home. They show no scene: the same
+    frames serve every scene of the session (`grounded perception-report --empty-table`)."""
+    context = world.create_context()
+    world.set_shelf_pose(context, SHELF_PUT_AWAY)
+    rgb, depth = world.render(context)
+    return EmptyTable(rgb, depth)
 
 
 def match_beliefs(
@@ -193,8 +212,3 @@ class Camera:
             self.lost += 1
             return None
         return self.noise.apply(*self.world.render(context), self.rng)
-
-    def background(self, context: Context) -> tuple[npt.NDArray[np.uint8], npt.NDArray[np.float32]]:
-        """The frame of the fixtures alone (see `World.render_background`), taken at
-        set-up: noisy like every frame, but never lost."""
-        return self.noise.apply(*self.world.render_background(context), self.rng)
