@@ -4,24 +4,13 @@ still to do, carried by other arms, each find a spot their arm reaches after it.
 import dataclasses
 import itertools
 
-import numpy as np
-import numpy.typing as npt
-
-from executor.execution.grasp import (
-    ArmOption,
-    Carrier,
-    carriers_of,
-    hand_of,
-    reaches_place,
-)
+from executor.execution.grasp import ArmOption, Carrier, carriers_of, hand_of, reaches_place
 from executor.execution.state import Execution
 from executor.motion.grasping import ObjectEstimate
 from executor.motion.placement import Placement, PlacementCandidate, choose_placement
 from executor.motion.planning import PlanningError
 from executor.world.footprints import Support
 from executor.world.tasks import ShelfPose
-
-FloatArray = npt.NDArray[np.float64]
 
 
 def arrange(

@@ -2,7 +2,6 @@
 manipulation sees them, and (for grading only) the simulator's names of the beliefs."""
 
 import numpy as np
-import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
 from executor.execution.params import ExecutionFailure
@@ -10,8 +9,6 @@ from executor.execution.state import Execution
 from executor.motion.grasping import GraspError, ObjectEstimate, estimate_object
 from executor.world.tasks import ShelfPose
 from perception.state import WorldState
-
-FloatArray = npt.NDArray[np.float64]
 
 
 def perceive(run: Execution) -> WorldState:
