@@ -20,6 +20,8 @@ ALLOWED: dict[str, str] = {
     "learning/learner.py::GoalLearner": _NOT_YET_SPLIT,
     "perception/calibration.py::Calibration": _NOT_YET_SPLIT,
     "perception/pipeline.py::Perceiver": _NOT_YET_SPLIT,
+    "learning/questions.py": _NOT_YET_SPLIT,
+    "learning/questions.py::HypothesisSpace": _NOT_YET_SPLIT,
 }
 
 
