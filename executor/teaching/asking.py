@@ -133,7 +133,7 @@ def observe_question_scene(
         return None
     context = world.create_context()
     world.apply_layout(context, layout)
-    perceiver = make_perceiver(world, context, calibration=recorder.calibration)
+    perceiver = make_perceiver(world, calibration=recorder.calibration)
     state = recorder.observe(context, perceiver)
     if state is None or not state.beliefs:
         return None
