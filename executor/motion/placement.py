@@ -11,7 +11,8 @@ counting each reason so a failure can say why.
 """
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -21,6 +22,10 @@ from executor.world.footprints import Footprint, Pose2, Support, from_frame, to_
 from learning.goal import GoalTerm
 
 FloatArray = npt.NDArray[np.float64]
+
+# `choose_placement` checks the geometry of this many candidates first, then twice as many
+# at a time, until one fits.
+FIRST_BATCH = 32
 
 
 @dataclasses.dataclass(frozen=True)
@@ -166,26 +171,27 @@ def choose_placement(
     rejected = {"collides": 0, "overhangs": 0, "unreachable": 0}
     if not candidates:
         raise PlanningError("place", "no free placement inside the goal's region (0 candidates)")
-    # The cheap geometry of every candidate at every turn at once; reachability (IK) is
+    # The cheap geometry of the candidates at every turn, a growing batch at a time in
+    # their order (the first free one is usually among the first); reachability (IK) is
     # asked, in order, only where the footprint is supported and free.
     P = np.array([c.p_W for c in candidates], dtype=np.float64).reshape(-1, 2)
-    support_of, supported, free = where_it_fits(
-        P, footprint, supports, obstacles, turns=turns, clearance=clearance, edge_margin=edge_margin, hand=hand,
-        hand_clearance=hand_clearance, hand_obstacles=hand_obstacles)
+    fits = _fits_in_order(P, footprint, supports, obstacles, first=FIRST_BATCH, turns=turns, clearance=clearance,
+                          edge_margin=edge_margin, hand=hand, hand_clearance=hand_clearance,
+                          hand_obstacles=hand_obstacles)
     # A candidate counts once, by the furthest test any of its turns reached.
     # The search gives up after `max_reach_checks` candidates whose last turn was out of reach.
     stages = ("overhangs", "collides", "unreachable")
     gave_up = 0
-    for i, cand in enumerate(candidates):
+    for cand, (support_index, supported, free) in zip(candidates, fits):
         reached = last = 0
         for j, turn in enumerate(turns):
-            if not supported[i, j]:
+            if not supported[j]:
                 last = 0
                 continue
-            if not free[i, j]:
+            if not free[j]:
                 reached, last = max(reached, 1), 1
                 continue
-            support = supports[support_of[i]]
+            support = supports[support_index]
             placed = footprint.moved(float(cand.p_W[0]), float(cand.p_W[1]), footprint.yaw + turn)
             if reachable is not None and not reachable(placed, support):
                 reached = last = 2
@@ -202,6 +208,21 @@ def choose_placement(
         + (f": {detail}" if detail else "")
         + ")",
     )
+
+
+def _fits_in_order(
+    P: FloatArray, footprint: Footprint, supports: Sequence[Support], obstacles: Sequence[Footprint], *,
+    first: int, **fit: Any,
+) -> Iterator[tuple[int, npt.NDArray[np.bool_], npt.NDArray[np.bool_]]]:
+    """`where_it_fits` of each point of P in order (its support's index, and per turn
+    whether it is supported and free), computed for `first` points, then twice as many,
+    and so on: each point's answer is its own, so a caller that stops early is spared the
+    rest."""
+    start, size = 0, first
+    while start < len(P):
+        stop = min(start + size, len(P))
+        yield from zip(*where_it_fits(P[start:stop], footprint, supports, obstacles, **fit))
+        start, size = stop, 2 * size
 
 
 @dataclasses.dataclass(frozen=True)

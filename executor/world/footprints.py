@@ -138,18 +138,42 @@ def where_it_fits(
         if rows.any():
             supported[rows] = _inside(P[rows], yaws, half, sup.top, edge_margin)
     free = np.ones_like(supported)
-    for obstacle in obstacles:
+    # An obstacle farther from every point than the two rectangles' circumscribed circles
+    # reach overlaps none of them at any turn: its test is skipped (the answer is the same).
+    for obstacle in _within_reach(P, obstacles, _radius(half, clearance), clearance):
         free &= ~_overlaps(P, yaws, half, obstacle, clearance)
     if hand is not None:
         hx, hy, h_length, h_width, h_yaw = hand
         h_half = np.array([h_length / 2, h_width / 2])
+        # The fingers' centre turns with the object around each point, math.hypot(hx, hy) off it.
+        near = _within_reach(P, obstacles if hand_obstacles is None else hand_obstacles,
+                             math.hypot(hx, hy) + _radius(h_half, hand_clearance), hand_clearance)
         for j, yaw in enumerate(yaws):
             # The fingers' centre at each point, turned with the object.
             c, s = math.cos(yaw), math.sin(yaw)
             centres = P + np.array([c * hx - s * hy, s * hx + c * hy])
-            for obstacle in obstacles if hand_obstacles is None else hand_obstacles:
+            for obstacle in near:
                 free[:, j] &= ~_overlaps(centres, np.array([yaw + h_yaw]), h_half, obstacle, hand_clearance)[:, 0]
     return support_of, supported, free
+
+
+def _radius(half: FloatArray, clearance: float) -> float:
+    """The circumscribed radius of a rectangle of half sides `half` grown by half the
+    clearance on every side, as `_overlaps` grows it."""
+    return math.hypot(half[0] + clearance / 2, half[1] + clearance / 2)
+
+
+def _within_reach(P: FloatArray, obstacles: Sequence[Footprint], reach: float, clearance: float) -> list[Footprint]:
+    """The obstacles whose circumscribed circle (grown as `_overlaps` grows it) comes
+    within `reach` of some point of P, with a micrometre to spare against rounding."""
+    if not len(P):
+        return []
+    near = []
+    for obstacle in obstacles:
+        gap = reach + _radius(np.array([obstacle.length / 2, obstacle.width / 2]), clearance) + 1e-6
+        if np.min(np.hypot(P[:, 0] - obstacle.x, P[:, 1] - obstacle.y)) <= gap:
+            near.append(obstacle)
+    return near
 
 
 def _axes(yaws: FloatArray) -> tuple[FloatArray, FloatArray]:

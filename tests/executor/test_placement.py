@@ -203,3 +203,55 @@ def test_a_candidate_counts_by_the_furthest_test_any_of_its_turns_reached():
         choose_placement(_line([0.0]), bag, [FLOOR], [neighbour], reachable=reach, turns=(0.0, math.pi / 2),
                          clearance=0.004)
     assert asked == [0.0]  # the turned pose never got as far as the reach test
+
+
+def test_the_geometry_taken_a_batch_at_a_time_is_the_geometry_of_all_at_once():
+    # choose_placement asks where_it_fits of a growing batch of candidates at a time: each
+    # candidate's answer must be, to the bit, what it is among all of them.
+    from executor.motion.placement import _fits_in_order
+    from executor.world.footprints import where_it_fits
+
+    rng = np.random.default_rng(2)
+    for _ in range(20):
+        fp = Footprint(0, 0, rng.uniform(0.02, 0.15), rng.uniform(0.02, 0.1), rng.uniform(-3, 3))
+        supports = [Support("shelf", Footprint(*rng.uniform(-0.05, 0.05, 2), 0.3, 0.25, rng.uniform(-3, 3)), 0.2),
+                    Support("table", Footprint(0, 0, 0.8, 0.6, 0.0), 0.0)]
+        obstacles = [Footprint(*rng.uniform(-0.3, 0.3, 2), *rng.uniform(0.02, 0.15, 2), rng.uniform(-3, 3))
+                     for _ in range(6)]
+        P = rng.uniform(-0.35, 0.35, size=(300, 2))
+        fit = {"turns": list(rng.uniform(-3, 3, size=5)), "clearance": 0.004, "edge_margin": 0.01,
+               "hand": (0.0, 0.0, 0.02, 0.12, math.pi / 2), "hand_clearance": 0.007, "hand_obstacles": obstacles[1:]}
+        support_of, supported, free = where_it_fits(P, fp, supports, obstacles, **fit)
+        rows = list(_fits_in_order(P, fp, supports, obstacles, first=7, **fit))
+        assert len(rows) == len(P)
+        for i, (support_index, supported_i, free_i) in enumerate(rows):
+            assert support_index == support_of[i]
+            assert np.array_equal(supported_i, supported[i]) and np.array_equal(free_i, free[i])
+
+
+def test_where_it_fits_says_what_the_footprint_tests_say_of_near_and_far_obstacles():
+    # Obstacles out of reach of every candidate are skipped: the answers must still be the
+    # footprint tests' for the object and for the fingers beside it.
+    from executor.world.footprints import where_it_fits
+
+    rng = np.random.default_rng(3)
+    fp = Footprint(0, 0, 0.1, 0.04, 0.3)
+    table = Support("table", Footprint(0, 0, 2.0, 2.0, 0.0), 0.0)
+    hand = (0.0, 0.0, 0.02, 0.1, math.pi / 2)
+    for _ in range(30):
+        obstacles = [Footprint(*rng.uniform(-0.6, 0.6, 2), *rng.uniform(0.02, 0.15, 2), rng.uniform(-3, 3))
+                     for _ in range(8)]
+        P = rng.uniform(-0.3, 0.3, size=(40, 2))
+        turns = [0.0, 1.0]
+        _, supported, free = where_it_fits(P, fp, [table], obstacles, turns=turns, clearance=0.004,
+                                           edge_margin=0.01, hand=hand, hand_clearance=0.007)
+        assert supported.all()
+        for i in range(len(P)):
+            for j, turn in enumerate(turns):
+                placed = fp.moved(P[i, 0], P[i, 1], fp.yaw + turn)
+                c, s = math.cos(placed.yaw), math.sin(placed.yaw)
+                fingers = Footprint(placed.x + c * hand[0] - s * hand[1], placed.y + s * hand[0] + c * hand[1],
+                                    hand[2], hand[3], placed.yaw + hand[4])
+                clear = not any(placed.overlaps(o, clearance=0.004) or fingers.overlaps(o, clearance=0.007)
+                                for o in obstacles)
+                assert free[i, j] == clear
