@@ -19,10 +19,11 @@ from pathlib import Path
 
 import pytest
 
+from executor import PROJECT_ROOT
 from executor.cli import main
-from executor.recording import Recorder, dataset_key, record_dataset
-from executor.scenario import PROJECT_ROOT, SCENARIOS_DIR, load_scenario
-from executor.teachers import load_teachers
+from executor.teaching.recording import Recorder, dataset_key, record_dataset
+from executor.teaching.teachers import load_teachers
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
 from learning import ConceptLibrary
 from learning.concepts import library_lock
 from learning.synthetic import make_demonstrations
@@ -349,7 +350,7 @@ def test_two_commands_started_together_on_one_out_one_is_refused(tmp_path, datas
 def test_demo_without_out_claims_a_new_timestamped_folder(tmp_path, monkeypatch):
     import argparse
 
-    from executor import run_folder
+    from executor.commands import run_folder
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setattr(run_folder.time, "strftime", lambda fmt, *_: fmt.replace("%Y%m%d-%H%M%S", "20260101-120000"))

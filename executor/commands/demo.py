@@ -45,16 +45,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import time
 
-    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.commands.execute import object_table
-    from executor.evaluation import run_scene
-    from executor.figures import concept_figure
+    from executor.experiments.evaluation import run_scene
+    from executor.experiments.figures import concept_figure
     from executor.progress import progress_bar
-    from executor.recording import Recorder
-    from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
-    from executor.teachers import load_teachers
-    from executor.teaching import teach_task, write_teaching
+    from executor.teaching.recording import Recorder
+    from executor.commands.run_folder import claim_out
+    from executor.world.scenario import load_scenario
+    from executor.teaching.teachers import load_teachers
+    from executor.teaching.teaching import teach_task, write_teaching
     from learning.concepts import ConceptLibrary
 
     if args.t5_demos < 1:

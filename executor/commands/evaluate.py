@@ -42,14 +42,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError
     from executor.commands.execute import execution_params, load_goal
-    from executor.evaluation import evaluate_task
-    from executor.goal_reach import UnreachableGoalError
-    from executor.layout import LayoutError
+    from executor.experiments.evaluation import evaluate_task
+    from executor.motion.goal_reach import UnreachableGoalError
+    from executor.world.layout import LayoutError
     from executor.progress import progress_bar
-    from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
+    from executor.commands.run_folder import claim_out
+    from executor.world.scenario import load_scenario
     from perception.files import write_json_atomic
 
     if args.scenes < 1:

@@ -42,7 +42,7 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
     """--goal, --library, --no-transfer, --time-step, --scenes-with-room and --leave-others, shared with
     `grounded evaluate`."""
     from executor.commands import options
-    from executor.evaluation import DEFAULT_TIME_STEP
+    from executor.experiments.evaluation import DEFAULT_TIME_STEP
 
     parser.add_argument(
         "--goal", default=None, metavar="FILE",
@@ -73,7 +73,7 @@ def add_goal_options(parser: argparse.ArgumentParser) -> None:
 
 def execution_params(args: argparse.Namespace) -> Any:
     """The execution's parameters from the command line (--leave-others)."""
-    from executor.execution import ExecutionParams
+    from executor.execution.params import ExecutionParams
 
     return ExecutionParams(make_room=0) if args.leave_others else ExecutionParams()
 
@@ -81,8 +81,8 @@ def execution_params(args: argparse.Namespace) -> Any:
 def require_task(scenario: Any, task: str) -> None:
     """The task must be the scenario's, and some object of the scenario must qualify for it
     (else no scene of it can be laid out, taught or executed)."""
-    from executor.cli import UserError
-    from executor.tasks import qualifies
+    from executor.commands.usage import UserError
+    from executor.world.tasks import qualifies
 
     if task not in scenario.tasks:
         raise UserError(f"unknown task {task!r}; the scenario's tasks are {', '.join(sorted(scenario.tasks))}")
@@ -98,7 +98,7 @@ def require_task(scenario: Any, task: str) -> None:
 
 def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, Any]]:
     """The goal to carry out and where it came from: --goal FILE, or taught now."""
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from learning.goal import TaskGoal
 
     require_task(scenario, args.task)
@@ -113,14 +113,14 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
             )
         return goal, {"goal": str(args.goal)}
     from executor.progress import progress_bar
-    from executor.run_folder import claim_out
-    from executor.teaching import source_library, teach_task
+    from executor.commands.run_folder import claim_out
+    from executor.teaching.teaching import source_library, teach_task
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
 
     sources = scenario.tasks[args.task].transfer_from
     library = ConceptLibrary.load(args.library) if args.library else None
-    # The --out folder is claimed before teaching, which takes a while (see executor.run_folder).
+    # The --out folder is claimed before teaching, which takes a while (see executor.commands.run_folder).
     claim_out(args)
     if library is not None:
         where = str(args.library)
@@ -143,12 +143,12 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
 
 
 def run(args: argparse.Namespace) -> int:
-    from executor.cli import EXIT_OK, EXIT_PARTIAL, UserError
-    from executor.evaluation import run_scene
-    from executor.goal_reach import UnreachableGoalError
-    from executor.layout import LayoutError
-    from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
+    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.experiments.evaluation import run_scene
+    from executor.motion.goal_reach import UnreachableGoalError
+    from executor.world.layout import LayoutError
+    from executor.commands.run_folder import claim_out
+    from executor.world.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
     goal, source = load_goal(args, scenario)

@@ -54,7 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     _register_questions(which)
 
 
-# The teach-execute protocol's defaults, as its help states them (executor.teach_execute
+# The teach-execute protocol's defaults, as its help states them (executor.experiments.teach_execute
 # holds them; that module imports Drake, which building the parser must not, and
 # tests/executor/test_teach_execute.py checks that the two agree).
 TEACH_EXECUTE_DEFAULTS = {"tasks": "T3,T4,T5", "demos": "1,2,3,5,all", "orderings": 3, "scenes": 3}
@@ -203,12 +203,12 @@ def run_questions_command(args: argparse.Namespace) -> int:
     """`grounded experiment questions`: questions.json, questions.png and a table."""
     import time
 
-    from executor.cli import UserError
-    from executor.questions_experiment import QuestionsConfig, run_questions
-    from executor.recording import DEFAULT_CACHE
-    from executor.run_folder import claim_out
-    from executor.scenario import SCENARIOS_DIR, load_scenario
-    from executor.teachers import load_teachers
+    from executor.commands.usage import UserError
+    from executor.experiments.questions_experiment import QuestionsConfig, run_questions
+    from executor.teaching.recording import DEFAULT_CACHE
+    from executor.commands.run_folder import claim_out
+    from executor.world.scenario import SCENARIOS_DIR, load_scenario
+    from executor.teaching.teachers import load_teachers
 
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")
     teachers = load_teachers(args.teachers_file)
@@ -276,12 +276,12 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from executor.cli import UserError
-    from executor.experiment import ExperimentConfig, run_experiment
-    from executor.recording import DEFAULT_CACHE
-    from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
-    from executor.teachers import load_teachers
+    from executor.commands.usage import UserError
+    from executor.experiments.experiment import ExperimentConfig, run_experiment
+    from executor.teaching.recording import DEFAULT_CACHE
+    from executor.commands.run_folder import claim_out
+    from executor.world.scenario import load_scenario
+    from executor.teaching.teachers import load_teachers
 
     scenario = load_scenario(args.scenario)
     teachers = load_teachers(args.teachers_file)
@@ -338,11 +338,11 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from executor.cli import UserError
-    from executor.execution import ExecutionParams
-    from executor.scenario import load_scenario
-    from executor.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
-    from executor.teachers import load_teachers
+    from executor.commands.usage import UserError
+    from executor.execution.params import ExecutionParams
+    from executor.world.scenario import load_scenario
+    from executor.experiments.teach_execute import TeachExecuteConfig, parse_demos, run_teach_execute
+    from executor.teaching.teachers import load_teachers
 
     scenario = load_scenario(args.scenario)
     teachers = load_teachers(args.teachers_file)
@@ -368,7 +368,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
         raise UserError(str(err)) from None
     params = ExecutionParams(make_room=0) if args.leave_others else ExecutionParams()
     from executor.progress import progress_bar
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
 
     claim_out(args)
     start = time.perf_counter()
@@ -397,11 +397,11 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from executor.cli import UserError
-    from executor.generalisation import GeneralisationConfig, run_generalisation
-    from executor.recording import DEFAULT_CACHE
-    from executor.scenario import SCENARIOS_DIR, load_scenario
-    from executor.teachers import load_teachers
+    from executor.commands.usage import UserError
+    from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
+    from executor.teaching.recording import DEFAULT_CACHE
+    from executor.world.scenario import SCENARIOS_DIR, load_scenario
+    from executor.teaching.teachers import load_teachers
 
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")
     extra = Path(args.teachers_file) if args.teachers_file else SCENARIOS_DIR / "unusual_teachers.yaml"
@@ -423,7 +423,7 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
         if unknown or not tasks:
             raise UserError(f"--tasks {args.tasks}: unknown tasks {unknown}; the scenario's tasks are "
                             f"{', '.join(scenario.tasks)}")
-    from executor.run_folder import claim_out
+    from executor.commands.run_folder import claim_out
 
     claim_out(args)
     start = time.perf_counter()

@@ -51,22 +51,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
 
     if args.scenes < 1:
         raise UserError(f"--scenes {args.scenes} must be at least 1")
     if args.out.exists() and not args.out.is_dir():
         raise UserError(f"--out {args.out} is a file; give a folder for perception.json")
 
-    from executor.perception_eval import (
-        CameraNoise,
-        calibrate,
-        empty_table_capture,
-        evaluate_perception,
-    )
-    from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
-    from executor.world import build_world
+    from executor.commands.run_folder import claim_out
+    from executor.experiments.perception_eval import evaluate_perception
+    from executor.world.camera import CameraNoise, calibrate, empty_table_capture
+    from executor.world.diagram import build_world
+    from executor.world.scenario import load_scenario
     from perception.files import write_json_atomic
 
     try:

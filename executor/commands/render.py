@@ -36,11 +36,11 @@ def run(args: argparse.Namespace) -> int:
     import cv2
     import numpy as np
 
-    from executor.cli import UserError
-    from executor.layout import LayoutError, sample_layout
-    from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
-    from executor.world import build_world
+    from executor.commands.usage import UserError
+    from executor.world.layout import LayoutError, sample_layout
+    from executor.commands.run_folder import claim_out
+    from executor.world.scenario import load_scenario
+    from executor.world.diagram import build_world
     from perception.files import write_bytes_atomic, write_json_atomic
 
     scenario = load_scenario(args.scenario)

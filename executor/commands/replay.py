@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     import json
     from pathlib import Path
 
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
 
     folder = Path(args.dir)
     replay = folder / "replay.html"
@@ -80,10 +80,11 @@ def _live(document: dict, goal_path) -> int:
 
     from pydrake.geometry import Meshcat
 
-    from executor.evaluation import SCENES_WITH_ROOM, scene_layout
-    from executor.execution import ExecutionParams, execute_task
-    from executor.scenario import load_scenario
-    from executor.world import build_world
+    from executor.experiments.evaluation import SCENES_WITH_ROOM, scene_layout
+    from executor.execution.params import ExecutionParams
+    from executor.execution.pipeline import execute_task
+    from executor.world.scenario import load_scenario
+    from executor.world.diagram import build_world
     from learning.goal import TaskGoal
 
     scenario = load_scenario(document.get("scenario"))

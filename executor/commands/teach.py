@@ -70,7 +70,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def _answerer(args: argparse.Namespace, scenario, out):
     """Who answers --ask's questions, from --answer, --answers-file and --wrong-answers."""
-    from executor.asking import ReplayAnswerer, SimulatedTeacher, TerminalAnswerer
+    from executor.teaching.asking import ReplayAnswerer, SimulatedTeacher, TerminalAnswerer
 
     kind = args.answer or ("replay" if args.answers_file else "teacher")
     if kind == "replay":
@@ -81,7 +81,7 @@ def _answerer(args: argparse.Namespace, scenario, out):
 
 
 def _check_asking(args: argparse.Namespace, scenario) -> None:
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
 
     asking = ("--answer", args.answer), ("--answers-file", args.answers_file), ("--wrong-answers", args.wrong_answers)
     if args.ask < 0:
@@ -111,13 +111,13 @@ def _check_asking(args: argparse.Namespace, scenario) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from executor.cli import UserError
+    from executor.commands.usage import UserError
     from executor.progress import progress_bar
     from executor.commands.execute import require_task
-    from executor.run_folder import claim_out
-    from executor.scenario import load_scenario
-    from executor.teachers import load_teachers
-    from executor.teaching import teach_task, with_merged_ids, write_teaching
+    from executor.commands.run_folder import claim_out
+    from executor.world.scenario import load_scenario
+    from executor.teaching.teachers import load_teachers
+    from executor.teaching.teaching import teach_task, with_merged_ids, write_teaching
     from learning.concepts import ConceptLibrary
     from learning.learner import NoUsableDemonstrationsError
     from perception.percepts import BASE_PERCEPTS
@@ -151,7 +151,7 @@ def run(args: argparse.Namespace) -> int:
     try:
         with progress_bar(f"teaching {args.task}", enabled=dataset is None) as update:
             if args.ask:
-                from executor.asking import AskingError, teach_asking
+                from executor.teaching.asking import AskingError, teach_asking
 
                 answerer = _answerer(args, scenario, out)
                 try:
@@ -195,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
                          "meanwhile; the goal keeps their models")
     paths = write_teaching(result, out)
     if asked is not None:
-        from executor.asking import write_questions
+        from executor.teaching.asking import write_questions
 
         paths.update(write_questions(result, asked, out))
     paths["dataset"] = result.dataset.save(out / f"dataset_{args.task}.json")

@@ -9,7 +9,10 @@ import shutil
 import numpy as np
 import pytest
 
-from executor.asking import (
+from executor.cli import main
+from executor.commands.experiment import QUESTIONS_DEFAULTS
+from executor.experiments.questions_experiment import QuestionsConfig, run_questions
+from executor.teaching.asking import (
     QuestionScene,
     ReplayAnswerer,
     ReplayMismatch,
@@ -17,12 +20,9 @@ from executor.asking import (
     TerminalAnswerer,
     true_answer,
 )
-from executor.cli import main
-from executor.commands.experiment import QUESTIONS_DEFAULTS
-from executor.questions_experiment import QuestionsConfig, run_questions
-from executor.scenario import SCENARIOS_DIR, load_scenario
-from executor.tasks import ShelfPose
-from executor.teachers import load_teachers
+from executor.teaching.teachers import load_teachers
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.world.tasks import ShelfPose
 from learning.goal import CRITERION, EXPECTATION, TaskGoal
 from learning.questions import FEATURE, LABEL, NO, SKIP, YES, Question
 from perception.state import Belief, WorldState

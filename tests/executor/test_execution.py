@@ -14,14 +14,17 @@ import numpy as np
 import pytest
 import umsgpack
 
-from executor.execution import ExecutionParams, execute_task
-from executor.ik import top_down_pose
-from executor.layout import Layout
-from executor.motion import Move, Obstacle, PlanningScene, SceneState, plan_motion
-from executor.scenario import SCENARIOS_DIR, load_scenario
-from executor.tasks import ShelfPose, satisfies
-from executor.verdicts import SUCCESSES
-from executor.world import build_world
+from executor.execution.params import ExecutionParams
+from executor.execution.pipeline import execute_task
+from executor.execution.verdicts import SUCCESSES
+from executor.motion.collision import Obstacle, SceneState
+from executor.motion.ik import top_down_pose
+from executor.motion.moves import Move, plan_motion
+from executor.motion.scene import PlanningScene
+from executor.world.diagram import build_world
+from executor.world.layout import Layout
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.world.tasks import ShelfPose, satisfies
 from tests.executor.browser import assert_scene_drawn
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
@@ -68,7 +71,7 @@ def run(scenario, goal, layout, tmp_path_factory):
     """Execute T2 on the layout with a Meshcat recording; the world's final state too."""
     from pydrake.geometry import Meshcat
 
-    from executor.replay import ReplayRecorder
+    from executor.execution.replay import ReplayRecorder
 
     meshcat = Meshcat()
     world = build_world(scenario, meshcat=meshcat)

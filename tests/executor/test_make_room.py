@@ -13,12 +13,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from executor.execution import ExecutionParams, execute_task
-from executor.layout import sample_layout
-from executor.placement import satisfies_placement
-from executor.scenario import load_scenario
-from executor.verdicts import SUCCESSES
-from executor.world import build_world
+from executor.execution.params import ExecutionParams
+from executor.execution.pipeline import execute_task
+from executor.execution.verdicts import SUCCESSES
+from executor.motion.placement import satisfies_placement
+from executor.world.diagram import build_world
+from executor.world.layout import sample_layout
+from executor.world.scenario import load_scenario
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
 
@@ -82,7 +83,7 @@ def test_a_bystander_on_the_goals_support_is_pushed_along_it_when_nothing_off_it
     table outside hE's region has no free spot for the book. It is moved along the shelf
     instead, to a spot that leaves room for both markers, and the first is placed. The goal
     is the true predicate's, so that the scene tests making room, not what was learned."""
-    from executor.evaluation import scene_layout
+    from executor.experiments.evaluation import scene_layout
 
     scenario = load_scenario()
     world = build_world(scenario, time_step=0.005)

@@ -7,11 +7,13 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from executor.ik import top_down_pose
-from executor.motion import HeldObject, Move, Obstacle, PlanningScene, SceneState, plan_motion
-from executor.planning import PlanningError, first_collision_batch
-from executor.scenario import load_scenario
-from executor.tasks import ShelfPose
+from executor.motion.collision import HeldObject, Obstacle, SceneState
+from executor.motion.ik import top_down_pose
+from executor.motion.moves import Move, plan_motion
+from executor.motion.planning import PlanningError, first_collision_batch
+from executor.motion.scene import PlanningScene
+from executor.world.scenario import load_scenario
+from executor.world.tasks import ShelfPose
 
 
 @pytest.fixture(scope="module")

@@ -17,15 +17,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from executor.execution import execute_task
-from executor.experiment import heldout_accuracy
-from executor.layout import Layout
-from executor.perception_eval import calibrate
-from executor.recording import Recorder, record_dataset
-from executor.scenario import SCENARIOS_DIR, load_scenario
-from executor.tasks import ShelfPose
-from executor.teachers import load_teachers
-from executor.world import World, build_world
+from executor.execution.pipeline import execute_task
+from executor.experiments.experiment import heldout_accuracy
+from executor.teaching.recording import Recorder, record_dataset
+from executor.teaching.teachers import load_teachers
+from executor.world.camera import calibrate
+from executor.world.diagram import World, build_world
+from executor.world.layout import Layout
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.world.tasks import ShelfPose
 from perception.pipeline import Perceiver
 from tests.executor.goal_fixtures import ground_truth_goal_fixture
 
@@ -139,11 +139,11 @@ def test_a_background_frame_wired_back_would_be_caught(monkeypatch, small):
 
 
 def test_no_product_code_renders_labels_or_hides_objects_to_perceive():
-    # Labels are the metrics' (executor/perception_eval.py) alone; objects are hidden only
-    # by the world's own layout handling.
+    # Labels are the metrics' (executor/experiments/perception_eval.py) alone; objects are
+    # hidden only by the world's own layout handling.
     allowed = {
-        "render_labels": {"executor/world.py", "executor/perception_eval.py"},
-        "hide_objects": {"executor/world.py"},
+        "render_labels": {"executor/world/diagram.py", "executor/experiments/perception_eval.py"},
+        "hide_objects": {"executor/world/diagram.py"},
     }
     found: dict[str, set[str]] = {name: set() for name in (*allowed, "render_background")}
     for package in ("executor", "perception"):

@@ -5,12 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from executor.layout import sample_layout
-from executor.recording import Recorder, record_dataset
-from executor.scenario import SCENARIOS_DIR, ScenarioError, load_scenario
-from executor.tasks import satisfies
-from executor.teachers import NothingToDemonstrate, TeacherProfile, choose_object, choose_target, load_teachers
-from executor.teaching import teach_task, write_teaching
+from executor.teaching.recording import Recorder, record_dataset
+from executor.teaching.teachers import NothingToDemonstrate, TeacherProfile, choose_object, choose_target, load_teachers
+from executor.teaching.teaching import teach_task, write_teaching
+from executor.world.layout import sample_layout
+from executor.world.scenario import SCENARIOS_DIR, load_scenario
+from executor.world.tasks import satisfies
+from executor.world.typed_yaml import ScenarioError
 from learning import ConceptLibrary, TaskGoal
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
@@ -69,7 +70,8 @@ def test_target_lands_in_the_region_near_the_preferred_spot(scenario):
     # Among other objects the spot stays clear of them.
     others = [o for o in objects if o is not moved]
     X = choose_target(moved, others, "T2", scenario, layout.shelf, TeacherProfile(name="t"), rng)
-    from executor.layout import convex_distance, footprint
+    from executor.world.footprints import convex_distance
+    from executor.world.layout import footprint
 
     outline = footprint(scenario.kinds["teabag"], X[:2, 3], math.atan2(X[1, 0], X[0, 0]))
     for o in others:
@@ -107,6 +109,14 @@ def test_recorded_demonstrations_are_usable_seeded_and_cached(scenario, recorder
     assert again.to_json() == ds.to_json()
 
 
+def test_the_dataset_cache_keys_on_files_that_exist():
+    # A source moved without its glob would leave the cache blind to its changes.
+    from executor import PROJECT_ROOT
+    from executor.teaching.recording import _SOURCES
+
+    assert all(list(PROJECT_ROOT.glob(pattern)) for pattern in _SOURCES), _SOURCES
+
+
 def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
     library = ConceptLibrary()
     result = teach_task("T1", scenario=scenario, seed=1, library=library, transfer=False, teacher_names=["ann"],
@@ -123,8 +133,8 @@ def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
 
 
 def test_a_teacher_with_no_free_spot_first_clears_objects_the_task_does_not_concern():
-    from executor.tasks import qualifies, rests_in, true_region
-    from executor.teachers import make_room
+    from executor.world.tasks import qualifies, rests_in, true_region
+    from executor.teaching.teachers import make_room
 
     scenario = load_scenario(SCENARIOS_DIR / "generalisation.scenario.yaml")
     hugger = next(t for t in load_teachers(SCENARIOS_DIR / "unusual_teachers.yaml").teachers if t.name == "hugger")
@@ -150,8 +160,8 @@ def test_a_teacher_with_no_free_spot_first_clears_objects_the_task_does_not_conc
 
 
 def test_a_layout_that_cannot_be_drawn_drops_one_demonstration(scenario, recorder, monkeypatch):
-    import executor.recording as recording
-    from executor.layout import LayoutError
+    import executor.teaching.recording as recording
+    from executor.world.layout import LayoutError
     from perception.state import DroppedDemonstration
 
     def undrawable(*args, **kwargs):

@@ -7,11 +7,13 @@ import math
 import numpy as np
 import pytest
 
-from executor import perception_eval
 from executor.cli import main
-from executor.layout import sample_layout
-from executor.scenario import load_scenario
-from executor.world import build_world
+from executor.experiments import perception_truth
+from executor.world.camera import empty_table_capture, make_perceiver, match_beliefs, opencv_hue
+from executor.world.diagram import build_world
+from executor.world.layout import sample_layout
+from executor.world.scenario import load_scenario
+from perception.features import polygon_shape
 
 REQUIRED = (
     "scenes",
@@ -46,7 +48,7 @@ def scenes(world, scenario):
     for seed in (11, 12, 13):
         layout = sample_layout(scenario, np.random.default_rng(seed))
         world.apply_layout(context, layout)
-        perceiver = perception_eval.make_perceiver(world)
+        perceiver = make_perceiver(world)
         out.append((layout, perceiver.perceive(*world.render(context))))
     return out
 
@@ -59,13 +61,13 @@ def contact_scenes(world, scenario):
     context = world.create_context()
     rng = np.random.default_rng(7)
     for seed in range(21, 27):
-        layout, contacts = perception_eval.with_contacts(
+        layout, contacts = perception_truth.with_contacts(
             scenario, sample_layout(scenario, np.random.default_rng(seed)), rng, share=1.0
         )
         world.apply_layout(context, layout)
         rgb, depth = world.render(context)
-        shares = perception_eval.visible_shares(world, context, world.camera_model(), world.render_labels(context), depth)
-        out.append((layout, contacts, shares, perception_eval.make_perceiver(world).perceive(rgb, depth)))
+        shares = perception_truth.visible_shares(world, context, world.camera_model(), world.render_labels(context), depth)
+        out.append((layout, contacts, shares, make_perceiver(world).perceive(rgb, depth)))
     return out
 
 
@@ -73,7 +75,7 @@ def test_every_object_is_found_within_a_centimetre(scenes, scenario):
     errors, offsets = [], []
     for layout, state in scenes:
         truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
-        matches = perception_eval.match_beliefs(state.beliefs, truths)
+        matches = match_beliefs(state.beliefs, truths)
         assert len(state) == len(truths) == len(matches), state.issues
         assert not any(b.merged for b in state)
         for belief_id, name in matches.items():
@@ -94,17 +96,17 @@ def test_shape_colour_height_and_shelf(scenes, scenario):
         truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
         # An object partly hidden behind the shelf's edge has a cut footprint (and says so).
         hidden = {issue.split()[1] for issue in state.issues if "partly hidden" in issue}
-        for belief_id, name in perception_eval.match_beliefs(state.beliefs, truths).items():
+        for belief_id, name in match_beliefs(state.beliefs, truths).items():
             if belief_id in hidden:
                 continue
             belief, spec = state.belief(belief_id), scenario.object(name)
             kind = scenario.kinds[spec.kind]
             X = np.asarray(layout.poses[name])
-            ideal = perception_eval.polygon_shape(perception_eval.footprint_polygon(kind, X))
+            ideal = polygon_shape(perception_truth.footprint_polygon(kind, X))
             assert belief["width"][0] == pytest.approx(ideal.width, abs=0.003), name
             assert belief["height"][0] == pytest.approx(ideal.height, abs=0.003), name
             assert belief["corners"][0] in ((7, 8) if kind.shape == "cylinder_z" else (4,)), name
-            hue_bin = int(perception_eval.opencv_hue(scenario.colours[spec.colour]) * 16 // 180)
+            hue_bin = int(opencv_hue(scenario.colours[spec.colour]) * 16 // 180)
             assert int(np.argmax(belief["hue"])) == hue_bin, name
             top = X[2, 3] + 0.5 * kind.size[2] - scenario.table.top_z
             assert belief.top_height == pytest.approx(top, abs=0.003), name
@@ -115,7 +117,7 @@ def test_objects_against_the_shelf_and_touching_each_other(contact_scenes, scena
     against, touching, hidden = 0, 0, 0
     for layout, contacts, shares, state in contact_scenes:
         truths = {name: np.asarray(X)[:2, 3] for name, X in layout.poses.items()}
-        matches = {name: b for b, name in perception_eval.match_beliefs(state.beliefs, truths).items()}
+        matches = {name: b for b, name in match_beliefs(state.beliefs, truths).items()}
         # Only objects: the shelf's top and sides are never a belief of their own.
         assert len(state) == len(matches), state.issues
         for name, other in contacts.items():
@@ -175,7 +177,7 @@ def test_perception_report_writes_the_figures(tmp_path, capsys):
 
 def test_the_report_with_an_empty_table_capture(tmp_path, world, scenario):
     # The capture is of the bare table: where the shelf stands in every scene, the table.
-    capture = perception_eval.empty_table_capture(world)
+    capture = empty_table_capture(world)
     camera = world.camera_model()
     centre = np.r_[scenario.shelf.default_pose[:2], scenario.table.top_z]
     u, v = np.round(camera.project(centre)).astype(int)
