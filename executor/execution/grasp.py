@@ -111,6 +111,16 @@ def grasp_option(
         return None, f"{arm} pre-grasp: {pre.reason}"
     at = run.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=pre.q, opening=grasp.opening,
                              state=without_target, restarts=0)
+    if not at.success and at.reason.startswith("no configuration"):
+        # At the edge of the arm's reach, the posture found for the pre-grasp may have no
+        # way down: search the grasp pose on its own, then the pre-grasp from it.
+        at = run.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=q_seed, opening=grasp.opening,
+                                 state=without_target)
+        if at.success:
+            pre = run.scene.solve_ik(arm, grasp.pregrasp(gp), shelf=shelf, q_seed=at.q, opening=grasp.opening,
+                                      state=with_target, restarts=0)
+            if not pre.success:
+                return None, f"{arm} pre-grasp above the grasp: {pre.reason}"
     if not at.success:
         return None, f"{arm} grasp: {at.reason}"
     lift = run.scene.solve_ik(arm, grasp.lifted(gp), shelf=shelf, q_seed=at.q,

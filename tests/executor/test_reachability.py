@@ -81,3 +81,34 @@ def test_ik_failure_says_why(scenario, ik):
     assert not far.success and far.q is None and "out of reach" in far.reason
     inside_shelf = ik.solve("left", top_down_pose([0.34, 0.0, 0.80], 0.0))
     assert not inside_shelf.success and "clearance" in inside_shelf.reason
+
+
+def test_an_object_at_the_edge_of_reach_is_grasped_by_the_arm_that_reaches_it():
+    """T1's scene of seed 5: the red marker lies at (0.44, -0.35), where the right arm's
+    posture found for the pre-grasp has no way down to the grasp. The grasp pose is
+    then searched on its own, and the pre-grasp from it: the right arm takes it."""
+    from executor.execution.grasp import arm_options
+    from executor.execution.params import ExecutionParams
+    from executor.execution.perceive import object_estimates, perceive, shelf_of, truth_names
+    from executor.execution.state import open_execution
+    from executor.experiments.evaluation import scene_layout
+    from executor.motion.grasping import grasp_candidates
+    from executor.motion.scene import PlanningScene
+    from executor.world.diagram import build_world
+    from tests.executor.goal_fixtures import ground_truth_goal_fixture
+
+    scenario = load_scenario()
+    world = build_world(scenario, time_step=0.005)
+    goal = ground_truth_goal_fixture(world, "T1", seed=1)
+    context = world.create_context()
+    world.apply_layout(context, scene_layout(scenario, "T1", 5)[0])
+    run = open_execution(world, context, goal, "T1", seed=5, params=ExecutionParams(),
+                         scene=PlanningScene(scenario, seed=5), replay=None)
+    state = perceive(run)
+    shelf = shelf_of(run, state)
+    names = {name: belief_id for belief_id, name in truth_names(run, state).items()}
+    estimate = object_estimates(run, state, shelf)[names["marker_red"]]
+    assert estimate.p_W == pytest.approx((0.443, -0.348), abs=0.01)
+    q_start = world.command_source.desired_state(context)[: len(run.q_home)]
+    options = arm_options(run, estimate, grasp_candidates(estimate, run.params.grasp), shelf, q_start, (), set())
+    assert "right" in {o.arm for o in options}
