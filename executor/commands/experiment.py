@@ -57,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 # The teach-execute protocol's defaults, as its help states them (executor.experiments.teach_execute
 # holds them; that module imports Drake, which building the parser must not, and
 # tests/executor/test_teach_execute.py checks that the two agree).
-TEACH_EXECUTE_DEFAULTS = {"tasks": "T3,T4,T5", "demos": "1,2,3,5,all", "orderings": 3, "scenes": 3}
+TEACH_EXECUTE_DEFAULTS = {"tasks": "T3,T4,T5", "demos": "1,2,3,5,all", "orderings": 2, "scenes": 2}
 
 
 def _register_teach_execute(which: argparse._SubParsersAction) -> None:

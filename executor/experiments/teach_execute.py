@@ -61,8 +61,8 @@ class TeachExecuteConfig:
 
     tasks: tuple[str, ...] = ("T3", "T4", "T5")
     demos: tuple[int | None, ...] = (1, 2, 3, 5, None)
-    orderings: int = 3
-    scenes: int = 3
+    orderings: int = 2
+    scenes: int = 2
     seed: int = 0
     teacher_names: tuple[str, ...] | None = None
     per_teacher: int | None = None
