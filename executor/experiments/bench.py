@@ -20,15 +20,22 @@ Sections (`--only NAME`, repeatable):
   KinematicTrajectoryOptimization (executor.motion.trajopt): success, time, and the least
   clearance on a dense check of each path.
 
-Figures are medians; the machine's other work makes them noisy (about ±30 %).
+Figures are medians; the machine's other work makes them noisy (about ±30 %), so a change
+is measured against the code before it in one run: `--baseline REV` runs the same sections
+on git revision REV (checked out in a temporary worktree, sharing this checkout's dataset
+cache) right before this code's, and prints the two side by side.
 """
 
 import argparse
 import dataclasses
 import functools
+import json
 import math
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -539,6 +546,56 @@ def format_table(results: dict[str, dict[str, float]]) -> str:
     return "\n".join(lines)
 
 
+def format_comparison(before: dict[str, dict[str, float]], after: dict[str, dict[str, float]], rev: str) -> str:
+    """Each figure of both runs side by side, with after / before."""
+    keys = [k for section in after.values() for k in section]
+    width = max((len(k) for k in keys), default=10)
+    lines = []
+    for name, figures in after.items():
+        lines.append(f"\n{name} (medians)")
+        lines.append(f"  {'':<{width}}  {rev[:10]:>10}  {'this code':>10}  {'ratio':>6}")
+        for key, value in figures.items():
+            old = before.get(name, {}).get(key)
+            old = math.nan if old is None else float(old)
+            ratio = value / old if old and math.isfinite(old) and math.isfinite(value) else math.nan
+            lines.append(f"  {key:<{width}}  {old:10.4g}  {value:10.4g}  {ratio:6.2f}")
+    return "\n".join(lines)
+
+
+def run_baseline(rev: str, argv: list[str]) -> tuple[str, dict[str, dict[str, float]]]:
+    """The bench of git revision `rev` with the arguments `argv` (no --out, no
+    --baseline): its full commit id and its figures.
+
+    Raises:
+        SystemExit: `rev` is not a commit of this checkout, or its bench failed.
+    """
+    from executor import PROJECT_ROOT
+    from executor.teaching.recording import DEFAULT_CACHE
+
+    found = subprocess.run(["git", "-C", str(PROJECT_ROOT), "rev-parse", "--verify", "--quiet", f"{rev}^{{commit}}"],
+                           capture_output=True, text=True)
+    if found.returncode != 0:
+        raise SystemExit(f"--baseline {rev!r}: not a commit of {PROJECT_ROOT} (give a branch, tag or commit id, "
+                         "e.g. --baseline main or --baseline HEAD~1)")
+    commit = found.stdout.strip()
+    with tempfile.TemporaryDirectory(prefix="bench-baseline-") as tmp:
+        tree = Path(tmp) / "tree"
+        subprocess.run(["git", "-C", str(PROJECT_ROOT), "worktree", "add", "--detach", "--quiet", str(tree), commit],
+                       check=True, capture_output=True)
+        try:
+            out = Path(tmp) / "bench.json"
+            env = {**os.environ, "PYTHONPATH": str(tree), "GROUNDED_CACHE": str(DEFAULT_CACHE)}
+            print(f"bench: the baseline {commit[:10]} first ...", file=sys.stderr, flush=True)
+            done = subprocess.run([sys.executable, "-m", "executor.experiments.bench", *argv, "--out", str(out)],
+                                  cwd=tree, env=env, stdout=subprocess.DEVNULL)
+            if done.returncode != 0 or not out.is_file():
+                raise SystemExit(f"--baseline {rev!r}: its bench exited with {done.returncode} (see above)")
+            return commit, json.loads(out.read_text())
+        finally:
+            subprocess.run(["git", "-C", str(PROJECT_ROOT), "worktree", "remove", "--force", str(tree)],
+                           capture_output=True)
+
+
 def _finite_or_none(value: float) -> float | None:
     return float(f"{value:.5g}") if math.isfinite(value) else None
 
@@ -550,9 +607,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=5, help="timed runs per figure (default 5)")
     parser.add_argument("--queries", type=int, default=8, help="path queries in the planner comparison (default 8)")
     parser.add_argument("--out", type=Path, default=Path("bench.json"), help="where to write the figures")
+    parser.add_argument("--baseline", metavar="REV",
+                        help="also run the same sections on git revision REV first, and print both side by side")
     args = parser.parse_args(argv)
     if args.repeats < 1 or args.queries < 1:
         parser.error("--repeats and --queries must be at least 1")
+    baseline = None
+    if args.baseline is not None:
+        same = [f"--repeats={args.repeats}", f"--queries={args.queries}", *(f"--only={n}" for n in args.only or [])]
+        baseline = run_baseline(args.baseline, same)
     bench = Bench(repeats=args.repeats, queries=args.queries)
     results: dict[str, dict[str, float]] = {}
     for name in args.only or list(SECTIONS):
@@ -560,10 +623,13 @@ def main(argv: list[str] | None = None) -> int:
         start = time.perf_counter()
         results[name] = SECTIONS[name](bench)
         print(f"bench: {name} took {time.perf_counter() - start:.1f} s", file=sys.stderr, flush=True)
-    print(format_table(results))
+    print(format_table(results) if baseline is None else format_comparison(baseline[1], results, baseline[0]))
     # A figure with nothing to measure (no successful run, say) is NaN here and null in JSON.
-    write_json_atomic(args.out, {name: {k: _finite_or_none(v) for k, v in figures.items()}
-                                 for name, figures in results.items()})
+    document: dict[str, Any] = {name: {k: _finite_or_none(v) for k, v in figures.items()}
+                                for name, figures in results.items()}
+    if baseline is not None:
+        document["baseline"] = {"commit": baseline[0], **baseline[1]}
+    write_json_atomic(args.out, document)
     print(f"\nwrote {args.out}")
     return 0
 

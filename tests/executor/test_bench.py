@@ -3,6 +3,7 @@ planner comparison on two queries with a short optimisation; output keys and san
 
 import json
 import math
+import subprocess
 
 import pytest
 
@@ -77,3 +78,28 @@ def test_table_puts_the_planners_side_by_side():
     table = format_table({"planners": {"queries": 2, "ompl_median_ms": 10.0, "kto_median_ms": 300.0}})
     row = next(line for line in table.splitlines() if "median_ms" in line)
     assert row.split()[1:] == ["10", "300"]
+
+
+def test_a_baseline_revision_runs_the_same_sections_first_and_both_print_side_by_side(tmp_path, capsys):
+    from executor import PROJECT_ROOT
+
+    head = subprocess.run(["git", "-C", str(PROJECT_ROOT), "rev-parse", "HEAD"], capture_output=True, text=True,
+                          check=True).stdout.strip()
+    out = tmp_path / "bench.json"
+    assert main(["--only", "perception", "--repeats", "1", "--out", str(out), "--baseline", "HEAD"]) == 0
+    document = json.loads(out.read_text())
+    assert document["baseline"]["commit"] == head
+    assert document["baseline"]["perception"]["perceive_frame_ms"] > 0
+    assert document["perception"]["perceive_frame_ms"] > 0
+    row = next(line for line in capsys.readouterr().out.splitlines() if "perceive_frame_ms" in line)
+    before, after, ratio = (float(v) for v in row.split()[1:])
+    assert ratio == pytest.approx(after / before, rel=0.01)
+    # The temporary worktree is gone.
+    trees = subprocess.run(["git", "-C", str(PROJECT_ROOT), "worktree", "list"], capture_output=True, text=True).stdout
+    assert "bench-baseline-" not in trees
+
+
+def test_a_baseline_that_is_no_commit_is_named_with_the_fix(tmp_path):
+    with pytest.raises(SystemExit, match=r"--baseline 'no-such-revision': not a commit .*--baseline main"):
+        main(["--only", "perception", "--out", str(tmp_path / "b.json"), "--baseline", "no-such-revision"])
+    assert not (tmp_path / "b.json").exists()
