@@ -16,6 +16,10 @@ Sections (`--only NAME`, repeatable):
 - sim: simulated seconds per wall second at the execution time step, from the executions.
 - pick_and_place: one execution of T1 (a marker onto the shelf) with its taught goal on a
   seeded layout with one marker: its wall time and planning time.
+- planning: per task of T1-T5, the planning of the first pick-and-place (grasp, arm,
+  placement, paths, timing, checks; planned, not run) in the scenes `grounded evaluate`
+  draws (seeds 0, 1, ...), with the goal it teaches by default (seed 0, the sources'
+  concepts).
 - planners: the same path queries planned by the product's planner and by Drake's
   KinematicTrajectoryOptimization (executor.motion.trajopt): success, time, and the least
   clearance on a dense check of each path.
@@ -49,6 +53,8 @@ from perception.files import write_json_atomic
 # demonstrations are recorded once and cached, see executor.teaching.recording).
 PICK_TASK = "T1"
 TEACH_SEED = 0
+# The tasks of the planning section.
+PLANNING_TASKS = ("T1", "T2", "T3", "T4", "T5")
 
 
 def median_seconds(fn: Callable[[], object], *, repeats: int, warmup: int = 1) -> float:
@@ -301,6 +307,47 @@ class Bench:
                                         scene=self.scene))
         return reports
 
+    def first_plans(self, task: str) -> list[float | None]:
+        """The planning time of the first pick-and-place of `repeats` scenes of `task` (None
+        where it failed), each as `grounded evaluate` draws and perceives it, with the goal
+        that `grounded evaluate` teaches by default."""
+        from executor.execution.order import nearest_first
+        from executor.execution.params import ExecutionFailure
+        from executor.execution.perceive import perceive
+        from executor.execution.plan import plan_pick_place
+        from executor.execution.select import select_work
+        from executor.execution.simulate import settle
+        from executor.execution.state import open_execution
+        from executor.execution.tracks import track_of
+        from executor.experiments.evaluation import scene_layout
+        from executor.teaching.teaching import source_library, teach_task
+
+        print(f"bench: teaching {task} ...", file=sys.stderr, flush=True)
+        # Teaching grounds the task's concepts into its library: a fresh one for each task.
+        library = source_library(self.scenario, task, seed=TEACH_SEED)
+        goal = teach_task(task, scenario=self.scenario, seed=TEACH_SEED, library=library).goal
+        seconds: list[float | None] = []
+        for seed in range(self.seed, self.seed + self.repeats):
+            context = self.world.create_context()
+            self.world.apply_layout(context, scene_layout(self.scenario, task, seed)[0])
+            self.scene.seed = seed
+            run = open_execution(self.world, context, goal, task, seed=seed, params=self.params, scene=self.scene,
+                                 replay=None)
+            settle(run)
+            state = perceive(run)
+            work, _ = select_work(goal, [track_of(b, None) for b in state.beliefs])
+            work = nearest_first(work, run.shoulders)
+            if not work:
+                continue
+            run.pending = tuple(work[1:])
+            t0 = time.perf_counter()
+            try:
+                plan_pick_place(run, work[0], state)
+                seconds.append(time.perf_counter() - t0)
+            except ExecutionFailure:
+                seconds.append(None)
+        return seconds
+
 
 def bench_learning(bench: Bench) -> dict[str, float]:
     """Learning one task from 40 demonstrations (7 base percepts, hue 16-D), with and without
@@ -447,6 +494,18 @@ def bench_pick_and_place(bench: Bench) -> dict[str, float]:
     }
 
 
+def bench_planning(bench: Bench) -> dict[str, float]:
+    """Per task, the median planning time of the first pick-and-place of each scene (those
+    planned), and the share of scenes whose first object could be planned."""
+    figures: dict[str, float] = {}
+    for task in PLANNING_TASKS:
+        seconds = bench.first_plans(task)
+        planned = [s for s in seconds if s is not None]
+        figures[f"{task}_planning_s"] = _median(planned)
+        figures[f"{task}_planned_rate"] = _rate(len(planned), len(seconds))
+    return figures
+
+
 def bench_planners(bench: Bench) -> dict[str, float]:
     """The first `queries` path queries, each planned `repeats` times by the product's
     planner (OMPL RRTConnect + shortcuts, after the straight edge; randomised) and once by
@@ -521,6 +580,7 @@ SECTIONS: dict[str, Callable[[Bench], dict[str, float]]] = {
     "timing": bench_timing,
     "sim": bench_sim,
     "pick_and_place": bench_pick_and_place,
+    "planning": bench_planning,
     "planners": bench_planners,
 }
 

@@ -103,3 +103,10 @@ def test_a_baseline_that_is_no_commit_is_named_with_the_fix(tmp_path):
     with pytest.raises(SystemExit, match=r"--baseline 'no-such-revision': not a commit .*--baseline main"):
         main(["--only", "perception", "--out", str(tmp_path / "b.json"), "--baseline", "no-such-revision"])
     assert not (tmp_path / "b.json").exists()
+
+
+def test_the_planning_section_plans_the_first_pick_and_place_of_a_task_as_evaluate_draws_it():
+    bench = Bench(repeats=2)
+    seconds = bench.first_plans("T1")
+    assert len(seconds) == 2
+    assert all(s is not None and 0 < s < 60 for s in seconds)
