@@ -140,8 +140,7 @@ def where_it_fits(
     free = np.ones_like(supported)
     # An obstacle farther from every point than the two rectangles' circumscribed circles
     # reach overlaps none of them at any turn: its test is skipped (the answer is the same).
-    for obstacle in _within_reach(P, obstacles, _radius(half, clearance), clearance):
-        free &= ~_overlaps(P, yaws, half, obstacle, clearance)
+    free &= ~_overlaps_any(P, yaws, half, _within_reach(P, obstacles, _radius(half, clearance), clearance), clearance)
     if hand is not None:
         hx, hy, h_length, h_width, h_yaw = hand
         h_half = np.array([h_length / 2, h_width / 2])
@@ -152,8 +151,7 @@ def where_it_fits(
             # The fingers' centre at each point, turned with the object.
             c, s = math.cos(yaw), math.sin(yaw)
             centres = P + np.array([c * hx - s * hy, s * hx + c * hy])
-            for obstacle in near:
-                free[:, j] &= ~_overlaps(centres, np.array([yaw + h_yaw]), h_half, obstacle, hand_clearance)[:, 0]
+            free[:, j] &= ~_overlaps_any(centres, np.array([yaw + h_yaw]), h_half, near, hand_clearance)[:, 0]
     return support_of, supported, free
 
 
@@ -212,6 +210,30 @@ def _overlaps(P: FloatArray, yaws: FloatArray, half: FloatArray, other: Footprin
         rb = hb[0] * np.abs(n @ bx) + hb[1] * np.abs(n @ by)                                     # (t,)
         separated |= np.abs(d @ n.T) > (ra + rb)[None, :]
     return ~separated
+
+
+def _overlaps_any(P: FloatArray, yaws: FloatArray, half: FloatArray, others: Sequence[Footprint],
+                  clearance: float) -> npt.NDArray[np.bool_]:
+    """(n, t): whether the rectangles (as in `_inside`) come closer than `clearance` to any
+    of `others`: `_overlaps` for every obstacle at once (one array pass instead of one per
+    obstacle, where numpy's call overhead dominated the placement search)."""
+    if not others:
+        return np.zeros((len(P), len(yaws)), dtype=bool)
+    grow = clearance / 2
+    ha = half + grow
+    hb = np.array([[o.length / 2 + grow, o.width / 2 + grow] for o in others])    # (m, 2)
+    ax, ay = _axes(yaws)                                                           # (t, 2)
+    bx, by = _axes(np.array([o.yaw for o in others]))                              # (m, 2)
+    d = np.array([[o.x, o.y] for o in others])[:, None, :] - P[None]               # (m, n, 2)
+    shape = (len(others), len(yaws), 2)
+    separated = np.zeros((len(others), len(P), len(yaws)), dtype=bool)
+    for n in (np.broadcast_to(ax, shape), np.broadcast_to(ay, shape),
+              np.broadcast_to(bx[:, None, :], shape), np.broadcast_to(by[:, None, :], shape)):
+        ra = ha[0] * np.abs(np.sum(ax * n, axis=-1)) + ha[1] * np.abs(np.sum(ay * n, axis=-1))        # (m, t)
+        rb = (hb[:, 0, None] * np.abs(np.sum(n * bx[:, None, :], axis=-1))
+              + hb[:, 1, None] * np.abs(np.sum(n * by[:, None, :], axis=-1)))                         # (m, t)
+        separated |= np.abs(np.einsum("mpk,mtk->mpt", d, n)) > (ra + rb)[:, None, :]
+    return ~np.all(separated, axis=0)
 
 
 def convex_distance(A: FloatArray, B: FloatArray) -> float:
