@@ -191,6 +191,9 @@ def _plan_and_time(
             raise PlanningError(f"timing:{stage}", str(err)) from None
         if not move.check:
             return path, timed
+        # A straight or via-point move's edges were checked already, but at other points:
+        # the timed samples between them catch grazing contacts those missed (T1's scene 1
+        # has a way home whose straight line passes the edge checks and not this one).
         # The timed samples at the waypoints are where the motion turns; between them it
         # runs straight (phase synchronisation), which lets the check skip close samples.
         corners = np.searchsorted(timed.t, timed.waypoint_times - 1e-9)

@@ -278,30 +278,44 @@ def leave_room_first(
     if not later or checks <= 0:
         return list(candidates)
     geometry = {"clearance": clearance, "hand_clearance": hand_clearance, "edge_margin": edge_margin}
+    P = np.array([c.p_W for c in candidates], dtype=np.float64).reshape(-1, 2)
 
-    def first_free(item: Fitting, among: Sequence[PlacementCandidate], around: list[Footprint]) -> Placement | None:
-        try:
-            return choose_placement(among, item.footprint, [support], around, turns=item.turns, hand=item.hand,
-                                    hand_obstacles=[o for o in around if o not in flat], **geometry)
-        except PlanningError:
+    def fits(item: Fitting, rows: npt.NDArray[np.int64], around: Sequence[Footprint]) -> npt.NDArray[np.bool_]:
+        # (len(rows), turns): supported and clear of `around`, as `choose_placement` tests it.
+        _, supported, free = where_it_fits(P[rows], item.footprint, [support], around, turns=item.turns,
+                                           hand=item.hand, hand_obstacles=[o for o in around if o not in flat],
+                                           **geometry)
+        return supported & free
+
+    def at_first(item: Fitting, rows: npt.NDArray[np.int64], ok: npt.NDArray[np.bool_]) -> tuple[int, Footprint] | None:
+        # The first row with a fitting turn, and the footprint at its first such turn.
+        hit = np.flatnonzero(ok.any(axis=1))
+        if not len(hit):
             return None
+        k = int(hit[0])
+        turn = item.turns[int(np.argmax(ok[k]))]
+        i = int(rows[k])
+        return i, item.footprint.moved(float(P[i, 0]), float(P[i, 1]), item.footprint.yaw + turn)
 
-    rest = list(range(len(candidates)))
-    for _ in range(checks):
+    # What stays is the same at every check: each object's fit among it is tested once, and
+    # only against what was put down in thought before it at each check (the test is one
+    # obstacle at a time, so the two parts together are the whole test).
+    everything = np.arange(len(P))
+    current_ok = fits(current, everything, obstacles)
+    hopeful = []
+    for item in later:
+        ok = fits(item, everything, staying)
+        rows = np.flatnonzero(ok.any(axis=1))
+        hopeful.append((rows, ok[rows]))
+    for at in np.flatnonzero(current_ok.any(axis=1))[:checks]:
         # The current object's next free candidate, as `choose_placement` would take it.
-        placed = first_free(current, [candidates[i] for i in rest], list(obstacles))
-        if placed is None:
-            break
-        at = next(i for i in rest if candidates[i] is placed.candidate)
-        rest = rest[rest.index(at) + 1:]
-        around = list(staying) + [placed.footprint.grown(room_margin)]
-        for item in later:
-            spot = first_free(item, candidates, around)
+        _, placed = at_first(current, np.array([at]), current_ok[at:at + 1])
+        around = [placed.grown(room_margin)]
+        for item, (rows, among_staying) in zip(later, hopeful):
+            spot = at_first(item, rows, among_staying & fits(item, rows, around)) if len(rows) else None
             if spot is None:
                 break
-            around.append(spot.footprint)
+            around.append(spot[1])
         else:
             return [candidates[at]] + [c for i, c in enumerate(candidates) if i != at]
-        if not rest:
-            break
     return list(candidates)

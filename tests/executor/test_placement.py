@@ -188,6 +188,65 @@ def test_leave_room_first_skips_a_spot_that_would_split_the_room_for_the_next_ob
     assert leave_room_first(cands, small, [], FLOOR, walls, walls, checks=20, **geometry) == cands
 
 
+def _leave_room_first_plainly(candidates, current, later, support, obstacles, staying, *, checks, flat,
+                              room_margin, **geometry):
+    """`leave_room_first` as its docstring says it, one `choose_placement` at a time."""
+    def first_free(item, among, around):
+        try:
+            return choose_placement(among, item.footprint, [support], around, turns=item.turns, hand=item.hand,
+                                    hand_obstacles=[o for o in around if o not in flat], **geometry)
+        except PlanningError:
+            return None
+
+    rest = list(candidates)
+    for _ in range(checks):
+        placed = first_free(current, rest, list(obstacles))
+        if placed is None:
+            break
+        rest = rest[[c is placed.candidate for c in rest].index(True) + 1:]
+        around = list(staying) + [placed.footprint.grown(room_margin)]
+        for item in later:
+            spot = first_free(item, candidates, around)
+            if spot is None:
+                break
+            around.append(spot.footprint)
+        else:
+            return [placed.candidate] + [c for c in candidates if c is not placed.candidate]
+    return list(candidates)
+
+
+def test_leave_room_first_tests_each_fit_once_and_decides_as_the_plain_search_does():
+    # The search tests every later object's fit among what stays once, and at each check
+    # only against what was put down before it: the same order as the plain search, which
+    # asks `choose_placement` again for everything at every check.
+    rng = np.random.default_rng(5)
+    geometry = {"clearance": 0.004, "hand_clearance": 0.007, "edge_margin": 0.005}
+    reordered = 0
+    for _ in range(150):
+        region = Support("shelf", Footprint(0.0, 0.0, rng.uniform(0.15, 0.3), rng.uniform(0.15, 0.3),
+                                            rng.uniform(-0.5, 0.5)), 0.2)
+        cands = [PlacementCandidate(p, 1.0 - 1e-3 * k, 0.0)
+                 for k, p in enumerate(rng.uniform(-0.15, 0.15, (int(rng.integers(20, 200)), 2)))]
+
+        def fitting():
+            fp = Footprint(0.0, 0.0, rng.uniform(0.03, 0.12), rng.uniform(0.02, 0.07), rng.uniform(-3, 3))
+            hand = (0.0, 0.0, 0.022, fp.width + 0.04, 0.0) if rng.random() < 0.7 else None
+            return Fitting(fp, (0.0, math.pi / 2) if rng.random() < 0.7 else (0.0,), hand)
+
+        staying = [Footprint(*rng.uniform(-0.15, 0.15, 2), *rng.uniform(0.02, 0.08, 2), rng.uniform(-3, 3))
+                   for _ in range(int(rng.integers(0, 7)))]
+        later = [fitting() for _ in range(int(rng.integers(1, 4)))]
+        moving = [f.footprint.moved(*rng.uniform(-0.15, 0.15, 2)) for f in later]
+        flat = staying[:1] if staying and rng.random() < 0.5 else []
+        current = fitting()
+        args = (cands, current, later, region, staying + moving, staying)
+        kwargs = {"checks": int(rng.integers(1, 30)), "flat": flat, "room_margin": 0.002, **geometry}
+        ordered = leave_room_first(*args, **kwargs)
+        assert [id(c) for c in ordered] == [id(c) for c in _leave_room_first_plainly(*args, **kwargs)]
+        reordered += ordered[0] is not cands[0]
+    assert reordered >= 3  # the cases include searches that moved a candidate forward
+
+
 def test_a_candidate_counts_by_the_furthest_test_any_of_its_turns_reached():
     # Free as it lies but out of reach; turned a quarter it would collide: "unreachable",
     # since that is what stopped the one free pose.
