@@ -175,11 +175,8 @@ class Bench:
                                state=held, restarts=0)
             if not lift.success:
                 continue
-            home = sc.home[rows].copy()
-            home[7:] = 0.5 * grasp.opening
-            q_pre = pre.q[rows].copy()
-            q_pre[7:] = 0.5 * grasp.opening
-            queries.append(Query("approach", arm, shelf, with_target, sc.home.copy(), home, q_pre))
+            queries.append(Query("approach", arm, shelf, with_target, sc.home.copy(),
+                                 _arm_at(sc.home, rows, grasp.opening), _arm_at(pre.q, rows, grasp.opening)))
             table = self.scenario.table
             if estimate.support == "table":
                 target, z = (shelf.x, shelf.y), table.top_z + self.scenario.shelf.height
@@ -191,11 +188,8 @@ class Bench:
                                    state=held, restarts=1, repair=False)
             if not preplace.success:
                 continue
-            q_lift = lift.q[rows].copy()
-            q_lift[7:] = 0.5 * grasp.across
-            q_place = preplace.q[rows].copy()
-            q_place[7:] = 0.5 * grasp.across
-            queries.append(Query("transit", arm, shelf, held, lift.q.copy(), q_lift, q_place))
+            queries.append(Query("transit", arm, shelf, held, lift.q.copy(), _arm_at(lift.q, rows, grasp.across),
+                                 _arm_at(preplace.q, rows, grasp.across)))
         return queries
 
     def validity(self, query: Query) -> Callable[[np.ndarray], bool]:
@@ -295,3 +289,10 @@ class Bench:
             except ExecutionFailure:
                 seconds.append(None)
         return seconds
+
+
+def _arm_at(q: np.ndarray, rows: np.ndarray, opening: float) -> np.ndarray:
+    """An arm's 9 rows of the robot's positions `q`, its fingers at `opening` (m, both)."""
+    out = q[rows].copy()
+    out[7:] = 0.5 * opening
+    return out
