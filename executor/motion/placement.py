@@ -287,15 +287,15 @@ def leave_room_first(
                                            **geometry)
         return supported & free
 
-    def at_first(item: Fitting, rows: npt.NDArray[np.int64], ok: npt.NDArray[np.bool_]) -> tuple[int, Footprint] | None:
-        # The first row with a fitting turn, and the footprint at its first such turn.
+    def at_first(item: Fitting, rows: npt.NDArray[np.int64], ok: npt.NDArray[np.bool_]) -> Footprint | None:
+        # The footprint at the first row with a fitting turn, at its first such turn.
         hit = np.flatnonzero(ok.any(axis=1))
         if not len(hit):
             return None
         k = int(hit[0])
         turn = item.turns[int(np.argmax(ok[k]))]
         i = int(rows[k])
-        return i, item.footprint.moved(float(P[i, 0]), float(P[i, 1]), item.footprint.yaw + turn)
+        return item.footprint.moved(float(P[i, 0]), float(P[i, 1]), item.footprint.yaw + turn)
 
     # What stays is the same at every check: each object's fit among it is tested once, and
     # only against what was put down in thought before it at each check (the test is one
@@ -309,13 +309,13 @@ def leave_room_first(
         hopeful.append((rows, ok[rows]))
     for at in np.flatnonzero(current_ok.any(axis=1))[:checks]:
         # The current object's next free candidate, as `choose_placement` would take it.
-        _, placed = at_first(current, np.array([at]), current_ok[at:at + 1])
+        placed = at_first(current, np.array([at]), current_ok[at:at + 1])
         around = [placed.grown(room_margin)]
         for item, (rows, among_staying) in zip(later, hopeful):
             spot = at_first(item, rows, among_staying & fits(item, rows, around)) if len(rows) else None
             if spot is None:
                 break
-            around.append(spot[1])
+            around.append(spot)
         else:
             return [candidates[at]] + [c for i, c in enumerate(candidates) if i != at]
     return list(candidates)
