@@ -48,6 +48,7 @@ import numpy as np
 from executor.experiments.bench_workload import PLANNING_TASKS, Bench, Query, timed
 from perception.files import write_json_atomic
 
+
 def median_seconds(fn: Callable[[], object], *, repeats: int, warmup: int = 1) -> float:
     """Median wall time of `fn` over `repeats` runs, after `warmup` untimed runs."""
     for _ in range(warmup):

@@ -157,12 +157,12 @@ def where_it_fits(
 
 def _radius(half: FloatArray, clearance: float) -> float:
     """The circumscribed radius of a rectangle of half sides `half` grown by half the
-    clearance on every side, as `_overlaps` grows it."""
+    clearance on every side, as `_overlaps_any` grows it."""
     return math.hypot(half[0] + clearance / 2, half[1] + clearance / 2)
 
 
 def _within_reach(P: FloatArray, obstacles: Sequence[Footprint], reach: float, clearance: float) -> list[Footprint]:
-    """The obstacles whose circumscribed circle (grown as `_overlaps` grows it) comes
+    """The obstacles whose circumscribed circle (grown as `_overlaps_any` grows it) comes
     within `reach` of some point of P, with a micrometre to spare against rounding."""
     if not len(P):
         return []
@@ -195,28 +195,12 @@ def _inside(P: FloatArray, yaws: FloatArray, half: FloatArray, top: Footprint, m
     return np.all((np.abs(u) <= top.length / 2 - margin) & (np.abs(v) <= top.width / 2 - margin), axis=-1)
 
 
-def _overlaps(P: FloatArray, yaws: FloatArray, half: FloatArray, other: Footprint, clearance: float) -> npt.NDArray[np.bool_]:
-    """(n, t): whether the rectangles (as in `_inside`) come closer than `clearance` to
-    `other`: the separating-axis test of `Footprint.overlaps`, for all at once."""
-    grow = clearance / 2
-    ha = half + grow
-    hb = np.array([other.length / 2 + grow, other.width / 2 + grow])
-    ax, ay = _axes(yaws)                       # (t, 2)
-    bx, by = _axes(np.array(other.yaw))        # (2,)
-    d = np.array([other.x, other.y]) - P       # (n, 2)
-    separated = np.zeros((len(P), len(yaws)), dtype=bool)
-    for n in (ax, ay, np.broadcast_to(bx, ax.shape), np.broadcast_to(by, ax.shape)):
-        ra = ha[0] * np.abs(np.sum(ax * n, axis=-1)) + ha[1] * np.abs(np.sum(ay * n, axis=-1))    # (t,)
-        rb = hb[0] * np.abs(n @ bx) + hb[1] * np.abs(n @ by)                                     # (t,)
-        separated |= np.abs(d @ n.T) > (ra + rb)[None, :]
-    return ~separated
-
-
 def _overlaps_any(P: FloatArray, yaws: FloatArray, half: FloatArray, others: Sequence[Footprint],
                   clearance: float) -> npt.NDArray[np.bool_]:
     """(n, t): whether the rectangles (as in `_inside`) come closer than `clearance` to any
-    of `others`: `_overlaps` for every obstacle at once (one array pass instead of one per
-    obstacle, where numpy's call overhead dominated the placement search)."""
+    of `others`: the separating-axis test of `Footprint.overlaps`, for all points, turns and
+    obstacles in one array pass (one pass per obstacle left numpy's call overhead
+    dominating the placement search)."""
     if not others:
         return np.zeros((len(P), len(yaws)), dtype=bool)
     grow = clearance / 2

@@ -104,24 +104,25 @@ def test_footprint_geometry():
 
 
 def test_the_batched_geometry_agrees_with_the_footprint_tests():
-    # where_it_fits tests every candidate at every turn at once; it must say what
-    # Footprint.inside and Footprint.overlaps say of each one.
-    from executor.world.footprints import _inside, _overlaps
+    # where_it_fits tests every candidate at every turn against every obstacle at once; it
+    # must say what Footprint.inside and Footprint.overlaps say of each one.
+    from executor.world.footprints import _inside, _overlaps_any
 
     rng = np.random.default_rng(1)
     for _ in range(200):
         fp = Footprint(0, 0, rng.uniform(0.02, 0.15), rng.uniform(0.02, 0.1), rng.uniform(-3, 3))
         top = Footprint(*rng.uniform(-0.1, 0.1, 2), *rng.uniform(0.2, 0.5, 2), rng.uniform(-3, 3))
-        other = Footprint(*rng.uniform(-0.2, 0.2, 2), *rng.uniform(0.02, 0.15, 2), rng.uniform(-3, 3))
+        others = [Footprint(*rng.uniform(-0.2, 0.2, 2), *rng.uniform(0.02, 0.15, 2), rng.uniform(-3, 3))
+                  for _ in range(int(rng.integers(1, 4)))]
         P = rng.uniform(-0.25, 0.25, size=(10, 2))
         yaws = fp.yaw + rng.uniform(-3, 3, size=4)
         half = np.array([fp.length / 2, fp.width / 2])
-        inside, overlaps = _inside(P, yaws, half, top, 0.01), _overlaps(P, yaws, half, other, 0.006)
+        inside, overlaps = _inside(P, yaws, half, top, 0.01), _overlaps_any(P, yaws, half, others, 0.006)
         for i in range(len(P)):
             for j in range(len(yaws)):
                 placed = fp.moved(P[i, 0], P[i, 1], yaws[j])
                 assert inside[i, j] == placed.inside(top, margin=0.01)
-                assert overlaps[i, j] == placed.overlaps(other, clearance=0.006)
+                assert overlaps[i, j] == any(placed.overlaps(o, clearance=0.006) for o in others)
 
 
 def test_corners_within_the_clearance_overlap():
