@@ -203,15 +203,18 @@ class PerceptModel:
 
         A concept that explains a later task's values is, by that, estimated from more of
         its own examples: its prototype and extent are refined by them, without its
-        original values (a library keeps only the model).
+        original values (a library keeps only the model). Its extent is never narrowed by
+        them: along each of the pooled axes, sigma is at least this model's own spread.
+        Examples bunched in one part of a region (a teacher who always uses the same
+        corner) say where that teacher puts things, not that the region is smaller.
         """
         self._check_fitted()
         Q, _ = self._as_queries(X)
         if len(Q) == 0 or not np.all(np.isfinite(Q)):
             raise ValueError("X must hold at least one value, all finite")
         n_self, n = self.n_samples_, len(Q)
-        covariance = self.components_.T @ np.diag(self.sigma_**2) @ self.components_
-        second = n_self * (covariance + np.outer(self.mean_, self.mean_)) + Q.T @ Q
+        own = self.components_.T @ np.diag(self.sigma_**2) @ self.components_
+        second = n_self * (own + np.outer(self.mean_, self.mean_)) + Q.T @ Q
         mean = (n_self * self.mean_ + Q.sum(axis=0)) / (n_self + n)
         covariance = second / (n_self + n) - np.outer(mean, mean)
         eigenvalues, vectors = np.linalg.eigh((covariance + covariance.T) / 2)
@@ -225,7 +228,8 @@ class PerceptModel:
         model.mean_ = mean
         model.components_ = components
         model.eigenvalues_ = eigenvalues
-        model.sigma_ = np.maximum(np.sqrt(eigenvalues), max(self.sigma_floor, 1e-12))
+        own_spread = np.sqrt(np.einsum("ki,ij,kj->k", components, own, components))
+        model.sigma_ = np.maximum(np.maximum(np.sqrt(eigenvalues), own_spread), max(self.sigma_floor, 1e-12))
         model.tau_ = self.c * model.sigma_
         model.n_samples_ = n_self + n
         model.n_features_in_ = m

@@ -225,3 +225,25 @@ def test_extension_holds_the_region_and_the_values_and_is_minimal(X, new, pad):
         assert hi == pytest.approx(max(model.tau_[i], Q[:, i].max() + pad), abs=1e-9)
     again = PerceptModel.from_json(json.loads(json.dumps(grown.to_json())))
     assert np.allclose(again.tau_, grown.tau_) and np.array_equal(again.membership(new), grown.membership(new))
+
+
+def test_values_bunched_in_one_part_of_a_model_do_not_narrow_it_when_pooled():
+    rng = np.random.default_rng(3)
+    X = rng.uniform([0.2, -0.4], [0.5, -0.1], size=(40, 2))
+    model = PerceptModel(sigma_floor=0.004).fit(X)
+    # A teacher who always uses the same spot, a third of the way to one corner: pooled as
+    # moments alone, these ten values shrink the spread along both axes by about 5 %.
+    spot = model.mean_ + 0.3 * model.tau_ @ model.components_
+    pooled = model.pooled(np.tile(spot, (10, 1)))
+    assert pooled.n_samples_ == 50
+    assert pooled.mean_ == pytest.approx((40 * model.mean_ + 10 * spot) / 50)
+    # Along each pooled axis, at least the model's own spread along it.
+    own = model.components_.T @ np.diag(model.sigma_**2) @ model.components_
+    along = np.sqrt(np.einsum("ki,ij,kj->k", pooled.components_, own, pooled.components_))
+    assert np.all(pooled.sigma_ >= along - 1e-12)
+    # The far side of the region, near its edge, is still held.
+    far = model.mean_ - 0.92 * model.tau_[:, None] * model.components_
+    assert np.all(pooled.membership(far) == 1)
+    # Values that widen it still do.
+    wide = model.pooled(model.mean_ + np.array([[1.0], [-1.0]]) * 1.5 * model.tau_ @ model.components_)
+    assert np.all(wide.tau_ > model.tau_)
