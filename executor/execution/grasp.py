@@ -18,6 +18,7 @@ from executor.motion.grasping import (
     grasp_candidates,
     place_pose,
 )
+from executor.motion.ik import COLLIDES, UNSOLVED
 from executor.motion.moves import first_contact, straight_line_via
 from executor.motion.planning import PlanningError, edge_is_free
 from executor.world.footprints import Footprint, Support
@@ -111,7 +112,7 @@ def grasp_option(
         return None, f"{arm} pre-grasp: {pre.reason}"
     at = run.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=pre.q, opening=grasp.opening,
                              state=without_target, restarts=0)
-    if not at.success and at.reason.startswith("no configuration"):
+    if not at.success and at.failure == UNSOLVED:
         # At the edge of the arm's reach, the posture found for the pre-grasp may have no
         # way down: search the grasp pose on its own, then the pre-grasp from it.
         at = run.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=q_seed, opening=grasp.opening,
@@ -195,7 +196,7 @@ def place_solution(
                              restarts=1, repair=False)
     if not at.success:
         # Colliding with its own body is as good as out of reach; other turns won't help.
-        blocked = at.reason.startswith("every configuration") and "the robot itself" not in at.reason
+        blocked = at.failure == COLLIDES
         return "blocked" if blocked else "out of reach"
     # Open fingers around the placed object must not touch the others.
     release = run.rules.release_opening(grasp)

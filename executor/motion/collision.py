@@ -69,6 +69,28 @@ class SceneState:
     held: HeldObject | None = None
 
 
+@dataclasses.dataclass(frozen=True)
+class Contact:
+    """The robot body nearest to something else, for messages and for telling apart what
+    a configuration collides with.
+
+    Attributes:
+        robot: the robot body's name.
+        other: what it is near, in words (a fixture's body, "a perceived object", "the
+            robot itself (<body>)").
+        itself: whether that is another of the robot's own bodies.
+        distance: their signed distance (m; negative when they overlap).
+    """
+
+    robot: str
+    other: str
+    itself: bool
+    distance: float
+
+    def __str__(self) -> str:
+        return f"{self.robot} is {self.distance * 1000:.0f} mm from {self.other}"
+
+
 class CollisionScene:
     """A planning copy of the robot and fixtures with a collision checker: the perceived
     objects as boxes, a held object on the gripper, the shelf where it was seen.
@@ -204,24 +226,31 @@ class CollisionScene:
 
         return valid
 
-    def collision_detail(self, q: npt.ArrayLike) -> str:
-        """Which robot body comes closest to what at robot positions `q` (18), for messages;
-        "the robot itself" when the nearest is another of the robot's bodies."""
+    def nearest_contact(self, q: npt.ArrayLike) -> Contact | None:
+        """The robot body that comes closest to anything at robot positions `q` (18), and
+        what it comes close to; None when nothing is within 5 cm."""
         clearance = self.checker.CalcRobotClearance(self.full_configuration(q), 0.05)
         if clearance.size() == 0:
-            return "nothing within 5 cm"
+            return None
         k = int(np.argmin(clearance.distances()))
         robot = self.plant.get_body(clearance.robot_indices()[k]).name()
         other_body = self.plant.get_body(clearance.other_indices()[k])
+        itself = self.checker.IsPartOfRobot(other_body)
         if other_body.index() == self.plant.world_body().index():
             other = "a perceived object"
-        elif self.checker.IsPartOfRobot(other_body):
+        elif itself:
             other = f"the robot itself ({other_body.name()})"
         else:
             other = other_body.name()
         if robot.endswith("palm") and self._held is not None and other != robot:
             robot = f"{robot} (or the held object)"
-        return f"{robot} is {clearance.distances()[k] * 1000:.0f} mm from {other}"
+        return Contact(robot, other, bool(itself), float(clearance.distances()[k]))
+
+    def collision_detail(self, q: npt.ArrayLike) -> str:
+        """Which robot body comes closest to what at robot positions `q` (18), for messages;
+        "the robot itself" when the nearest is another of the robot's bodies."""
+        contact = self.nearest_contact(q)
+        return "nothing within 5 cm" if contact is None else str(contact)
 
     def arm_batch_validity(self, arm: str, q_base: npt.ArrayLike) -> Callable[[FloatArray], npt.NDArray[np.bool_]]:
         """Validity of many configurations (k, 9) of `arm`'s rows at once (in parallel)."""

@@ -41,6 +41,12 @@ def top_down_pose(p_WG: npt.ArrayLike, yaw: float) -> RigidTransform:
     return RigidTransform(top_down_rotation(yaw), np.asarray(p_WG, dtype=np.float64))
 
 
+# Why an IK query failed (`IkResult.failure`): the wrist cannot get that far from the
+# shoulder; no initial guess converged to the pose; every configuration found that meets
+# it collides with an obstacle or fixture; or with the robot's own body.
+BEYOND_REACH, UNSOLVED, COLLIDES, SELF_COLLISION = "beyond_reach", "unsolved", "collides", "self_collision"
+
+
 @dataclasses.dataclass(frozen=True)
 class IkResult:
     """The outcome of one IK query.
@@ -50,8 +56,10 @@ class IkResult:
         arm: the arm solved for.
         q: the robot's positions (ordered as `GraspIk.command_names`, i.e. as
             `World.command_names`) when successful, else None.
-        reason: why it failed (empty on success).
+        reason: why it failed, in words (empty on success).
         seeds_tried: how many initial guesses were solved from.
+        failure: why it failed, as one of BEYOND_REACH, UNSOLVED, COLLIDES and
+            SELF_COLLISION (empty on success).
     """
 
     success: bool
@@ -59,6 +67,7 @@ class IkResult:
     q: FloatArray | None
     reason: str = ""
     seeds_tried: int = 0
+    failure: str = ""
 
 
 class GraspIk:
@@ -162,7 +171,7 @@ class GraspIk:
         distance = float(np.linalg.norm(p_wrist - self._joint_origin(f"{arm}_shoulder_pitch")))
         if distance > self.reach(arm):
             return IkResult(False, arm, None, f"out of reach: the wrist would be {distance:.3f} m from the {arm} "
-                            f"shoulder, the arm reaches {self.reach(arm):.3f} m", 0)
+                            f"shoulder, the arm reaches {self.reach(arm):.3f} m", 0, BEYOND_REACH)
 
         rng = np.random.default_rng(self.seed)
         # The caller's configuration first (a nearby solution keeps motions short), then a
@@ -210,6 +219,7 @@ class GraspIk:
             f"{orientation_tolerance} rad) with {self.min_distance} m clearance from the fixtures and body, "
             f"from {len(seeds)} initial guesses",
             len(seeds),
+            UNSOLVED,
         )
 
     def solve_any_arm(self, X_WG: RigidTransform, **kwargs: object) -> IkResult:

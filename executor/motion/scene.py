@@ -19,7 +19,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver, SolverOptions
 
 from executor.motion.collision import CollisionScene, SceneState
-from executor.motion.ik import IkResult
+from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, IkResult
 from executor.motion.params import MotionParams
 from executor.world.scenario import Scenario
 from executor.world.tasks import ShelfPose
@@ -93,7 +93,7 @@ class PlanningScene(CollisionScene):
         distance = float(np.linalg.norm(p_wrist - self._joint_origin(f"{arm}_shoulder_pitch")))
         if distance > self.reach(arm):
             return IkResult(False, arm, None, f"out of reach: the wrist would be {distance:.3f} m from the {arm} "
-                            f"shoulder, the arm reaches {self.reach(arm):.3f} m", 0)
+                            f"shoulder, the arm reaches {self.reach(arm):.3f} m", 0, BEYOND_REACH)
         rng = np.random.default_rng(self.seed)
         arm7 = rows[:7]
         seeds = [base[arm7]]
@@ -116,11 +116,14 @@ class PlanningScene(CollisionScene):
             if q is not None and self.is_free(q):
                 return IkResult(True, arm, q, "", k)
         if colliding:
+            contact = self.nearest_contact(colliding[0])
             reason = (f"every configuration of the {arm} arm that reaches the pose collides "
-                      f"({self.collision_detail(colliding[0])})")
+                      f"({'nothing within 5 cm' if contact is None else contact})")
+            failure = SELF_COLLISION if contact is not None and contact.itself else COLLIDES
         else:
             reason = f"no configuration of the {arm} arm reaches the pose (from {len(seeds)} initial guesses)"
-        return IkResult(False, arm, None, reason, len(seeds) + len(colliding))
+            failure = UNSOLVED
+        return IkResult(False, arm, None, reason, len(seeds) + len(colliding), failure)
 
     def _solve(
         self, arm: str, X_WG: RigidTransform, base: FloatArray, guess7: FloatArray, *, min_distance: float | None

@@ -8,7 +8,7 @@ import pytest
 from pydrake.math import RigidTransform
 
 from executor.motion.collision import HeldObject, Obstacle, SceneState
-from executor.motion.ik import top_down_pose
+from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, top_down_pose
 from executor.motion.moves import Move, plan_motion
 from executor.motion.planning import PlanningError, first_collision_batch
 from executor.motion.scene import PlanningScene
@@ -66,14 +66,28 @@ def test_key_pose_ik_puts_the_gripper_at_the_pose(scene, shelf):
     assert abs(abs(X_got.rotation().matrix()[:, 1] @ X.rotation().matrix()[:, 1]) - 1) < 1e-3
     far = scene.solve_ik("left", top_down_pose([1.2, 0.2, 0.8], 0.0), shelf=shelf, q_seed=scene.home,
                          opening=0.05, state=SceneState())
-    assert not far.success and "out of reach" in far.reason
+    assert not far.success and "out of reach" in far.reason and far.failure == BEYOND_REACH
+    assert result.failure == ""
 
 
 def test_ik_rejects_a_solution_that_touches_a_perceived_object(scene, shelf):
     X = top_down_pose([0.40, -0.28, 0.78], 0.0)
     block = Obstacle("block", (0.40, -0.28, 0.80), (0.06, 0.06, 0.06), 0.0)
     result = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState((block,)))
-    assert not result.success and "perceived object" in result.reason
+    assert not result.success and "perceived object" in result.reason and result.failure == COLLIDES
+
+
+def test_ik_failures_say_what_stopped_them(scene, shelf):
+    def left(p):
+        return scene.solve_ik("left", top_down_pose(p, 0.0), shelf=shelf, q_seed=scene.home, opening=0.05,
+                              state=SceneState())
+
+    # Within the straight arm's reach of the left shoulder, but no posture gets there.
+    unsolved = left([0.25, -0.30, 0.80])
+    assert not unsolved.success and unsolved.failure == UNSOLVED and "no configuration" in unsolved.reason
+    # In front of the torso, low: every posture that reaches it runs the arm into the body.
+    body = left([0.05, 0.0, 0.78])
+    assert not body.success and body.failure == SELF_COLLISION and "the robot itself" in body.reason
 
 
 def test_timed_motion_respects_velocity_acceleration_and_jerk_limits(scene, approach):
