@@ -213,11 +213,12 @@ def _synthetic_t3_truth(values) -> bool:
     return not on_shelf
 
 
-def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library):
+def _asked_about_t3(library, *, answer_noise, wrong_every):
+    """T3 learned from 2 demonstrations, then told about every object of four more scenes
+    and every feature, each `wrong_every`-th answer wrong (0: none)."""
     demos = make_demonstrations("T3", seed=6)
-    asker = AskingLearner(GoalLearner(library=library), budget=100).fit(demos[:2], task="T3")
-    alone = {(s.role, s.percept): s.kind for s in asker.selections_}
-    # Every object of four more scenes asked about, and the features; one answer in ten wrong.
+    asker = AskingLearner(GoalLearner(library=library), budget=100, answer_noise=answer_noise).fit(
+        demos[:2], task="T3")
     questions = [Question(LABEL, f"{k}:{b.id}", values=dict(b.values), label=b.truth)
                  for k, d in enumerate(demos[2:6]) for b in d.start.beliefs]
     questions += asker.feature_questions()
@@ -228,24 +229,44 @@ def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library)
         else:
             truth = q.subject == "location" or (q.role == CRITERION and q.subject in ("colour", "shape"))
         reply = YES if truth else NO
-        if k % 10 == 4:
+        if wrong_every and k % wrong_every == 4:
             reply, wrong = (NO if reply == YES else YES), wrong + 1
         asker.tell(q, reply, by="noisy")
+    terms = {(t.role, t.percept): (t.concept_id, t.model.n_features_in_) for t in (*asker.goal_.criteria,
+                                                                                  *asker.goal_.expectations)}
+    kinds = {(s.role, s.percept): s.kind for s in asker.selections_}
+    return asker, wrong, terms, kinds
+
+
+def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library):
+    alone = {(s.role, s.percept): s.kind
+             for s in AskingLearner(GoalLearner(library=library)).fit(make_demonstrations("T3", seed=6)[:2],
+                                                                      task="T3").selections_}
+    _, _, right, right_kinds = _asked_about_t3(library, answer_noise=0.1, wrong_every=0)
+    assert set(right_kinds.values()) == {CONCEPT}
+    # One answer in ten wrong, three in all, one of them a "yes" about an object that is no
+    # tea bag. A learner that knows its teacher's error rate keeps every term as the right
+    # answers gave it: each wrong answer is an outlier.
+    asker, wrong, terms, kinds = _asked_about_t3(library, answer_noise=0.1, wrong_every=10)
     assert len(asker.exchanges_) >= 30 and wrong >= 3
     assert any(e.reply == YES and e.question.question.kind == LABEL and e.question.question.label != "green_teabag"
                for e in asker.exchanges_)
-    # Wrong answers are outliers, not refutations: every term is still a grounded concept or
-    # the general concept (none fell back to a new model or an extension of one), the colour
-    # is still green and hE is still the shelf's, as the demonstrations chose them. (A wrong
-    # yes weighs against each term that rejects the object as a demonstration's value would:
-    # one on a marker makes "any width" as likely as "tea bag"; a wrong "the location does not
-    # matter" is taken at its word, as no label answer can contradict it here.)
-    kinds = {(s.role, s.percept): s.kind for s in asker.selections_}
-    assert set(kinds.values()) <= {CONCEPT, GENERAL}, kinds
+    assert terms == right and kinds == right_kinds
+    # The same answers taken as all but certain (noise 1e-9): the wrong "yes" rules the tea
+    # bag's shape out. The wrong answers matter; the answer noise is what absorbs them.
+    _, _, trusting, trusting_kinds = _asked_about_t3(library, answer_noise=1e-9, wrong_every=10)
+    assert {trusting_kinds[CRITERION, p] for p in ("width", "height", "area")} == {GENERAL}
+    # At the default noise (the learner's outlier share, 0.01) no term falls back to a new
+    # model or an extension; the colour, the kind's corners and hE are still the concepts
+    # the demonstrations chose (a wrong yes on a marker makes "any width" as likely as "tea
+    # bag"; a wrong "the location does not matter" is taken at its word, as no label answer
+    # can contradict it here).
+    default, _, _, default_kinds = _asked_about_t3(library, answer_noise=None, wrong_every=10)
+    assert set(default_kinds.values()) <= {CONCEPT, GENERAL}, default_kinds
     for key in ((CRITERION, "hue"), (CRITERION, "corners"), (EXPECTATION, "location"), (EXPECTATION, "shelf_location")):
-        assert kinds[key] == alone[key] == CONCEPT, key
-    assert asker.goal_.term(CRITERION, "hue").concept_id == GoalLearner(library=library).fit(
-        demos[:2], task="T3").goal_.term(CRITERION, "hue").concept_id
+        assert default_kinds[key] == alone[key] == CONCEPT, key
+    assert default.goal_.term(CRITERION, "hue").concept_id == GoalLearner(library=library).fit(
+        make_demonstrations("T3", seed=6)[:2], task="T3").goal_.term(CRITERION, "hue").concept_id
 
 
 def test_placement_answers_are_examples_of_the_expectations():
