@@ -121,7 +121,6 @@ def test_colours_render_with_their_hue(world, scenario):
     rgb, depth = world.render(context)
     labels = world.render_labels(context)
     hsv = cv2.cvtColor(rgb, cv2.COLOR_RGB2HSV)
-    camera = world.camera_model()
     for name, X_WO in world.object_poses(context).items():
         spec = scenario.object(name)
         r, g, b = scenario.colours[spec.colour]
