@@ -75,13 +75,15 @@ class Contact:
     a configuration collides with.
 
     Attributes:
-        robot: the robot body's name.
+        body: the robot body's name in the model.
+        robot: the robot body, in words (the palm "(or the held object)" while holding).
         other: what it is near, in words (a fixture's body, "a perceived object", "the
             robot itself (<body>)").
         itself: whether that is another of the robot's own bodies.
         distance: their signed distance (m; negative when they overlap).
     """
 
+    body: str
     robot: str
     other: str
     itself: bool
@@ -233,7 +235,7 @@ class CollisionScene:
         if clearance.size() == 0:
             return None
         k = int(np.argmin(clearance.distances()))
-        robot = self.plant.get_body(clearance.robot_indices()[k]).name()
+        body = robot = self.plant.get_body(clearance.robot_indices()[k]).name()
         other_body = self.plant.get_body(clearance.other_indices()[k])
         itself = self.checker.IsPartOfRobot(other_body)
         if other_body.index() == self.plant.world_body().index():
@@ -244,7 +246,7 @@ class CollisionScene:
             other = other_body.name()
         if robot.endswith("palm") and self._held is not None and other != robot:
             robot = f"{robot} (or the held object)"
-        return Contact(robot, other, bool(itself), float(clearance.distances()[k]))
+        return Contact(body, robot, other, bool(itself), float(clearance.distances()[k]))
 
     def collision_detail(self, q: npt.ArrayLike) -> str:
         """Which robot body comes closest to what at robot positions `q` (18), for messages;

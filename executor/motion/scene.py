@@ -21,6 +21,7 @@ from pydrake.solvers import SnoptSolver, SolverOptions
 from executor.motion.collision import CollisionScene, SceneState
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, IkResult
 from executor.motion.params import MotionParams
+from executor.world.models import FINGER_JOINTS
 from executor.world.scenario import Scenario
 from executor.world.tasks import ShelfPose
 
@@ -102,7 +103,9 @@ class PlanningScene(CollisionScene):
         for _ in range(self.params.ik_restarts if restarts is None else restarts):
             seeds.append(rng.uniform(self.lower[arm7], self.upper[arm7]))
         colliding = []
+        tried = 0
         for k, guess in enumerate(seeds, start=1):
+            tried = k
             q = self._solve(arm, X_WG, base, guess, min_distance=None)
             if q is None:
                 continue
@@ -111,19 +114,27 @@ class PlanningScene(CollisionScene):
             colliding.append(q)
             if len(colliding) >= 2:
                 break
-        for k, guess in enumerate(colliding if repair else (), start=len(seeds) + 1):
+        contact = self.nearest_contact(colliding[0]) if colliding else None
+        # The hand's pose is the one asked for (to 1 mm and 0.015 rad, some 2.5 mm at the
+        # fingertips): a palm, finger or held object that collides with an object or fixture
+        # (closer than the checker's padding) keeps about that clearance in any posture,
+        # short of the repair's ik_min_distance but for a sliver. Repairing it only spends
+        # the slowest solves: none of 60 such repairs on the bench's scenes succeeded.
+        hand = {f"{arm}_palm", *(f"{arm}_{j.removesuffix('_joint')}" for j in FINGER_JOINTS)}
+        futile = contact is not None and contact.body in hand and not contact.itself
+        for guess in colliding if repair and not futile else ():
+            tried += 1
             q = self._solve(arm, X_WG, base, guess[arm7], min_distance=self.params.ik_min_distance)
             if q is not None and self.is_free(q):
-                return IkResult(True, arm, q, "", k)
+                return IkResult(True, arm, q, "", tried)
         if colliding:
-            contact = self.nearest_contact(colliding[0])
             reason = (f"every configuration of the {arm} arm that reaches the pose collides "
                       f"({'nothing within 5 cm' if contact is None else contact})")
             failure = SELF_COLLISION if contact is not None and contact.itself else COLLIDES
         else:
             reason = f"no configuration of the {arm} arm reaches the pose (from {len(seeds)} initial guesses)"
             failure = UNSOLVED
-        return IkResult(False, arm, None, reason, len(seeds) + len(colliding), failure)
+        return IkResult(False, arm, None, reason, tried, failure)
 
     def _solve(
         self, arm: str, X_WG: RigidTransform, base: FloatArray, guess7: FloatArray, *, min_distance: float | None

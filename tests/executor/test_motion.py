@@ -77,6 +77,26 @@ def test_ik_rejects_a_solution_that_touches_a_perceived_object(scene, shelf):
     assert not result.success and "perceived object" in result.reason and result.failure == COLLIDES
 
 
+def test_no_repair_is_tried_for_a_hand_that_touches_an_object(scene, shelf, monkeypatch):
+    repairs = []
+    solve = scene._solve
+
+    def counted(arm, X, base, guess7, *, min_distance):
+        repairs.extend([min_distance] if min_distance is not None else [])
+        return solve(arm, X, base, guess7, min_distance=min_distance)
+
+    monkeypatch.setattr(scene, "_solve", counted)
+    # The fingers at the pose asked for are inside the block: no posture of the arm moves them.
+    block = Obstacle("block", (0.40, -0.28, 0.80), (0.06, 0.06, 0.06), 0.0)
+    touching = scene.solve_ik("right", top_down_pose([0.40, -0.28, 0.78], 0.0), shelf=shelf, q_seed=scene.home,
+                              opening=0.05, state=SceneState((block,)))
+    assert touching.failure == COLLIDES and "finger" in touching.reason and repairs == []
+    # The arm against its own body may find a way round: the colliding solutions are repaired.
+    body = scene.solve_ik("left", top_down_pose([0.05, 0.0, 0.78], 0.0), shelf=shelf, q_seed=scene.home,
+                          opening=0.05, state=SceneState())
+    assert body.failure == SELF_COLLISION and len(repairs) >= 1
+
+
 def test_ik_failures_say_what_stopped_them(scene, shelf):
     def left(p):
         return scene.solve_ik("left", top_down_pose(p, 0.0), shelf=shelf, q_seed=scene.home, opening=0.05,
