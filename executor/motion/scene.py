@@ -50,6 +50,9 @@ class PlanningScene(CollisionScene):
         self._snopt_options = SolverOptions()
         # A failing solve should fail fast: these poses are either easy or out of reach.
         self._snopt_options.SetOption(self._snopt.solver_id(), "Major iterations limit", 80)
+        # The bodies whose pose a key pose fixes: the palm (and a held object on it), the fingers.
+        self._hand = {arm: frozenset({f"{arm}_palm", *(f"{arm}_{j.removesuffix('_joint')}" for j in FINGER_JOINTS)})
+                      for arm in scenario.robot.arms}
         self.ready = {arm: self._ready_posture(arm) for arm in scenario.robot.arms}
 
     # --- Key poses.
@@ -120,8 +123,7 @@ class PlanningScene(CollisionScene):
         # (closer than the checker's padding) keeps about that clearance in any posture,
         # short of the repair's ik_min_distance but for a sliver. Repairing it only spends
         # the slowest solves: none of 60 such repairs on the bench's scenes succeeded.
-        hand = {f"{arm}_palm", *(f"{arm}_{j.removesuffix('_joint')}" for j in FINGER_JOINTS)}
-        futile = contact is not None and contact.body in hand and not contact.itself
+        futile = contact is not None and contact.body in self._hand[arm] and not contact.itself
         for guess in colliding if repair and not futile else ():
             tried += 1
             q = self._solve(arm, X_WG, base, guess[arm7], min_distance=self.params.ik_min_distance)
