@@ -93,6 +93,11 @@ class Contact:
         return f"{self.robot} is {self.distance * 1000:.0f} mm from {self.other}"
 
 
+def describe(contact: Contact | None) -> str:
+    """A nearest contact in words (`CollisionScene.nearest_contact`)."""
+    return "nothing within 5 cm" if contact is None else str(contact)
+
+
 class CollisionScene:
     """A planning copy of the robot and fixtures with a collision checker: the perceived
     objects as boxes, a held object on the gripper, the shelf where it was seen.
@@ -251,8 +256,7 @@ class CollisionScene:
     def collision_detail(self, q: npt.ArrayLike) -> str:
         """Which robot body comes closest to what at robot positions `q` (18), for messages;
         "the robot itself" when the nearest is another of the robot's bodies."""
-        contact = self.nearest_contact(q)
-        return "nothing within 5 cm" if contact is None else str(contact)
+        return describe(self.nearest_contact(q))
 
     def arm_batch_validity(self, arm: str, q_base: npt.ArrayLike) -> Callable[[FloatArray], npt.NDArray[np.bool_]]:
         """Validity of many configurations (k, 9) of `arm`'s rows at once (in parallel)."""

@@ -18,7 +18,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver, SolverOptions
 
-from executor.motion.collision import CollisionScene, SceneState
+from executor.motion.collision import CollisionScene, SceneState, describe
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, IkResult
 from executor.motion.params import MotionParams
 from executor.world.models import FINGER_JOINTS
@@ -131,7 +131,7 @@ class PlanningScene(CollisionScene):
                 return IkResult(True, arm, q, "", tried)
         if colliding:
             reason = (f"every configuration of the {arm} arm that reaches the pose collides "
-                      f"({'nothing within 5 cm' if contact is None else contact})")
+                      f"({describe(contact)})")
             failure = SELF_COLLISION if contact is not None and contact.itself else COLLIDES
         else:
             reason = f"no configuration of the {arm} arm reaches the pose (from {len(seeds)} initial guesses)"
