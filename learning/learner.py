@@ -46,12 +46,14 @@ from learning.choice import (
 )
 from learning.concepts import GENERAL_PREFIX, Concept, ConceptLibrary
 from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
-from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
+from learning.goal import CRITERION, EXPECTATION, ROLES, GoalTerm, TaskGoal
 from learning.model import DEFAULT_C, PerceptModel
 
 # rho: one value in a hundred may come from anywhere (a teacher's slip, a perception error);
 # chosen on the generalisation suite among 0.005, 0.01, 0.02 and 0.05 (docs/learner.md).
 DEFAULT_OUTLIER_SHARE = 0.01
+# Where an object is, in the table's frame and in the shelf's: one place, two frames.
+DEFAULT_FRAME_GROUPS = (("location", "shelf_location"),)
 from perception.percepts import BASE_PERCEPTS, PerceptSet
 from perception.state import Demonstration
 
@@ -182,6 +184,57 @@ def _logsumexp(x: npt.NDArray[np.float64]) -> float:
     return top + float(np.log(np.sum(np.exp(x - top)))) if np.isfinite(top) else top
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class FrameChoice:
+    """A frame group chosen as one in a role (internal, for the questions): each percept's
+    candidates scored on their own values, and the score of "any" in every frame."""
+
+    role: str
+    percepts: tuple[str, ...]
+    own: dict[str, list[tuple[CandidateScore, "PerceptModel"]]]
+    everywhere: float
+
+
+def _one_frame(
+    scored: dict[str, list[tuple[CandidateScore, "PerceptModel"]]]
+) -> tuple[dict[str, list[tuple[CandidateScore, "PerceptModel"]]], float]:
+    """The candidates of percepts that are one quantity in different frames, chosen as one.
+
+    A hypothesis of the group models the quantity in one frame, h in frame f, and leaves
+    the others "any": its score is S_f(h), what h alone says of the values (the group's
+    "any" everywhere: the best of the frames' general concepts' scores). Scoring each frame
+    as its own term would count each place twice, as evidence for a region in every frame,
+    and the conjunction of regions fitted to the same values holds less of the place than
+    any one of them. Each percept's candidates come back with their marginal posterior
+    P(percept takes c) over the group's hypotheses (its general concept: every hypothesis
+    that puts the quantity in another frame), log_score the log of that marginal's weight,
+    the group's choice first; and the score of "any" everywhere.
+    """
+    frames = list(scored)
+    general = {f: next(k for k, (s, _) in enumerate(scored[f]) if s.kind == GENERAL) for f in frames}
+    # The group's hypotheses: (frame, index of its candidate); "any" everywhere once.
+    hypotheses = [(f, k) for f in frames for k, (s, _) in enumerate(scored[f]) if s.kind != GENERAL]
+    everywhere = max(frames, key=lambda f: (round(scored[f][general[f]][0].log_score, 9), -frames.index(f)))
+    hypotheses.append((everywhere, general[everywhere]))
+    logs = np.array([scored[f][k][0].log_score for f, k in hypotheses])
+    total = _logsumexp(logs)
+    # The most probable hypothesis; ties as the learner breaks them within a percept (its
+    # ranking), then by the group's order of frames.
+    best = min(range(len(hypotheses)), key=lambda j: (-round(float(logs[j]), 9), hypotheses[j][1],
+                                                      frames.index(hypotheses[j][0])))
+    best_frame, best_index = hypotheses[best]
+    out = {}
+    for f in frames:
+        own = {k: float(logs[j]) for j, (g, k) in enumerate(hypotheses) if g == f and k != general[f]}
+        elsewhere = [float(logs[j]) for j, (g, k) in enumerate(hypotheses) if g != f or k == general[f]]
+        weights = {**own, general[f]: _logsumexp(np.array(elsewhere))}
+        chosen = best_index if f == best_frame and best_index != general[f] else general[f]
+        order = [chosen] + sorted((k for k in weights if k != chosen), key=lambda k: (-round(weights[k], 9), k))
+        out[f] = [(dataclasses.replace(scored[f][k][0], log_score=weights[k], posterior=float(math.exp(weights[k] - total))),
+                   scored[f][k][1]) for k in order]
+    return out, float(logs[-1])
+
+
 class NoUsableDemonstrationsError(ValueError):
     """Every demonstration was rejected (the reasons are in `rejected`)."""
 
@@ -227,6 +280,13 @@ class GoalLearner:
         orderings: the orderings a prequential score averages over for more than 4 values
             (all of them up to 4).
         seed: seeds those orderings.
+        frame_groups: groups of percepts that describe one quantity in different frames
+            (where an object is, on the table and relative to the shelf). In each role the
+            quantity is modelled in one frame of its group, the others "any": the
+            hypotheses of the group are each frame's candidates, scored on their own
+            values, so that one place is not counted as evidence twice (docs/learner.md,
+            "One place, one frame"). None: the location and the shelf location, where the
+            percept set has both; () models every percept on its own.
 
     Attributes (after `fit`):
         goal_: the learned TaskGoal.
@@ -252,6 +312,7 @@ class GoalLearner:
         outlier_share: float = DEFAULT_OUTLIER_SHARE,
         orderings: int = 12,
         seed: int = 0,
+        frame_groups: tuple[tuple[str, ...], ...] | None = None,
     ) -> None:
         self.percepts = percepts
         self.library = library
@@ -265,6 +326,7 @@ class GoalLearner:
         self.outlier_share = outlier_share
         self.orderings = orderings
         self.seed = seed
+        self.frame_groups = frame_groups
 
     def clone(self, **changes: object) -> "GoalLearner":
         """An unfitted learner with this one's parameters, `changes` applied."""
@@ -298,6 +360,16 @@ class GoalLearner:
                 raise ValueError(f"{name}={value!r} must be an integer >= {1 if name == 'orderings' else 0}")
         if not isinstance(self.percepts, PerceptSet):
             raise ValueError(f"percepts={self.percepts!r} must be a PerceptSet")
+        groups = () if self.frame_groups is None else self.frame_groups
+        if isinstance(groups, str) or not isinstance(groups, (tuple, list)) or any(
+            isinstance(g, str) or not isinstance(g, (tuple, list)) or len(g) < 2 or len(set(g)) != len(g)
+            or any(p not in self.percepts for p in g) for g in groups
+        ):
+            raise ValueError(f"frame_groups={groups!r} must be groups of two or more distinct percepts of "
+                             f"{tuple(self.percepts)}, e.g. (('location', 'shelf_location'),)")
+        grouped = [p for g in groups for p in g]
+        if len(grouped) != len(set(grouped)):
+            raise ValueError(f"frame_groups={groups!r}: a percept may be in one group only")
         if self.library is not None:
             if not isinstance(self.library, ConceptLibrary):
                 raise ValueError(f"library={self.library!r} must be a ConceptLibrary or None")
@@ -360,52 +432,91 @@ class GoalLearner:
     def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
         """The goal and selections for the usable demonstrations in `table`."""
         n = len(table)
-        criteria, expectations, selections = [], [], []
-        for name in self.percepts:
-            term, sel = self._model_term(name, CRITERION, table.start[name])
-            criteria.append(term)
-            selections.append(sel)
+        # Per role: percept -> its values (and, for an expectation, their start values).
+        values: dict[str, dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]]] = {
+            CRITERION: {name: (table.start[name], None) for name in self.percepts},
+            EXPECTATION: {},
+        }
         for name in self.percepts:
             mask = table.changed[name]
             if mask.sum() == 0 or mask.sum() < self.expectation_support * n:
                 continue
-            term, sel = self._model_term(name, EXPECTATION, table.end[name][mask], before=table.start[name][mask])
-            expectations.append(term)
-            selections.append(sel)
+            values[EXPECTATION][name] = (table.end[name][mask], table.start[name][mask])
+        self._scored: dict[tuple[str, str], list[tuple[CandidateScore, PerceptModel]]] = {}
+        self._frame_choices: list[FrameChoice] = []
+        terms: dict[str, list[GoalTerm]] = {CRITERION: [], EXPECTATION: []}
+        selections = []
+        for role in ROLES:
+            if self.paper or self.library is None:
+                chosen = {name: self._paper_term(name, role, self._canonical(X, None)[0], self._candidates.get(name, []))
+                          for name, (X, _) in values[role].items()}
+            else:
+                chosen = self._choose_role(role, values[role])
+            for name in values[role]:
+                term, sel = chosen[name]
+                terms[role].append(term)
+                selections.append(sel)
         teachers = tuple(sorted({a.teacher for a in table.analyses if a.teacher}))
-        goal = TaskGoal(self.task_, tuple(criteria), tuple(expectations), n_demonstrations=n, teachers=teachers)
+        goal = TaskGoal(self.task_, tuple(terms[CRITERION]), tuple(terms[EXPECTATION]), n_demonstrations=n,
+                        teachers=teachers)
         return goal, selections
 
-    def _new_model(self, percept: str, X: npt.NDArray[np.float64]) -> PerceptModel:
-        eps = self.percepts[percept].eps
-        return PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
+    def _choose_role(
+        self, role: str, values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]]
+    ) -> dict[str, tuple[GoalTerm, Selection]]:
+        """Every percept's term and selection in one role, the percepts of a frame group
+        chosen together (see `_one_frame`)."""
+        out: dict[str, tuple[GoalTerm, Selection]] = {}
+        scored: dict[str, list[tuple[CandidateScore, PerceptModel]]] = {}
+        for name, (X, before) in values.items():
+            X, before = self._canonical(X, before)
+            scored[name] = self._choose(name, X, self._candidates.get(name, []), before=before)
+        for group in self._frame_groups():
+            members = tuple(p for p in group if p in scored)
+            if len(members) > 1 and all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members):
+                own = {p: scored[p] for p in members}
+                marginal, everywhere = _one_frame(own)
+                scored.update(marginal)
+                self._frame_choices.append(FrameChoice(role, members, own, everywhere))
+        for name, rows in scored.items():
+            X, _ = self._canonical(*values[name])
+            self._scored[(role, name)] = rows
+            best, model = rows[0]
+            selection = Selection(name, role, tuple(s for s, _ in rows), best.concept_id, len(X), best.extends)
+            out[name] = (self._term_of(name, role, best, model, X), selection)
+        return out
 
-    def _model_term(
-        self, percept: str, role: str, X: npt.NDArray[np.float64], *, before: npt.NDArray[np.float64] | None = None
-    ) -> tuple[GoalTerm, Selection]:
-        """The term for values X of `percept` in `role`; for an expectation, `before` are
-        the same demonstrations' start values."""
+    def _frame_groups(self) -> tuple[tuple[str, ...], ...]:
+        if self.frame_groups is not None:
+            return tuple(tuple(g) for g in self.frame_groups)
+        return tuple(g for g in DEFAULT_FRAME_GROUPS if all(p in self.percepts for p in g))
+
+    @staticmethod
+    def _canonical(
+        X: npt.NDArray[np.float64], before: npt.NDArray[np.float64] | None
+    ) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]:
         # Fitted in a canonical order, the term is a function of the set of demonstrations,
         # to the last bit: any ordering of the same demonstrations learns the same goal.
         X = canonical(np.asarray(X, dtype=np.float64))
         if before is not None and len(before) > 0:
             before = canonical(np.asarray(before, dtype=np.float64))
-        candidates = self._candidates.get(percept, [])
-        if self.paper or self.library is None:
-            return self._paper_term(percept, role, X, candidates)
-        scored = self._choose(percept, X, candidates, before=before)
-        best, model = scored[0]
-        selection = Selection(
-            percept, role, tuple(s for s, _ in scored),
-            best.concept_id, len(X), best.extends,
-        )
+        return X, before
+
+    @staticmethod
+    def _term_of(percept: str, role: str, best: CandidateScore, model: PerceptModel,
+                 X: npt.NDArray[np.float64]) -> GoalTerm:
+        """The term of a chosen candidate."""
         if best.kind == CONCEPT:
             # The values refine the concept's estimate (see `PerceptModel.pooled`): the
             # term still names the concept.
-            return GoalTerm(percept, role, model.pooled(X), best.concept_id, best.name), selection
+            return GoalTerm(percept, role, model.pooled(X), best.concept_id, best.name)
         if best.kind == GENERAL:
-            return GoalTerm(percept, role, model, best.concept_id, best.name), selection
-        return GoalTerm(percept, role, model), selection
+            return GoalTerm(percept, role, model, best.concept_id, best.name)
+        return GoalTerm(percept, role, model)
+
+    def _new_model(self, percept: str, X: npt.NDArray[np.float64]) -> PerceptModel:
+        eps = self.percepts[percept].eps
+        return PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
 
     def _choose(
         self,

@@ -25,18 +25,24 @@ expectations, at the values it would have there; feature: N the feature's percep
 meaning "is the general concept"). A person answers wrongly with the answer noise
 epsilon (the learner's outlier share rho by default).
 
-**Choosing.** The expected information gain of a question about the joint hypothesis is
+**Choosing.** A question is worth the wrong decisions its answer is expected to correct
+(expected error reduction): the goal decides, for every object of the scene it is asked in
+and of the demonstrations' scenes, whether hC selects it and hE holds it, and for every
+placement spot whether hE would hold it there; R, the sum of the chances that those decisions are wrong under the posterior, and
 
-    IG = H(answer) - E_h[H(answer | h)] = H_b(p) - H_b(epsilon),   p = epsilon + (1 - 2 epsilon) P(a(h) = yes)
+    value = [R - P(yes) R(yes) - P(no) R(no)] / cost,   P(yes) = epsilon + (1 - 2 epsilon) P(a(h) = yes)
 
-(nats). The learner's slots are independent; the percepts of one feature are not (the kind
-decides width, height, area and corners alike), and the product of their chances would say
-that "shape does not matter" or "a book counts too" is all but impossible after two
-markers, each percept having counted the same two objects. So P(a = yes) is taken with a
-feature's percepts fully dependent: the chance that all its terms hold is the least of
-theirs (the Frechet bound), features and roles independent. A question's value is its gain
-over its cost (`DEFAULT_COSTS`: feature queries are the cheapest); the most valuable of the
-pool not asked before is asked, until none gains more than `min_gain` or the budget is spent.
+(`choose_by="gain"`: the expected information gain about the joint hypothesis instead,
+H_b(P(yes)) - H_b(epsilon) nats, largest where the answer is least predictable whether or not
+it would change a decision). The learner's slots are independent; the percepts of one
+feature are not (the kind decides width, height, area and corners alike), and the product of
+their chances would say that "shape does not matter" or "a book counts too" is all but
+impossible after two markers, each percept having counted the same two objects. So the
+chance that all of a feature's terms hold is the least of theirs (the Frechet bound; features
+independent, each percept's chance its marginal); a frame group's (one place in several
+frames, at most one not "any") is exactly 1 - sum(1 - p). `DEFAULT_COSTS`: feature queries are
+the cheapest; the most valuable question of the pool not asked before is asked, until none
+gains more than `min_gain` nats or the budget is spent.
 
 **Updating.** An answer is evidence about the slots, as the demonstrations are, with the
 answer noise in place of the outlier share and no size-principle factor (the robot chose
@@ -88,6 +94,10 @@ YES, NO, SKIP = "yes", "no", "skip"
 FEATURES, INDEPENDENT = "features", "independent"
 DEPENDENCES = (FEATURES, INDEPENDENT)
 REPLIES = (YES, NO, SKIP)
+# What a question is chosen by: the expected drop in the goal's wrong decisions, or the
+# information gain about the joint hypothesis.
+ERROR, GAIN = "error", "gain"
+CHOICES = (ERROR, GAIN)
 # A person's effort per kind of question, relative: feature queries are the cheapest to
 # answer (Cakmak & Thomaz 2012's user study), a placement asks them to picture the object
 # at a marked spot. A question's value is its information gain over its cost. The ratios
@@ -187,7 +197,10 @@ class ScoredQuestion:
         gain: its expected information gain about the joint hypothesis (nats).
         p_yes: the probability of a "yes", answer noise included.
         cost: what it costs a person to answer.
-        value: gain / cost, what the choice maximises.
+        value: what the choice maximises, per cost: the gain, or the expected drop in wrong
+            decisions (`AskingLearner(choose_by=...)`).
+        error_drop: the expected drop in the goal's wrong decisions on the pool's objects and
+            spots that the answer brings (0 when not computed).
     """
 
     question: Question
@@ -195,6 +208,13 @@ class ScoredQuestion:
     p_yes: float
     cost: float
     value: float
+    error_drop: float = 0.0
+
+    @property
+    def describe(self) -> str:
+        """Its kind and worth, for people."""
+        return (f"{self.question.kind} query, expected to correct {self.error_drop:.2f} wrong decisions, "
+                f"gain {self.gain:.2f} nats, P(yes) {self.p_yes:.2f}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -249,6 +269,7 @@ class Exchange:
             "reply": self.reply,
             "by": self.by,
             "gain": round(q.gain, 6),
+            "error_drop": round(q.error_drop, 6),
             "p_yes": round(q.p_yes, 6),
             "cost": q.cost,
             "changes": [dataclasses.asdict(c) for c in self.changes],
@@ -271,7 +292,7 @@ def read_replies(data: Any, *, where: str = "answers") -> list[dict[str, Any]]:
     for i, item in enumerate(data):
         at = f"{where}[{i}]"
         check_keys(item, at, required=("kind", "subject", "reply"),
-                   optional=("role", "spot", "text", "by", "gain", "p_yes", "cost", "changes"))
+                   optional=("role", "spot", "text", "by", "gain", "error_drop", "p_yes", "cost", "changes"))
         kind = check_str(item["kind"], f"{at}.kind")
         if kind not in QUESTION_KINDS:
             raise DataFormatError(f"{at}.kind", f"expected one of {QUESTION_KINDS}, got {kind!r}")
@@ -342,11 +363,13 @@ class _Part:
 @dataclasses.dataclass(frozen=True)
 class _Evidence:
     """a(h) = AND(positive) and not AND(negative); `negative` None: no such part.
-    `yes`: the reply (None for a question not answered yet)."""
+    `yes`: the reply (None for a question not answered yet). `weights`: for a factor of
+    the prior rather than an answer, its log weight when a(h) holds and when not."""
 
     positive: _Part
     negative: _Part | None
     yes: bool | None
+    weights: tuple[float, float] | None = None
 
 
 def _simplify(part: _Part | None) -> tuple[_Part | None, bool | None]:
@@ -365,6 +388,25 @@ def _simplify(part: _Part | None) -> tuple[_Part | None, bool | None]:
     return _Part(tuple(kept)), None
 
 
+# The log weight of a joint hypothesis that models one place in two frames at once: none.
+_EXCLUDED = -1e4
+
+
+def _frame_factors(slots: Sequence[Slot], members: Sequence[int], everywhere: float) -> list[_Evidence]:
+    """The prior of a frame group (`GoalLearner`'s frame_groups) as factors of the joint:
+    at most one of its slots holds an informative candidate, and "any" in all of them
+    weighs exp(everywhere). Each slot's candidates weigh their own score, the general
+    concept 0 (the quantity is modelled in another frame)."""
+    def informative(i: int) -> tuple[int, tuple[bool, ...]]:
+        return i, tuple(not u for u in slots[i].universal)
+
+    factors = [_Evidence(_Part((informative(a), informative(b))), None, None, (_EXCLUDED, 0.0))
+               for k, a in enumerate(members) for b in members[k + 1:]]
+    anywhere = _Part(tuple((i, tuple(bool(u) for u in slots[i].universal)) for i in members))
+    factors.append(_Evidence(anywhere, None, None, (float(everywhere), 0.0)))
+    return factors
+
+
 class HypothesisSpace:
     """The posterior over joint hypotheses (one candidate per slot) given the learner's
     scores and the answers so far. Immutable: `answered` returns a new one.
@@ -375,7 +417,8 @@ class HypothesisSpace:
     """
 
     def __init__(self, slots: Sequence[Slot], *, answer_noise: float,
-                 features: Mapping[str, Sequence[str]] | None = None) -> None:
+                 features: Mapping[str, Sequence[str]] | None = None,
+                 frame_groups: Sequence[tuple[Sequence[int], float]] = ()) -> None:
         if not (isinstance(answer_noise, numbers.Real) and 0.0 < answer_noise < 0.5):
             raise ValueError(f"answer_noise={answer_noise!r} must be a number in (0, 0.5)")
         self.slots = tuple(slots)
@@ -385,11 +428,15 @@ class HypothesisSpace:
         # that depend on that slot alone).
         self._log_prior = [s.log_scores.copy() for s in self.slots]
         self._coupled: list[_Evidence] = []
+        self.frame_groups = tuple(tuple(members) for members, _ in frame_groups)
+        for members, everywhere in frame_groups:
+            self._coupled += _frame_factors(self.slots, members, everywhere)
         self._marginals: list[FloatArray] | None = None
 
     def _copy(self) -> "HypothesisSpace":
         new = HypothesisSpace.__new__(HypothesisSpace)
         new.slots, new.answer_noise, new.features = self.slots, self.answer_noise, self.features
+        new.frame_groups = self.frame_groups
         new._log_prior = [lp.copy() for lp in self._log_prior]
         new._coupled = list(self._coupled)
         new._marginals = None
@@ -487,7 +534,7 @@ class HypothesisSpace:
         weights, and the coupled answers are dropped (assumed-density filtering: the
         posterior is replaced by the product of its marginals)."""
         self._log_prior = [np.log(np.maximum(m, 1e-300)) for m in self.marginals()]
-        self._coupled = []
+        self._coupled = [e for e in self._coupled if e.weights is not None]
 
     # --- The state machinery: AND of bits, percept by percept.
 
@@ -534,9 +581,10 @@ class HypothesisSpace:
         eps = self.answer_noise
         total = np.zeros(len(states))
         for ev, a in zip(evidence, self._truth(bits, states)):
-            if ev.yes is None:
-                continue
-            total += np.where(a == ev.yes, math.log1p(-eps), math.log(eps))
+            if ev.weights is not None:
+                total += np.where(a, ev.weights[0], ev.weights[1])
+            elif ev.yes is not None:
+                total += np.where(a == ev.yes, math.log1p(-eps), math.log(eps))
         return total
 
     def _distribution(self, masks: Sequence[npt.NDArray[np.int64]], nbit: int, skip: int | None = None) -> FloatArray:
@@ -595,21 +643,51 @@ class HypothesisSpace:
         marginals = self._cached_marginals()
 
         def all_hold(role: str, values: Mapping[str, FloatArray]) -> float:
-            least: dict[str, float] = {}
-            for slot, m in zip(self.slots, marginals):
-                if slot.role == role and slot.percept in values:
-                    p = float(np.sum(m[slot.holds(values[slot.percept])]))
-                    group = self._feature_of(slot.percept)
-                    least[group] = min(least.get(group, 1.0), p)
-            return float(np.prod(list(least.values()))) if least else 1.0
+            return self.all_of({i: float(np.sum(m[slot.holds(values[slot.percept])]))
+                                for i, (slot, m) in enumerate(zip(self.slots, marginals))
+                                if slot.role == role and slot.percept in values})
 
         if question.kind == LABEL:
             return all_hold(CRITERION, question.values) * (1.0 - all_hold(EXPECTATION, question.values))
         if question.kind == PLACEMENT:
             return all_hold(EXPECTATION, question.values)
-        general = [float(np.sum(m[slot.universal])) for slot, m in zip(self.slots, marginals)
-                   if slot.role == question.role and slot.percept in question.percepts]
-        return 1.0 - (min(general) if general else 0.0)
+        general = {i: float(np.sum(m[slot.universal])) for i, (slot, m) in enumerate(zip(self.slots, marginals))
+                   if slot.role == question.role and slot.percept in question.percepts}
+        return 1.0 - (self.all_of(general) if general else 0.0)
+
+    def all_of(self, chances: Mapping[int, float]) -> float:
+        """The chance that events of the slots of `chances` (slot index -> its chance) all
+        happen: the least of them within a feature (its percepts depend on each other
+        completely), features independent; the slots of a frame group are one place in
+        several frames, at most one of them not "any", so their events' complements are
+        disjoint and theirs is exactly 1 - sum(1 - p)."""
+        least: dict[str, float] = {}
+        grouped = {i: g for g in self.frame_groups for i in g}
+        done: set[int] = set()
+        for i, p in chances.items():
+            if i in done:
+                continue
+            if i in grouped:
+                members = [j for j in grouped[i] if j in chances]
+                done.update(members)
+                p = max(0.0, 1.0 - sum(1.0 - chances[j] for j in members))
+            feature = self._feature_of(self.slots[i].percept)
+            least[feature] = min(least.get(feature, 1.0), p)
+        return float(np.prod(list(least.values()))) if least else 1.0
+
+    def decision_risk(self, items: Sequence[tuple[str, Mapping[int, npt.NDArray[np.bool_]]]]) -> float:
+        """The expected number of wrong decisions of the goal now (the most probable joint
+        hypothesis) on `items`: each a role and, per slot of it, which candidates hold one
+        object's (or spot's) values; a decision is whether every term of the role holds,
+        wrong with the posterior chance that the truth says otherwise."""
+        marginals = self._cached_marginals()
+        choice = self.most_probable()
+        risk = 0.0
+        for _, holds in items:
+            p = self.all_of({s: float(np.sum(marginals[s][h])) for s, h in holds.items()})
+            decided = all(bool(h[choice[s]]) for s, h in holds.items())
+            risk += (1.0 - p) if decided else p
+        return risk
 
     def _feature_of(self, percept: str) -> str:
         return next((name for name, ps in self.features.items() if percept in ps), percept)
@@ -640,9 +718,9 @@ class HypothesisSpace:
         return self._marginals
 
     def most_probable(self) -> list[int]:
-        """The most probable joint hypothesis: a candidate index per slot. Ties go to the
-        candidate the learner ranks first (with no coupled answers, this is the learner's
-        own choice, slot by slot)."""
+        """The most probable joint hypothesis: a candidate index per slot. Of equally probable
+        ones, the first in the learner's ranking, slot by slot (with no answers, this is the
+        learner's own choice: its choice is each slot's first candidate)."""
         evidence, bits = self._layout()
         nbit = sum((pb is not None) + (nb is not None) for pb, nb in bits)
         rounded = [np.round(lp, _DECIMALS) for lp in self._log_prior]
@@ -651,33 +729,23 @@ class HypothesisSpace:
         size = 1 << nbit
         masks = self._masks(evidence, bits, nbit)
         states = np.arange(size, dtype=np.int64)
-        value = np.full(size, -np.inf)
-        value[size - 1] = 0.0
-        history = [value]
-        for s, lp in enumerate(rounded):
-            new = np.full(size, -np.inf)
-            for c, lc in enumerate(lp):
-                np.maximum.at(new, states & masks[s][c], value + lc)
-            value = new
-            history.append(value)
-        final = value + self._log_likelihood(evidence, bits, nbit)
-        state = int(np.flatnonzero(final >= np.max(final) - 1e-9)[0])
-        choice = [0] * len(self.slots)
-        for s in range(len(self.slots) - 1, -1, -1):
-            before, after = history[s], history[s + 1][state]
-            found = False
-            for c, lc in enumerate(rounded[s]):
-                sources = np.flatnonzero(((states & masks[s][c]) == state) & (before + lc >= after - 1e-9))
-                if len(sources):
-                    choice[s], state, found = c, int(sources[0]), True
-                    break
-            if not found:  # numerically impossible; keep the learner's first
-                choice[s] = 0
+        # best[s][state]: the best the slots from s on can add from `state` (the answers'
+        # factors at the end); then forward, the first candidate of each slot that keeps it.
+        best = [np.zeros(size)] * len(self.slots) + [self._log_likelihood(evidence, bits, nbit)]
+        for k in range(len(self.slots) - 1, -1, -1):
+            best[k] = np.max([lc + best[k + 1][states & masks[k][c]] for c, lc in enumerate(rounded[k])], axis=0)
+        choice, state = [], size - 1
+        for k, lp in enumerate(rounded):
+            reach = [lc + best[k + 1][state & masks[k][c]] for c, lc in enumerate(lp)]
+            c = next(c for c, v in enumerate(reach) if v >= best[k][state] - 1e-9)
+            choice.append(c)
+            state &= int(masks[k][c])
         return choice
 
 
 def _merge_alike(
-    scored: Sequence[tuple[CandidateScore, PerceptModel]], points: FloatArray, share: float
+    scored: Sequence[tuple[CandidateScore, PerceptModel]], points: FloatArray, share: float, *,
+    into_first: bool = False,
 ) -> list[tuple[CandidateScore, PerceptModel]]:
     """The ranked candidates with each one that decides at most `share` of the values seen
     (`points`) otherwise than a better-ranked one folded into that one: one hypothesis, the
@@ -687,18 +755,71 @@ def _merge_alike(
     or a concept and its extension to a value just outside it, decide alike for all but a
     sliver of the objects the robot meets. Kept apart, their near-even split is the largest
     uncertainty there seems to be, and questions go to the sliver (docs/learner.md,
-    "Questions"). The best-ranked candidate only gains weight, so it stays first."""
+    "Questions"). The best-ranked candidate only gains weight, so it stays first.
+    `into_first`: only into the first (the learner's choice), so that no other gains."""
     inside = [model.membership(points).astype(bool) for _, model in scored]
     kept: list[int] = []
     log_score: dict[int, float] = {}
     for k, (score, _) in enumerate(scored):
-        into = next((j for j in kept if np.mean(inside[j] != inside[k]) <= share), None)
+        into = next((j for j in kept[:1 if into_first else None] if np.mean(inside[j] != inside[k]) <= share), None)
         if into is None:
             kept.append(k)
             log_score[k] = score.log_score
         else:
             log_score[into] = float(np.logaddexp(log_score[into], score.log_score))
     return [(dataclasses.replace(scored[k][0], log_score=log_score[k]), scored[k][1]) for k in kept]
+
+
+def pool_decisions(space: HypothesisSpace, pool: Sequence[Question]) -> list[tuple[str, dict[int, npt.NDArray[np.bool_]]]]:
+    """The goal's decisions that a pool's objects and spots call for: for each object of a
+    label query, hC and hE on its values; for each placement spot, hE on the values it would
+    have there; each as the candidates of every slot that hold them."""
+    items = []
+    for q in pool:
+        roles = (CRITERION, EXPECTATION) if q.kind == LABEL else (EXPECTATION,) if q.kind == PLACEMENT else ()
+        for role in roles:
+            holds = {i: slot.holds(q.values[slot.percept]) for i, slot in enumerate(space.slots)
+                     if slot.role == role and slot.percept in q.values}
+            if holds:
+                items.append((role, holds))
+    return items
+
+
+def learner_slots(fitted: GoalLearner, *, same_share: float) -> tuple[list[Slot], list[tuple[list[int], float]]]:
+    """A fitted learner's candidates per selection, with the regions they were scored with,
+    and its frame groups (slot indices, the score of "any" in all of them): a group's
+    candidates weigh their own scores, its general concepts 0, and the group's factors
+    (`_frame_factors`) make the joint the learner's."""
+    table = fitted.table_
+    own = {(g.role, p): (g, rows) for g in fitted._frame_choices for p, rows in g.own.items()}
+    slots = []
+    for sel in fitted.selections_:
+        p = sel.percept
+        if sel.role == CRITERION:
+            X = table.start[p]
+        else:
+            X = table.end[p][table.changed[p]]
+        scored = fitted._scored[(sel.role, p)]
+        if (sel.role, p) in own:
+            # In the learner's order (its choice first), each with its own score.
+            mine = {_identity(s): s.log_score for s, _ in own[(sel.role, p)][1]}
+            scored = [(dataclasses.replace(s, log_score=0.0 if s.kind == GENERAL else mine[_identity(s)]), m)
+                      for s, m in scored]
+        if same_share > 0:
+            # In a frame group only into the learner's choice: a fold elsewhere could move the
+            # place into another frame than the learner's.
+            universe = Universe.of(fitted._reference.get(p), canonical(np.asarray(X, dtype=np.float64)))
+            scored = _merge_alike(scored, universe.points, same_share, into_first=(sel.role, p) in own)
+        slots.append(Slot(sel.role, p, tuple(s for s, _ in scored), tuple(m for _, m in scored),
+                          canonical(np.asarray(X, dtype=np.float64)), fitted.percepts[p].eps))
+    index = {(s.role, s.percept): i for i, s in enumerate(slots)}
+    groups = [([index[(g.role, p)] for p in g.percepts], g.everywhere) for g in fitted._frame_choices]
+    return slots, groups
+
+
+def _identity(score: CandidateScore) -> tuple[str, str | None, str | None, str]:
+    """What tells a percept's candidates apart: two concepts may share a name."""
+    return score.kind, score.concept_id, score.extends, score.name
 
 
 def _check_positive(name: str, value: object) -> None:
@@ -727,6 +848,9 @@ class AskingLearner:
         same_share: candidates of a percept and role that decide at most this share of the
             values seen otherwise than a better-ranked one are one hypothesis to ask about
             (`_merge_alike`; 0: every candidate its own).
+        choose_by: "error": the question whose answer is expected to correct the most of the
+            goal's decisions on the pool's objects and spots (expected error reduction), per
+            cost; "gain": the largest information gain about the joint hypothesis, per cost.
 
     Attributes (after `fit`):
         learner_: the fitted GoalLearner (the demonstrations alone).
@@ -749,7 +873,9 @@ class AskingLearner:
         kinds: Sequence[str] = QUESTION_KINDS,
         dependence: str = FEATURES,
         same_share: float = 0.02,
+        choose_by: str = ERROR,
     ) -> None:
+        self.choose_by = choose_by
         self.dependence = dependence
         self.same_share = same_share
         self.learner = learner
@@ -785,6 +911,8 @@ class AskingLearner:
             0.0 <= self.same_share < 1.0
         ):
             raise ValueError(f"same_share={self.same_share!r} must be a number in [0, 1)")
+        if self.choose_by not in CHOICES:
+            raise ValueError(f"choose_by={self.choose_by!r} must be one of {CHOICES}")
         if self.dependence not in DEPENDENCES:
             raise ValueError(f"dependence={self.dependence!r} must be one of {DEPENDENCES}")
         bad = [k for k in self.kinds if k not in QUESTION_KINDS]
@@ -814,34 +942,23 @@ class AskingLearner:
                              "are about the choice among the library's concepts, the general concept and new models")
         self.learner_ = base.clone().fit(demonstrations, task=task)
         self.task_ = self.learner_.task_
-        self.space_ = HypothesisSpace(self._slots(), answer_noise=self._noise(), features=self.features)
+        slots, groups = learner_slots(self.learner_, same_share=self.same_share)
+        self.space_ = HypothesisSpace(slots, answer_noise=self._noise(), features=self.features, frame_groups=groups)
         self.exchanges_: list[Exchange] = []
         self._answers: list[tuple[Question, str]] = []
+        # The objects of the demonstrations' scenes, as the label queries they could have
+        # been: the goal's decisions on them count too, not only on the scene asked in
+        # (whose few objects may leave a feature's answer nothing to decide).
+        seen = [Question(LABEL, f"seen:{k}", values=dict(b.values))
+                for k, b in enumerate(b for a in self.learner_.analyses_ if a.accepted and a.demonstration is not None
+                                      for state in (a.demonstration.start, a.demonstration.end) for b in state.beliefs)]
+        self._seen = pool_decisions(self.space_, seen)
         self._refresh()
         return self
 
     def _noise(self) -> float:
         base = self.learner if self.learner is not None else GoalLearner()
         return float(self.answer_noise if self.answer_noise is not None else base.outlier_share)
-
-    def _slots(self) -> list[Slot]:
-        """The learner's candidates per selection, with the regions they were scored with."""
-        fitted, table = self.learner_, self.learner_.table_
-        slots = []
-        for sel in fitted.selections_:
-            p = sel.percept
-            if sel.role == CRITERION:
-                X, before = table.start[p], None
-            else:
-                mask = table.changed[p]
-                X, before = table.end[p][mask], table.start[p][mask]
-            scored = fitted._choose(p, X, fitted._candidates.get(p, []), before=before)
-            if self.same_share > 0:
-                universe = Universe.of(fitted._reference.get(p), canonical(np.asarray(X, dtype=np.float64)))
-                scored = _merge_alike(scored, universe.points, self.same_share)
-            slots.append(Slot(sel.role, p, tuple(s for s, _ in scored), tuple(m for _, m in scored),
-                              np.asarray(X, dtype=np.float64), fitted.percepts[p].eps))
-        return slots
 
     def _check_fitted(self) -> None:
         if not hasattr(self, "space_"):
@@ -883,13 +1000,22 @@ class AskingLearner:
         costs = DEFAULT_COSTS if self.costs is None else self.costs
         # A person asked once has answered: asking again would only test their patience.
         asked = [e.question.question.key() for e in self.exchanges_]
+        items = pool_decisions(self.space_, pool) + self._seen if self.choose_by == ERROR else []
+        risk = self.space_.decision_risk(items) if items else 0.0
         rows = []
         for k, q in enumerate(pool):
             if q.kind not in self.kinds or q.key() in asked:
                 continue
             p_yes = self.space_.p_yes(q, dependence=self.dependence)
             gain = self.space_.gain(q, dependence=self.dependence)
-            rows.append((k, ScoredQuestion(q, gain, p_yes, float(costs[q.kind]), gain / float(costs[q.kind]))))
+            cost = float(costs[q.kind])
+            drop = 0.0
+            if items:
+                after = sum(p * self.space_.answered(q, reply).decision_risk(items)
+                            for p, reply in ((p_yes, YES), (1.0 - p_yes, NO)))
+                drop = max(0.0, risk - after)
+            value = (drop if self.choose_by == ERROR else gain) / cost
+            rows.append((k, ScoredQuestion(q, gain, p_yes, cost, value, drop)))
         rows.sort(key=lambda r: (-round(r[1].value, _DECIMALS), -round(r[1].gain, _DECIMALS), r[0]))
         return [r[1] for r in rows]
 
@@ -985,7 +1111,7 @@ class AskingLearner:
         lines = []
         for i, e in enumerate(self.exchanges_, 1):
             q = e.question
-            lines.append(f"  Q{i} ({q.question.kind}, gain {q.gain:.2f} nats, P(yes) {q.p_yes:.2f}): {q.question.text}")
+            lines.append(f"  Q{i} ({q.describe}): {q.question.text}")
             lines.append(f"      {e.by or 'answer'}: {e.reply}")
             if e.changes:
                 lines += [f"      changed {c.describe}" for c in e.changes]

@@ -558,8 +558,7 @@ def questions_lines(exchanges: Sequence[Exchange]) -> list[str]:
     lines = []
     for i, e in enumerate(exchanges, 1):
         q = e.question
-        lines.append(f"    Q{i} ({q.question.kind} query, gain {q.gain:.2f} nats, P(yes) {q.p_yes:.2f}): "
-                     f"{q.question.text}")
+        lines.append(f"    Q{i} ({q.describe}): {q.question.text}")
         lines.append(f"        {e.by}: {e.reply}")
         lines += [f"        changed {c.describe}" for c in e.changes] or ["        changed no choice"]
     return lines

@@ -14,7 +14,9 @@ from learning import (
     learning_curve,
     learning_curves_by_teacher,
 )
+from learning.choice import CONCEPT, GENERAL
 from learning.concepts import region_contains
+from learning.learner import CandidateScore
 from learning.model import PerceptModel
 from learning.synthetic import make_demonstrations
 from perception.percepts import PerceptSet, PerceptSpec
@@ -335,3 +337,60 @@ def test_a_far_end_spot_is_an_outlier_and_grows_nothing(library):
     assert sel.chosen == z1.id
     grown = next(c for c in sel.candidates if c.extends == z1.id)
     assert grown.log_score < sel.candidates[0].log_score
+
+
+def test_one_place_in_two_frames_is_modelled_in_one_of_them_hand_computed():
+    from learning.learner import _one_frame
+
+    def candidate(name: str, kind: str, score: float) -> tuple[CandidateScore, None]:
+        return CandidateScore(name, name, kind, score, 0.0, 1.0), None
+
+    # The place in the table's frame: a region h1 (S = 2) or "any" (S = 0); in the shelf's
+    # frame: h2 (S = 1) or "any" (S = 0). The group's hypotheses: h1 with the shelf frame
+    # "any" (2), h2 with the table frame "any" (1), "any" in both (0), so
+    # Z = e^2 + e^1 + e^0 = 11.107: not the product of two independent terms, which would
+    # have taken h1 and h2 together, the same places counted as evidence twice.
+    marginal, everywhere = _one_frame({
+        "location": [candidate("h1", CONCEPT, 2.0), candidate("any", GENERAL, 0.0)],
+        "shelf_location": [candidate("h2", CONCEPT, 1.0), candidate("any", GENERAL, 0.0)],
+    })
+    z = math.exp(2) + math.exp(1) + 1.0
+    table, shelf = ([(s.name, s.posterior) for s, _ in marginal[p]] for p in ("location", "shelf_location"))
+    assert everywhere == 0.0
+    # The table's frame carries the place: h1 first, P = e^2 / Z; its "any" is every
+    # hypothesis that puts the place elsewhere, (e + 1) / Z.
+    assert table[0] == ("h1", pytest.approx(math.exp(2) / z)) and table[1] == ("any", pytest.approx((math.e + 1) / z))
+    # The shelf's frame is "any" (the group's choice first), P = (e^2 + 1) / Z; h2, e / Z.
+    assert shelf[0] == ("any", pytest.approx((math.exp(2) + 1) / z)) and shelf[1] == ("h2", pytest.approx(math.e / z))
+    for rows in marginal.values():
+        assert sum(math.exp(s.log_score) for s, _ in rows) == pytest.approx(z)
+
+
+def test_a_learned_goal_places_its_objects_in_one_frame_per_role():
+    from learning.synthetic import make_demonstrations as synthetic
+
+    lib = ConceptLibrary()
+    for task, seed in (("T1", 1), ("T2", 2)):
+        GoalLearner().fit(synthetic(task, seed=seed)).ground(lib)
+    demos = synthetic("T5", seed=3)
+    learner = GoalLearner(library=lib).fit(demos, task="T5")
+    for role in ("criterion", "expectation"):
+        sels = {s.percept: s for s in learner.selections_ if s.role == role}
+        kinds = [sels[p].kind for p in ("location", "shelf_location")]
+        assert kinds.count(GENERAL) >= 1, (role, kinds)
+        for sel in sels.values():
+            assert sum(c.posterior for c in sel.candidates) == pytest.approx(1.0)
+    # Each frame on its own, as before: both terms informative where the objects end.
+    alone = GoalLearner(library=lib, frame_groups=()).fit(demos, task="T5")
+    kinds = {s.percept: s.kind for s in alone.selections_ if s.role == "expectation"}
+    assert GENERAL not in (kinds["location"], kinds["shelf_location"])
+    # The same choice whatever the order of the demonstrations.
+    shuffled = GoalLearner(library=lib).fit(demos[::-1], task="T5")
+    assert shuffled.goal_.to_json() == learner.goal_.to_json()
+
+
+@pytest.mark.parametrize("groups", [(("location",),), (("location", "nowhere"),), "location", (("hue", "hue"),),
+                                    (("location", "shelf_location"), ("shelf_location", "hue"))])
+def test_bad_frame_groups_are_refused_with_the_value(groups):
+    with pytest.raises(ValueError, match="frame_groups="):
+        GoalLearner(library=ConceptLibrary(), frame_groups=groups).fit(_demos("A", 3, 0))

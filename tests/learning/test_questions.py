@@ -78,6 +78,26 @@ def test_the_information_gain_of_a_label_query_on_two_hypotheses_hand_computed()
     assert space.answered(OBJECT, SKIP).marginals()[0] == pytest.approx([0.7, 0.3])
 
 
+def test_the_expected_error_reduction_of_a_label_query_on_two_hypotheses_hand_computed():
+    space = _two_hypotheses()
+    # The goal's decisions on the object: hC ("wide" chosen, it holds the object: select it,
+    # wrong with P 0.3) and hE (its one region does not hold the object: not done, never wrong).
+    width, where = space.slots
+    items = [(CRITERION, {0: width.holds([0.06])}), (EXPECTATION, {1: where.holds([0.1, 0.1])})]
+    assert space.decision_risk(items) == pytest.approx(0.3)
+    # After a yes (P 0.696): wide 0.99569, still selected, wrong with P 0.00431; after a no
+    # (P 0.304): wide 0.02303, "narrow" chosen and the object not selected, wrong with P
+    # 0.02303. Expected wrong decisions after asking: 0.696 x 0.00431 + 0.304 x 0.02303.
+    yes, no = space.answered(OBJECT, YES), space.answered(OBJECT, NO)
+    assert yes.decision_risk(items) == pytest.approx(1 - 0.99569, abs=1e-5)
+    assert no.decision_risk(items) == pytest.approx(0.02303, abs=1e-5)
+    after = 0.696 * (1 - 0.99569) + 0.304 * 0.02303
+    assert 0.3 - after == pytest.approx(0.2900, abs=1e-4)
+    # An object both regions hold leaves nothing to correct.
+    settled = [(CRITERION, {0: width.holds([0.022])})]
+    assert space.decision_risk(settled) == pytest.approx(0.0)
+
+
 def test_a_no_excludes_the_concept_that_accepted_the_object():
     space = _two_hypotheses()
     assert space.most_probable() == [0, 0]  # "wide"
@@ -243,7 +263,12 @@ def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library)
              for s in AskingLearner(GoalLearner(library=library)).fit(make_demonstrations("T3", seed=6)[:2],
                                                                       task="T3").selections_}
     _, _, right, right_kinds = _asked_about_t3(library, answer_noise=0.1, wrong_every=0)
-    assert set(right_kinds.values()) == {CONCEPT}
+    # Every term a grounded concept, but where the objects are: in each role one frame
+    # models the place ("on the table" where they start, "on the shelf" where they end),
+    # the other is "any".
+    place = {(CRITERION, "location"): CONCEPT, (CRITERION, "shelf_location"): GENERAL,
+             (EXPECTATION, "location"): GENERAL, (EXPECTATION, "shelf_location"): CONCEPT}
+    assert right_kinds == {**{key: CONCEPT for key in right_kinds}, **place}
     # One answer in ten wrong, three in all, one of them a "yes" about an object that is no
     # tea bag. A learner that knows its teacher's error rate keeps every term as the right
     # answers gave it: each wrong answer is an outlier.
@@ -263,8 +288,10 @@ def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library)
     # can contradict it here).
     default, _, _, default_kinds = _asked_about_t3(library, answer_noise=None, wrong_every=10)
     assert set(default_kinds.values()) <= {CONCEPT, GENERAL}, default_kinds
-    for key in ((CRITERION, "hue"), (CRITERION, "corners"), (EXPECTATION, "location"), (EXPECTATION, "shelf_location")):
+    for key in ((CRITERION, "hue"), (CRITERION, "corners")):
         assert default_kinds[key] == alone[key] == CONCEPT, key
+    for key, kind in place.items():
+        assert default_kinds[key] == alone[key] == kind, key
     assert default.goal_.term(CRITERION, "hue").concept_id == GoalLearner(library=library).fit(
         make_demonstrations("T3", seed=6)[:2], task="T3").goal_.term(CRITERION, "hue").concept_id
 
