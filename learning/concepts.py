@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from learning.goal import ROLES
+from learning.goal import GENERAL_PREFIX, ROLES
 from learning.model import PerceptModel
 from perception.files import (
     DataFormatError,
@@ -57,9 +57,9 @@ LIBRARY_VERSION = 1
 # enough for the file.
 REFERENCE_CAP = 1000
 DEFAULT_UNINFORMATIVE = 0.2
-# General concepts: their ids, the task they are said to come from, and their headroom
-# beyond the farthest observed value (a value seen again with noise is still inside).
-GENERAL_PREFIX = "any:"
+# General concepts (ids GENERAL_PREFIX + percept): the task they are said to come from,
+# and their headroom beyond the farthest observed value (a value seen again with noise is
+# still inside).
 GENERAL_TASK = "observed"
 GENERAL_HEADROOM = 1.1
 _GENERAL_NAMES = {"hue": "any colour", "location": "anywhere", "shelf_location": "anywhere near the shelf"}

@@ -19,6 +19,8 @@ from perception.state import Belief
 CRITERION = "criterion"
 EXPECTATION = "expectation"
 ROLES = (CRITERION, EXPECTATION)
+# The ids of the percepts' general concepts ("any:width"): see learning.concepts.
+GENERAL_PREFIX = "any:"
 
 GOAL_FORMAT = "grounded-goals.goal"
 GOAL_VERSION = 1
@@ -45,6 +47,12 @@ class GoalTerm:
     def __post_init__(self) -> None:
         if self.role not in ROLES:
             raise ValueError(f"role={self.role!r} must be one of {ROLES}")
+
+    @property
+    def is_general(self) -> bool:
+        """Whether the term is its percept's general concept ("any width", "anywhere"): it
+        holds every value the robot has seen, so it says nothing of where or which."""
+        return self.concept_id is not None and self.concept_id.startswith(GENERAL_PREFIX)
 
     @property
     def describe(self) -> str:

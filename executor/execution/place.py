@@ -224,10 +224,11 @@ def room_for_work(run: Execution, work: Sequence[Track], state: WorldState) -> R
 
 
 def _location_prototype(expectations: Sequence[GoalTerm], shelf: ShelfPose) -> FloatArray | None:
-    """Where hE's location models put their prototype in W (the shelf-frame model first)."""
+    """Where hE's location models put their prototype in W (the shelf-frame model first;
+    "anywhere" is no model of where)."""
     for percept in ("shelf_location", "location"):
         for term in expectations:
-            if term.percept == percept:
+            if term.percept == percept and not term.is_general:
                 mean = term.model.mean_
                 if percept == "shelf_location":
                     return from_frame((shelf.x, shelf.y, shelf.yaw), mean[None])[0]

@@ -92,7 +92,7 @@ class ReplayRecorder:
             self._flat_box(f"{ROOT}/regions/true_{k}", centre, size, yaw, area.surface_z + 0.0008,
                            Rgba(0.1, 0.75, 0.2, 0.22))
         for k, term in enumerate(goal.expectations):
-            if term.percept not in ("location", "shelf_location") or term.model.n_features_in_ != 2:
+            if term.percept not in ("location", "shelf_location") or term.model.n_features_in_ != 2 or term.is_general:
                 continue
             model = term.model
             if term.percept == "shelf_location":

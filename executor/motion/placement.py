@@ -38,7 +38,9 @@ class PlacementCandidate:
 
 
 def _location_terms(expectations: Sequence[GoalTerm]) -> list[GoalTerm]:
-    return [t for t in expectations if t.percept in ("location", "shelf_location")]
+    # "Anywhere" (the general concept: the place is modelled in the other frame) neither
+    # bounds nor ranks a placement.
+    return [t for t in expectations if t.percept in ("location", "shelf_location") and not t.is_general]
 
 
 def _in_world(term: GoalTerm, p_F: FloatArray, shelf_pose: Pose2 | None) -> FloatArray | None:

@@ -67,6 +67,23 @@ def test_where_a_placement_satisfies_every_location_term_of_he():
     assert satisfies_placement([RIGHT], [inside, beyond], None).tolist() == [True, False]
 
 
+def test_anywhere_in_the_other_frame_neither_bounds_nor_ranks_a_placement():
+    # The place modelled in the table's frame, "anywhere near the shelf" in the shelf's (the
+    # learner's frame groups): the candidates are the location term's alone, as if the
+    # other term were not there, and "anywhere" alone is no place to put anything.
+    anywhere = GoalTerm("shelf_location", EXPECTATION,
+                        PerceptModel(sigma_floor=1e-3).fit(RNG.uniform([-0.8, -0.8], [0.8, 0.8], (200, 2))),
+                        "any:shelf_location", "anywhere near the shelf")
+    assert anywhere.is_general and not RIGHT.is_general
+    alone = placement_candidates([RIGHT], SHELF_POSE, rng=np.random.default_rng(1))
+    both = placement_candidates([RIGHT, anywhere], SHELF_POSE, rng=np.random.default_rng(1))
+    assert [tuple(c.p_W) for c in both] == [tuple(c.p_W) for c in alone]
+    far = np.array([[0.40, 0.30]])  # on the table's left, inside "anywhere"
+    assert not satisfies_placement([RIGHT, anywhere], far, SHELF_POSE)[0]
+    with pytest.raises(PlanningError, match="expects no location"):
+        placement_candidates([anywhere], SHELF_POSE, rng=np.random.default_rng(1))
+
+
 def test_choose_rejects_collisions_overhangs_and_unreachable_poses_in_order():
     bag = Footprint(0.0, 0.0, 0.075, 0.065, 0.2)
     proto = RIGHT.model.mean_
