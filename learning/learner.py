@@ -468,9 +468,10 @@ class GoalLearner:
         chosen together (see `_one_frame`)."""
         out: dict[str, tuple[GoalTerm, Selection]] = {}
         scored: dict[str, list[tuple[CandidateScore, PerceptModel]]] = {}
+        fitted_on: dict[str, npt.NDArray[np.float64]] = {}
         for name, (X, before) in values.items():
-            X, before = self._canonical(X, before)
-            scored[name] = self._choose(name, X, self._candidates.get(name, []), before=before)
+            fitted_on[name], before = self._canonical(X, before)
+            scored[name] = self._choose(name, fitted_on[name], self._candidates.get(name, []), before=before)
         for group in self._frame_groups():
             members = tuple(p for p in group if p in scored)
             if len(members) > 1 and all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members):
@@ -479,7 +480,7 @@ class GoalLearner:
                 scored.update(marginal)
                 self._frame_choices.append(FrameChoice(role, members, own, everywhere))
         for name, rows in scored.items():
-            X, _ = self._canonical(*values[name])
+            X = fitted_on[name]
             self._scored[(role, name)] = rows
             best, model = rows[0]
             selection = Selection(name, role, tuple(s for s, _ in rows), best.concept_id, len(X), best.extends)

@@ -795,10 +795,8 @@ def learner_slots(fitted: GoalLearner, *, same_share: float) -> tuple[list[Slot]
     slots = []
     for sel in fitted.selections_:
         p = sel.percept
-        if sel.role == CRITERION:
-            X = table.start[p]
-        else:
-            X = table.end[p][table.changed[p]]
+        X = canonical(np.asarray(table.start[p] if sel.role == CRITERION else table.end[p][table.changed[p]],
+                                 dtype=np.float64))
         scored = fitted._scored[(sel.role, p)]
         if (sel.role, p) in own:
             # In the learner's order (its choice first), each with its own score.
@@ -808,10 +806,10 @@ def learner_slots(fitted: GoalLearner, *, same_share: float) -> tuple[list[Slot]
         if same_share > 0:
             # In a frame group only into the learner's choice: a fold elsewhere could move the
             # place into another frame than the learner's.
-            universe = Universe.of(fitted._reference.get(p), canonical(np.asarray(X, dtype=np.float64)))
+            universe = Universe.of(fitted._reference.get(p), X)
             scored = _merge_alike(scored, universe.points, same_share, into_first=(sel.role, p) in own)
-        slots.append(Slot(sel.role, p, tuple(s for s, _ in scored), tuple(m for _, m in scored),
-                          canonical(np.asarray(X, dtype=np.float64)), fitted.percepts[p].eps))
+        slots.append(Slot(sel.role, p, tuple(s for s, _ in scored), tuple(m for _, m in scored), X,
+                          fitted.percepts[p].eps))
     index = {(s.role, s.percept): i for i, s in enumerate(slots)}
     groups = [([index[(g.role, p)] for p in g.percepts], g.everywhere) for g in fitted._frame_choices]
     return slots, groups

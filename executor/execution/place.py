@@ -23,6 +23,7 @@ from executor.motion.placement import (
     PlacementCandidate,
     choose_placement,
     leave_room_first,
+    location_terms,
     placement_candidates,
 )
 from executor.motion.planning import PlanningError
@@ -224,11 +225,11 @@ def room_for_work(run: Execution, work: Sequence[Track], state: WorldState) -> R
 
 
 def _location_prototype(expectations: Sequence[GoalTerm], shelf: ShelfPose) -> FloatArray | None:
-    """Where hE's location models put their prototype in W (the shelf-frame model first;
-    "anywhere" is no model of where)."""
+    """Where hE's location models put their prototype in W (the shelf-frame model first)."""
+    terms = location_terms(expectations)
     for percept in ("shelf_location", "location"):
-        for term in expectations:
-            if term.percept == percept and not term.is_general:
+        for term in terms:
+            if term.percept == percept:
                 mean = term.model.mean_
                 if percept == "shelf_location":
                     return from_frame((shelf.x, shelf.y, shelf.yaw), mean[None])[0]

@@ -37,9 +37,10 @@ class PlacementCandidate:
     margin: float
 
 
-def _location_terms(expectations: Sequence[GoalTerm]) -> list[GoalTerm]:
-    # "Anywhere" (the general concept: the place is modelled in the other frame) neither
-    # bounds nor ranks a placement.
+def location_terms(expectations: Sequence[GoalTerm]) -> list[GoalTerm]:
+    """hE's terms that say where an object must end: its location terms, but "anywhere" (the
+    general concept: the place is modelled in the other frame), which neither bounds nor
+    ranks a placement."""
     return [t for t in expectations if t.percept in ("location", "shelf_location") and not t.is_general]
 
 
@@ -64,7 +65,7 @@ def _score(terms: Sequence[GoalTerm], p_W: FloatArray, shelf_pose: Pose2 | None)
 def satisfies_placement(expectations: Sequence[GoalTerm], p_W: npt.ArrayLike, shelf_pose: Pose2 | None) -> npt.NDArray[np.bool_]:
     """Which points (n, 2) in W satisfy every location term of hE (all False without one):
     where an object set down would satisfy hE as far as placing decides."""
-    terms = _location_terms(expectations)
+    terms = location_terms(expectations)
     P = np.atleast_2d(np.asarray(p_W, dtype=np.float64))
     if not terms or (shelf_pose is None and any(t.percept != "location" for t in terms)):
         return np.zeros(len(P), dtype=bool)
@@ -91,7 +92,7 @@ def placement_candidates(
         Candidates ordered by decreasing mean activation; the prototypes come first when
         they satisfy every term.
     """
-    terms = _location_terms(expectations)
+    terms = location_terms(expectations)
     if not terms:
         raise PlanningError("place", "the goal expects no location, so there is nowhere to place the object")
     if shelf_pose is None and any(t.percept == "shelf_location" for t in terms):
