@@ -20,7 +20,7 @@ from executor.motion.grasping import (
 )
 from executor.motion.ik import COLLIDES, UNSOLVED
 from executor.motion.moves import first_contact, straight_line_via
-from executor.motion.planning import PlanningError, edge_is_free
+from executor.motion.planning import PlanningError, densify
 from executor.world.footprints import Footprint, Support
 from executor.world.tasks import ShelfPose
 
@@ -124,13 +124,15 @@ def grasp_option(
                 return None, f"{arm} pre-grasp above the grasp: {pre.reason}"
     if not at.success:
         return None, f"{arm} grasp: {at.reason}"
+    # Each scene (without the target, then holding it) once: changing the checker's shapes
+    # costs milliseconds.
+    descend = line(run, arm, pre.q, at.q, grasp.pregrasp(gp), grasp.X_WG, grasp.opening, without_target, shelf)
+    if isinstance(descend, str):
+        return None, f"{arm} descend: the straight line down to the grasp collides ({descend})"
     lift = run.scene.solve_ik(arm, grasp.lifted(gp), shelf=shelf, q_seed=at.q,
                                opening=grasp.across, state=held, restarts=0)
     if not lift.success:
         return None, f"{arm} lift: {lift.reason}"
-    descend = line(run, arm, pre.q, at.q, grasp.pregrasp(gp), grasp.X_WG, grasp.opening, without_target, shelf)
-    if isinstance(descend, str):
-        return None, f"{arm} descend: the straight line down to the grasp collides ({descend})"
     up = line(run, arm, at.q, lift.q, grasp.X_WG, grasp.lifted(gp), grasp.across, held, shelf,
                    command=grasp.closed)
     if isinstance(up, str):
@@ -162,10 +164,10 @@ def line(
     polyline = np.array([q[rows] for q in [qa, *via, qb]])
     polyline[:, 7:] = 0.5 * opening
     run.scene.set_state(state, arm)
-    valid = run.scene.arm_validity(arm, qa)
-    step = run.params.motion.planner.edge_step / 2
-    if not all(edge_is_free(a, b, valid, step=step) for a, b in zip(polyline[:-1], polyline[1:])):
-        return first_contact(run.scene, arm, qa, polyline, valid)
+    # Checked as one batch: nearly every line is free, so an early stop would spare little.
+    points, _ = densify(polyline, step=run.params.motion.planner.edge_step / 2)
+    if not run.scene.arm_batch_validity(arm, qa)(points).all():
+        return first_contact(run.scene, arm, qa, polyline, run.scene.arm_validity(arm, qa)) or "a grazing contact"
     polyline[:, 7:] = 0.5 * (opening if command is None else command)
     return tuple(polyline[1:-1])
 
@@ -198,6 +200,14 @@ def place_solution(
         # Colliding with its own body is as good as out of reach; other turns won't help.
         blocked = at.failure == COLLIDES
         return "blocked" if blocked else "out of reach"
+    # Holding first, then released: each scene once (changing the checker's shapes costs
+    # milliseconds).
+    pre = run.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=at.q, opening=grasp.across, state=held, restarts=0)
+    if not pre.success:
+        return "blocked"
+    lower = line(run, arm, pre.q, at.q, X_pre, X_place, grasp.across, held, shelf, command=grasp.closed)
+    if isinstance(lower, str):
+        return "blocked"
     # Open fingers around the placed object must not touch the others.
     release = run.rules.release_opening(grasp)
     released = at.q.copy()
@@ -205,14 +215,8 @@ def place_solution(
     run.scene.set_state(free, arm)
     if not run.scene.is_free(released):
         return "blocked"
-    pre = run.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=at.q, opening=grasp.across, state=held, restarts=0)
-    if not pre.success:
-        return "blocked"
     retreat = run.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=at.q, opening=release, state=free, restarts=0)
     if not retreat.success:
-        return "blocked"
-    lower = line(run, arm, pre.q, at.q, X_pre, X_place, grasp.across, held, shelf, command=grasp.closed)
-    if isinstance(lower, str):
         return "blocked"
     up = line(run, arm, at.q, retreat.q, X_place, X_pre, release, free, shelf)
     if isinstance(up, str):

@@ -17,7 +17,7 @@ import numpy.typing as npt
 from pydrake.math import RigidTransform
 
 from executor.motion.collision import SceneState
-from executor.motion.planning import PlanningError, densify, edge_is_free, first_collision_batch, plan_path
+from executor.motion.planning import PlanningError, densify, first_collision_batch, plan_path
 from executor.motion.scene import PlanningScene
 from executor.motion.timing import TimedPath, TimingError, time_path
 from executor.world.tasks import ShelfPose
@@ -168,16 +168,13 @@ def _plan_and_time(
             return batch_as_commanded(Q)
 
     goal = np.asarray(move.goal, dtype=np.float64)
-    step = scene.params.planner.edge_step
     if move.plan and not np.allclose(goal[7:], current[7:]):
         raise ValueError(f"move {move.name!r}: a planned move keeps the fingers still")
     polyline = np.vstack([current, *move.via, goal])
-    polyline_free = not move.check or all(
-        edge_is_free(a, b, valid, step=step / 2) for a, b in zip(polyline[:-1], polyline[1:])
-    )
-    if not move.plan and not polyline_free:
-        raise PlanningError(f"path:{stage}", f"the straight move collides with the scene: "
-                            f"{first_contact(scene, arm, q_base, polyline, valid)}")
+    # The polyline is checked by the dense check of its timed samples alone: between the
+    # waypoints the motion runs straight (phase synchronisation), so those samples lie on
+    # its edges, as finely spaced as an edge check would space them.
+    polyline_free = True
     searches = 0
     while True:
         if polyline_free:
@@ -191,16 +188,17 @@ def _plan_and_time(
             raise PlanningError(f"timing:{stage}", str(err)) from None
         if not move.check:
             return path, timed
-        # A straight or via-point move's edges were checked already, but at other points:
-        # the timed samples between them catch grazing contacts those missed (T1's scene 1
-        # has a way home whose straight line passes the edge checks and not this one).
         # The timed samples at the waypoints are where the motion turns; between them it
-        # runs straight (phase synchronisation), which lets the check skip close samples.
+        # runs straight, which lets the check skip samples closer than its step.
         corners = np.searchsorted(timed.t, timed.waypoint_times - 1e-9)
         hit = first_collision_batch(timed.q, batch_valid, step=scene.params.dense_step,
                                     corners=np.clip(corners, 0, len(timed.t) - 1))
         if hit is None:
             return path, timed
+        if not move.plan and searches == 0:
+            contact = first_contact(scene, arm, q_base, polyline, valid)
+            if contact is not None:
+                raise PlanningError(f"path:{stage}", f"the straight move collides with the scene: {contact}")
         if not move.plan or searches > scene.params.replans:
             raise PlanningError(
                 f"check:{stage}", f"the timed trajectory collides at {timed.t[hit]:.2f} s into the move"
@@ -211,15 +209,16 @@ def _plan_and_time(
 
 def first_contact(
     scene: PlanningScene, arm: str, q_base: FloatArray, polyline: FloatArray, valid: Callable[[FloatArray], bool]
-) -> str:
-    """What the first colliding configuration along a polyline touches."""
+) -> str | None:
+    """What the first colliding configuration along a polyline (checked at half the planner's
+    edge step) touches, or None when none of those configurations collides."""
     points, _ = densify(polyline, step=scene.params.planner.edge_step / 2)
     q = np.asarray(q_base, dtype=np.float64).copy()
     for point in points:
         if not valid(point):
             q[scene.arm_rows(arm)] = point
             return scene.collision_detail(q)
-    return "between its checked points"
+    return None
 
 
 def _search(

@@ -7,9 +7,15 @@ two stages: first without collision constraints from several seeds (about a mill
 each, and quick to fail when the pose is out of reach), each solution checked against the
 whole scene; only when every solution collides is the IK solved again with Drake's
 minimum-distance constraint, from the colliding solutions.
+
+A first-stage solve depends only on the arm, the pose and the initial guess of the arm's
+joints (no obstacle, fixture or other joint enters it), and the searches ask the same one
+again and again (a wide and a narrow grasp share their pre-grasp pose; every placement
+tried starts from the same lift): `PlanningScene` remembers the answers.
 """
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 import numpy.typing as npt
@@ -53,6 +59,8 @@ class PlanningScene(CollisionScene):
         # The bodies whose pose a key pose fixes: the palm (and a held object on it), the fingers.
         self._hand = {arm: frozenset({f"{arm}_palm", *(f"{arm}_{j.removesuffix('_joint')}" for j in FINGER_JOINTS)})
                       for arm in scenario.robot.arms}
+        # First-stage answers (the arm's 7 joints, or None) by (arm, X_WG, initial guess).
+        self._first_stage: OrderedDict[tuple[str, bytes, bytes], FloatArray | None] = OrderedDict()
         self.ready = {arm: self._ready_posture(arm) for arm in scenario.robot.arms}
 
     # --- Key poses.
@@ -124,7 +132,9 @@ class PlanningScene(CollisionScene):
         # short of the repair's ik_min_distance but for a sliver. Repairing it only spends
         # the slowest solves: none of 60 such repairs on the bench's scenes succeeded.
         futile = contact is not None and contact.body in self._hand[arm] and not contact.itself
-        for guess in colliding if repair and not futile else ():
+        # On the bench's scenes every repair that succeeded did so from the first colliding
+        # solution; from the second none did, each failing at the iteration limit (~60 ms).
+        for guess in colliding[: self.params.ik_repairs] if repair and not futile else ():
             tried += 1
             q = self._solve(arm, X_WG, base, guess[arm7], min_distance=self.params.ik_min_distance)
             if q is not None and self.is_free(q):
@@ -141,6 +151,30 @@ class PlanningScene(CollisionScene):
     def _solve(
         self, arm: str, X_WG: RigidTransform, base: FloatArray, guess7: FloatArray, *, min_distance: float | None
     ) -> FloatArray | None:
+        """The robot's positions: `base` with the arm's 7 joints solved from `guess7`, or None."""
+        rows = self.arm_rows(arm)[:7]
+        if min_distance is not None:
+            arm7 = self._solve_arm(arm, X_WG, base, guess7, min_distance=min_distance)
+        else:
+            key = (arm, X_WG.GetAsMatrix4().tobytes(), np.asarray(guess7, dtype=np.float64).tobytes())
+            if key in self._first_stage:
+                self._first_stage.move_to_end(key)
+                arm7 = self._first_stage[key]
+            else:
+                arm7 = self._solve_arm(arm, X_WG, base, guess7, min_distance=None)
+                self._first_stage[key] = arm7
+                if len(self._first_stage) > FIRST_STAGE_MEMORY:
+                    self._first_stage.popitem(last=False)
+        if arm7 is None:
+            return None
+        q = base.copy()
+        q[rows] = arm7
+        return q
+
+    def _solve_arm(
+        self, arm: str, X_WG: RigidTransform, base: FloatArray, guess7: FloatArray, *, min_distance: float | None
+    ) -> FloatArray | None:
+        """One SNOPT solve of the arm's 7 joints (None when it fails)."""
         rows = self.arm_rows(arm)[:7]
         free = self._q_index[rows]
         q_full = self.full_configuration(base)
@@ -169,8 +203,7 @@ class PlanningScene(CollisionScene):
         result = self._snopt.Solve(prog, initial, self._snopt_options)
         if not result.is_success():
             return None
-        solution = result.GetSolution(q)
-        return solution[self._q_index]
+        return result.GetSolution(q)[free].copy()
 
     def _ready_posture(self, arm: str) -> FloatArray | None:
         """A posture between home and the table (hand high over the table's near edge,
@@ -182,6 +215,9 @@ class PlanningScene(CollisionScene):
                                state=SceneState())
         return None if not result.success else result.q[self.arm_rows(arm)]
 
+
+# How many first-stage answers a scene remembers (a few hundred are asked per object).
+FIRST_STAGE_MEMORY = 20_000
 
 # A posture with the hand above the table in front of the shoulder, pointing down (the
 # arm's 7 joints, shoulder to wrist): a seed that solves most table-top poses.

@@ -77,6 +77,35 @@ def test_ik_rejects_a_solution_that_touches_a_perceived_object(scene, shelf):
     assert not result.success and "perceived object" in result.reason and result.failure == COLLIDES
 
 
+def test_a_remembered_first_stage_answer_is_still_checked_against_the_scene(scene, shelf, monkeypatch):
+    solves = []
+    solve_arm = scene._solve_arm
+
+    def counted(*args, **kwargs):
+        solves.append(kwargs["min_distance"])
+        return solve_arm(*args, **kwargs)
+
+    monkeypatch.setattr(scene, "_solve_arm", counted)
+    X = top_down_pose([0.38, -0.30, 0.79], math.radians(10))
+    free = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState())
+    first = len(solves)
+    again = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState())
+    assert free.success and len(solves) == first == free.seeds_tried
+    np.testing.assert_array_equal(again.q, free.q)
+    # The other arm elsewhere: the same answer for the solving arm, the rest as asked.
+    q_seed = scene.home.copy()
+    q_seed[scene.arm_rows("left")[:7]] += 0.1
+    moved = scene.solve_ik("right", X, shelf=shelf, q_seed=q_seed, opening=0.05, state=SceneState())
+    rows = scene.arm_rows("right")[:7]
+    np.testing.assert_array_equal(moved.q[rows], free.q[rows])
+    np.testing.assert_array_equal(moved.q[scene.arm_rows("left")[:7]], q_seed[scene.arm_rows("left")[:7]])
+    assert len(solves) == first
+    # An object where the hand would be: the remembered posture collides now.
+    block = Obstacle("block", (0.38, -0.30, 0.80), (0.06, 0.06, 0.06), 0.0)
+    blocked = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState((block,)))
+    assert not blocked.success and blocked.failure == COLLIDES
+
+
 def test_no_repair_is_tried_for_a_hand_that_touches_an_object(scene, shelf, monkeypatch):
     repairs = []
     solve = scene._solve
