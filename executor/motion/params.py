@@ -18,6 +18,7 @@ class MotionParams:
         ik_restarts: random IK restarts after the fixed seeds.
         ik_repairs: how many of a key pose's colliding solutions (the first found first) are
             solved again with the minimum-distance constraint.
+        ik_repair_iterations: SNOPT's major iteration limit of such a repair.
         jerk_per_acceleration: each joint's jerk limit is this times its acceleration
             limit (1/s); the model declares velocity and acceleration limits only.
         transit_speed: share of the model's limits used for free-space moves (velocity;
@@ -37,6 +38,7 @@ class MotionParams:
     ik_min_distance: float = 0.005
     ik_restarts: int = 6
     ik_repairs: int = 1
+    ik_repair_iterations: int = 40
     jerk_per_acceleration: float = 10.0
     transit_speed: float = 0.8
     contact_speed: float = 0.25
@@ -51,6 +53,8 @@ class MotionParams:
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise ValueError(f"{name}={value!r} must be in (0, 1] (a share of the model's limits)")
+        if self.ik_repair_iterations < 1:
+            raise ValueError(f"ik_repair_iterations={self.ik_repair_iterations!r} must be >= 1")
         if self.ik_restarts < 0 or self.ik_repairs < 0:
             raise ValueError(f"ik_restarts={self.ik_restarts!r} and ik_repairs={self.ik_repairs!r} must be >= 0")
         if not 0.0 <= self.padding < self.ik_min_distance:

@@ -247,8 +247,9 @@ def first_collision_batch(
         step: largest joint step between checked configurations.
         corners: indices of the samples where the motion may turn (a path's waypoints).
             When given, the motion is taken to be straight between them (as ruckig's
-            phase-synchronised edges are), and the samples closer than `step` to the
-            last kept one are skipped: the same motion, checked with fewer configurations.
+            phase-synchronised edges are), and only the samples needed to keep the checked
+            ones at most `step` apart are checked (each the last within `step` of the one
+            before): the same motion, checked with fewer configurations.
     """
     Q = np.asarray(q, dtype=np.float64)
     index = np.arange(len(Q))
@@ -258,7 +259,9 @@ def first_collision_batch(
         turn[[0, -1]] = True
         kept = [0]
         for k in range(1, len(Q)):
-            if turn[k] or np.max(np.abs(Q[k] - Q[kept[-1]])) >= step:
+            if kept[-1] != k - 1 and np.max(np.abs(Q[k] - Q[kept[-1]])) > step:
+                kept.append(k - 1)
+            if turn[k]:
                 kept.append(k)
         index = np.array(kept)
     points, owners = densify(Q[index], step=step)

@@ -53,9 +53,14 @@ class PlanningScene(CollisionScene):
         self._ik_context = self.checker.MakeStandaloneModelContext()
         self._ik_plant_context = self._ik_context.plant_context()
         self._snopt = SnoptSolver()
-        self._snopt_options = SolverOptions()
-        # A failing solve should fail fast: these poses are either easy or out of reach.
-        self._snopt_options.SetOption(self._snopt.solver_id(), "Major iterations limit", 80)
+        # A failing solve should fail fast: these poses are either easy or out of reach. A
+        # repair that succeeds does so within some 40 iterations (13 of the bench's 14; one
+        # needed more); one that fails runs to the limit, at some 3 ms an iteration.
+        self._snopt_options = {}
+        for stage, limit in (("first", 80), ("repair", params.ik_repair_iterations)):
+            options = SolverOptions()
+            options.SetOption(self._snopt.solver_id(), "Major iterations limit", limit)
+            self._snopt_options[stage] = options
         # The bodies whose pose a key pose fixes: the palm (and a held object on it), the fingers.
         self._hand = {arm: frozenset({f"{arm}_palm", *(f"{arm}_{j.removesuffix('_joint')}" for j in FINGER_JOINTS)})
                       for arm in scenario.robot.arms}
@@ -200,7 +205,8 @@ class PlanningScene(CollisionScene):
         prog.AddQuadraticErrorCost(0.01 * np.eye(7), guess7, q[free])
         initial = q_full.copy()
         initial[free] = np.clip(guess7, self._full_lower[free], self._full_upper[free])
-        result = self._snopt.Solve(prog, initial, self._snopt_options)
+        options = self._snopt_options["first" if min_distance is None else "repair"]
+        result = self._snopt.Solve(prog, initial, options)
         if not result.is_success():
             return None
         return result.GetSolution(q)[free].copy()

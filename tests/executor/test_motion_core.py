@@ -6,8 +6,17 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from executor.motion.planning import PlannerParams, PlanningError, edge_is_free, first_collision, plan_path
+from executor.motion.planning import (
+    PlannerParams,
+    PlanningError,
+    edge_is_free,
+    first_collision,
+    first_collision_batch,
+    plan_path,
+)
 from executor.motion.timing import JointLimits, time_path
 
 
@@ -109,3 +118,36 @@ def test_dense_check_catches_a_trajectory_made_to_collide():
     assert first_collision(safe.q[:, :2], wall_with_gap) is None
     # A collision strictly between two samples is still found.
     assert first_collision(np.array([[0.4, 0.5], [0.6, 0.5]]), wall_with_gap) == 0
+
+
+@settings(max_examples=60, deadline=None)
+@given(waypoints=st.lists(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3), min_size=2, max_size=5),
+       samples=st.integers(2, 300), step=st.sampled_from([0.01, 0.03, 0.1]))
+def test_the_thinned_dense_check_covers_the_motion_at_its_step(waypoints, samples, step):
+    # Samples along a polyline, unevenly spaced (as a timed path slows into its corners).
+    W = np.array(waypoints)
+    Q, corners = [W[0]], [0]
+    for a, b in zip(W[:-1], W[1:]):
+        s = np.sort(np.random.default_rng(samples).uniform(0.0, 1.0, samples))
+        Q.extend(a + (b - a) * t for t in [*s, 1.0])
+        corners.append(len(Q) - 1)
+    Q = np.array(Q)
+    checked = []
+
+    def record(points):
+        checked.append(np.array(points))
+        return np.ones(len(points), dtype=bool)
+
+    assert first_collision_batch(Q, record, step=step, corners=corners) is None
+    points = checked[0]
+    # Every corner is checked, consecutive checks are at most `step` apart, and each lies on
+    # the motion.
+    for k in corners:
+        assert np.min(np.max(np.abs(points - Q[k]), axis=1)) < 1e-12
+    assert np.all(np.max(np.abs(np.diff(points, axis=0)), axis=1) <= step + 1e-12)
+    for p in points:
+        off = []
+        for a, b in zip(W[:-1], W[1:]):
+            t = np.clip((p - a) @ (b - a) / max((b - a) @ (b - a), 1e-300), 0.0, 1.0)
+            off.append(np.linalg.norm(p - (a + t * (b - a))))
+        assert min(off) < 1e-9
