@@ -20,7 +20,7 @@ from executor.motion.grasping import (
 )
 from executor.motion.ik import COLLIDES, UNSOLVED
 from executor.motion.moves import first_contact, straight_line_via
-from executor.motion.planning import PlanningError, densify
+from executor.motion.planning import PlanningError, first_collision_batch
 from executor.world.footprints import Footprint, Support
 from executor.world.tasks import ShelfPose
 
@@ -165,8 +165,8 @@ def line(
     polyline[:, 7:] = 0.5 * opening
     run.scene.set_state(state, arm)
     # Checked as one batch: nearly every line is free, so an early stop would spare little.
-    points, _ = densify(polyline, step=run.params.motion.planner.edge_step / 2)
-    if not run.scene.arm_batch_validity(arm, qa)(points).all():
+    step = run.params.motion.planner.edge_step / 2
+    if first_collision_batch(polyline, run.scene.arm_batch_validity(arm, qa), step=step) is not None:
         return first_contact(run.scene, arm, qa, polyline, run.scene.arm_validity(arm, qa)) or "a grazing contact"
     polyline[:, 7:] = 0.5 * (opening if command is None else command)
     return tuple(polyline[1:-1])

@@ -195,7 +195,7 @@ def _plan_and_time(
                                     corners=np.clip(corners, 0, len(timed.t) - 1))
         if hit is None:
             return path, timed
-        if not move.plan and searches == 0:
+        if not move.plan:
             contact = first_contact(scene, arm, q_base, polyline, valid)
             if contact is not None:
                 raise PlanningError(f"path:{stage}", f"the straight move collides with the scene: {contact}")

@@ -55,7 +55,7 @@ class PlanningScene(CollisionScene):
         self._snopt = SnoptSolver()
         # A failing solve should fail fast: these poses are either easy or out of reach. A
         # repair that succeeds does so within some 40 iterations (13 of the bench's 14; one
-        # needed more); one that fails runs to the limit, at some 3 ms an iteration.
+        # needed more); one that fails runs to the limit (60-180 ms at 80).
         self._snopt_options = {}
         for stage, limit in (("first", 80), ("repair", params.ik_repair_iterations)):
             options = SolverOptions()
