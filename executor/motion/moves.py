@@ -4,7 +4,8 @@
 its collision scene and speed) into one timed trajectory of one arm's 7 joints and 2
 fingers: OMPL's RRTConnect + simplification per move (executor.motion.planning), ruckig
 rest-to-rest per edge with phase synchronisation (executor.motion.timing), then a dense
-re-check of every timed sample against the move's own scene. Every failure raises
+check of the timed motion against the move's own scene (the only check of a straight move;
+a planned one's edges were checked by the planner too). Every failure raises
 `PlanningError` with the stage ("path:transit", "check:lower", ...).
 """
 
