@@ -219,16 +219,18 @@ def densify(q: npt.ArrayLike, *, step: float) -> tuple[FloatArray, npt.NDArray[n
         outgoing edge it lies on.
     """
     Q = np.asarray(q, dtype=np.float64)
-    points, owners = [Q[0]], [0]
-    for k in range(1, len(Q)):
-        gap = float(np.max(np.abs(Q[k] - Q[k - 1])))
-        if gap == 0.0:
-            continue
-        n = max(1, int(np.ceil(gap / step)))
-        for j in range(1, n + 1):
-            points.append(Q[k - 1] + (Q[k] - Q[k - 1]) * (j / n))
-            owners.append(k - 1)
-    return np.array(points), np.array(owners, dtype=np.int64)
+    if len(Q) < 2:
+        return Q.copy(), np.zeros(len(Q), dtype=np.int64)
+    D = np.diff(Q, axis=0)
+    gaps = np.max(np.abs(D), axis=1)
+    # Each edge in n equal parts (none for a repeated sample): its j-th point is
+    # Q[k] + D[k] * (j / n), j = 1..n.
+    parts = np.where(gaps == 0.0, 0, np.maximum(1, np.ceil(gaps / step))).astype(np.int64)
+    owners = np.repeat(np.arange(len(D)), parts)
+    first = np.cumsum(parts) - parts
+    j = np.arange(len(owners)) - first[owners] + 1
+    points = Q[owners] + D[owners] * (j / parts[owners])[:, None]
+    return np.vstack([Q[:1], points]), np.concatenate([[0], owners]).astype(np.int64)
 
 
 def first_collision_batch(
@@ -257,14 +259,31 @@ def first_collision_batch(
         turn = np.zeros(len(Q), dtype=bool)
         turn[np.asarray(corners, dtype=np.int64)] = True
         turn[[0, -1]] = True
-        kept = [0]
-        for k in range(1, len(Q)):
-            if kept[-1] != k - 1 and np.max(np.abs(Q[k] - Q[kept[-1]])) > step:
-                kept.append(k - 1)
-            if turn[k]:
-                kept.append(k)
-        index = np.array(kept)
+        index = np.array(_thinned(Q, turn, step))
     points, owners = densify(Q[index], step=step)
     free = np.asarray(are_free(points), dtype=bool)
     bad = np.flatnonzero(~free)
     return None if len(bad) == 0 else int(index[owners[bad[0]]])
+
+
+def _thinned(Q: FloatArray, turn: npt.NDArray[np.bool_], step: float) -> list[int]:
+    """The samples of Q to check (see `first_collision_batch`): the turns (first and last
+    included), and after each kept sample the last one within `step` of it. Each kept
+    sample's distances to those after it, up to the next turn, are one array operation."""
+    kept = [0]
+    turns = np.flatnonzero(turn)
+    while kept[-1] < len(Q) - 1:
+        j = kept[-1]
+        t = int(turns[np.searchsorted(turns, j, side="right")])
+        # The first sample from j + 2 to t farther than `step` from sample j, looked for a
+        # window at a time (it is usually a few samples on).
+        nxt, start, size = t, j + 2, 16
+        while start <= t:
+            stop = min(start + size, t + 1)
+            far = np.flatnonzero(np.max(np.abs(Q[start:stop] - Q[j]), axis=1) > step)
+            if len(far):
+                nxt = start + int(far[0]) - 1
+                break
+            start, size = stop, 2 * size
+        kept.append(nxt)
+    return kept

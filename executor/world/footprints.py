@@ -147,11 +147,10 @@ def where_it_fits(
         # The fingers' centre turns with the object around each point, math.hypot(hx, hy) off it.
         near = _within_reach(P, obstacles if hand_obstacles is None else hand_obstacles,
                              math.hypot(hx, hy) + _radius(h_half, hand_clearance), hand_clearance)
-        for j, yaw in enumerate(yaws):
-            # The fingers' centre at each point, turned with the object.
-            c, s = math.cos(yaw), math.sin(yaw)
-            centres = P + np.array([c * hx - s * hy, s * hx + c * hy])
-            free[:, j] &= ~_overlaps_any(centres, np.array([yaw + h_yaw]), h_half, near, hand_clearance)[:, 0]
+        # The fingers' centre at each point and turn (n, t, 2), turned with the object.
+        turned = np.array([[math.cos(yaw) * hx - math.sin(yaw) * hy, math.sin(yaw) * hx + math.cos(yaw) * hy]
+                           for yaw in yaws.tolist()]).reshape(-1, 2)
+        free &= ~_overlaps_any(P[:, None, :] + turned[None], yaws + h_yaw, h_half, near, hand_clearance)
     return support_of, supported, free
 
 
@@ -164,14 +163,12 @@ def _radius(half: FloatArray, clearance: float) -> float:
 def _within_reach(P: FloatArray, obstacles: Sequence[Footprint], reach: float, clearance: float) -> list[Footprint]:
     """The obstacles whose circumscribed circle (grown as `_overlaps_any` grows it) comes
     within `reach` of some point of P, with a micrometre to spare against rounding."""
-    if not len(P):
+    if not len(P) or not len(obstacles):
         return []
-    near = []
-    for obstacle in obstacles:
-        gap = reach + _radius(np.array([obstacle.length / 2, obstacle.width / 2]), clearance) + 1e-6
-        if np.min(np.hypot(P[:, 0] - obstacle.x, P[:, 1] - obstacle.y)) <= gap:
-            near.append(obstacle)
-    return near
+    centres = np.array([[o.x, o.y] for o in obstacles])
+    gaps = np.array([reach + _radius(np.array([o.length / 2, o.width / 2]), clearance) + 1e-6 for o in obstacles])
+    nearest = np.min(np.hypot(P[None, :, 0] - centres[:, 0, None], P[None, :, 1] - centres[:, 1, None]), axis=1)
+    return [o for o, d, gap in zip(obstacles, nearest, gaps) if d <= gap]
 
 
 def _axes(yaws: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -195,28 +192,34 @@ def _inside(P: FloatArray, yaws: FloatArray, half: FloatArray, top: Footprint, m
     return np.all((np.abs(u) <= top.length / 2 - margin) & (np.abs(v) <= top.width / 2 - margin), axis=-1)
 
 
-def _overlaps_any(P: FloatArray, yaws: FloatArray, half: FloatArray, others: Sequence[Footprint],
+def _overlaps_any(C: FloatArray, yaws: FloatArray, half: FloatArray, others: Sequence[Footprint],
                   clearance: float) -> npt.NDArray[np.bool_]:
-    """(n, t): whether the rectangles (as in `_inside`) come closer than `clearance` to any
-    of `others`: the separating-axis test of `Footprint.overlaps`, for all points, turns and
-    obstacles in one array pass (one pass per obstacle left numpy's call overhead
-    dominating the placement search)."""
+    """(n, t): whether the rectangles of half sides `half` turned to each of `yaws` (t,) come
+    closer than `clearance` to any of `others`, centred at each of C: (n, 2), the same centre
+    at every turn (as in `_inside`), or (n, t, 2), a centre per turn. The separating-axis test
+    of `Footprint.overlaps` for all centres, turns, obstacles and axes in one array pass (a
+    pass per obstacle, turn or axis left numpy's call overhead dominating the placement
+    search)."""
+    n, t = len(C), len(yaws)
     if not others:
-        return np.zeros((len(P), len(yaws)), dtype=bool)
+        return np.zeros((n, t), dtype=bool)
     grow = clearance / 2
     ha = half + grow
     hb = np.array([[o.length / 2 + grow, o.width / 2 + grow] for o in others])    # (m, 2)
     ax, ay = _axes(yaws)                                                           # (t, 2)
     bx, by = _axes(np.array([o.yaw for o in others]))                              # (m, 2)
-    d = np.array([[o.x, o.y] for o in others])[:, None, :] - P[None]               # (m, n, 2)
-    shape = (len(others), len(yaws), 2)
-    separated = np.zeros((len(others), len(P), len(yaws)), dtype=bool)
-    for n in (np.broadcast_to(ax, shape), np.broadcast_to(ay, shape),
-              np.broadcast_to(bx[:, None, :], shape), np.broadcast_to(by[:, None, :], shape)):
-        ra = ha[0] * np.abs(np.sum(ax * n, axis=-1)) + ha[1] * np.abs(np.sum(ay * n, axis=-1))        # (m, t)
-        rb = (hb[:, 0, None] * np.abs(np.sum(n * bx[:, None, :], axis=-1))
-              + hb[:, 1, None] * np.abs(np.sum(n * by[:, None, :], axis=-1)))                         # (m, t)
-        separated |= np.abs(np.einsum("mpk,mtk->mpt", d, n)) > (ra + rb)[:, None, :]
+    m = len(others)
+    # The four candidate separating axes of every pair: the rectangle's two, the obstacle's two.
+    N = np.stack([np.broadcast_to(ax, (m, t, 2)), np.broadcast_to(ay, (m, t, 2)),
+                  np.broadcast_to(bx[:, None, :], (m, t, 2)), np.broadcast_to(by[:, None, :], (m, t, 2))])  # (4, m, t, 2)
+    ra = ha[0] * np.abs(np.sum(ax * N, axis=-1)) + ha[1] * np.abs(np.sum(ay * N, axis=-1))               # (4, m, t)
+    rb = (hb[:, 0, None] * np.abs(np.sum(N * bx[:, None, :], axis=-1))
+          + hb[:, 1, None] * np.abs(np.sum(N * by[:, None, :], axis=-1)))                                # (4, m, t)
+    centres = C[:, None, :] if C.ndim == 2 else C                                  # (n, t or 1, 2)
+    d = np.array([[o.x, o.y] for o in others])[:, None, None, :] - centres[None]   # (m, n, t or 1, 2)
+    # The centres' offset along each axis: (4, m, n, t).
+    along = d[None, ..., 0] * N[:, :, None, :, 0] + d[None, ..., 1] * N[:, :, None, :, 1]
+    separated = np.any(np.abs(along) > (ra + rb)[:, :, None, :], axis=0)           # (m, n, t)
     return ~np.all(separated, axis=0)
 
 

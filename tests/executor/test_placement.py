@@ -140,6 +140,13 @@ def test_the_batched_geometry_agrees_with_the_footprint_tests():
                 placed = fp.moved(P[i, 0], P[i, 1], yaws[j])
                 assert inside[i, j] == placed.inside(top, margin=0.01)
                 assert overlaps[i, j] == any(placed.overlaps(o, clearance=0.006) for o in others)
+        # A centre per point and turn (the fingers turning with the object around it).
+        C = P[:, None, :] + rng.uniform(-0.05, 0.05, size=(len(P), len(yaws), 2))
+        moving = _overlaps_any(C, yaws, half, others, 0.006)
+        for i in range(len(P)):
+            for j in range(len(yaws)):
+                placed = fp.moved(C[i, j, 0], C[i, j, 1], yaws[j])
+                assert moving[i, j] == any(placed.overlaps(o, clearance=0.006) for o in others)
 
 
 def test_corners_within_the_clearance_overlap():
