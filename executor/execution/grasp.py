@@ -18,7 +18,7 @@ from executor.motion.grasping import (
     grasp_candidates,
     place_pose,
 )
-from executor.motion.ik import COLLIDES, UNSOLVED
+from executor.motion.ik import BEYOND_REACH, COLLIDES, UNSOLVED
 from executor.motion.moves import first_contact, straight_line_via
 from executor.motion.planning import PlanningError, first_collision_batch
 from executor.world.footprints import Footprint, Support
@@ -77,10 +77,12 @@ def arm_options(
     arms = sorted(run.world.arms, key=lambda a: float(np.hypot(*(np.asarray(estimate.p_W) - run.shoulders[a]))))
     options, reasons = [], []
     for arm in arms:
+        unreached: set[tuple[float, float, float]] = set()
         for index, grasp in enumerate(grasps):
             if (arm, index) in excluded:
                 continue
-            option, reason = grasp_option(run, arm, index, grasp, estimate, shelf, q_start, obstacles)
+            option, reason = grasp_option(run, arm, index, grasp, estimate, shelf, q_start, obstacles,
+                                          unreached=unreached)
             if option is not None:
                 options.append(option)
                 break
@@ -99,16 +101,29 @@ def grasp_option(
     shelf: ShelfPose,
     q_seed: FloatArray,
     obstacles: tuple[Obstacle, ...],
+    *,
+    unreached: set[tuple[float, float, float]] | None = None,
 ) -> tuple[ArmOption | None, str]:
     """The arm's pre-grasp, grasp and lift configurations for a grasp and the straight
-    lines between them, or why not."""
+    lines between them, or why not.
+
+    `unreached` holds the pre-grasp positions (mm) this arm reaches no configuration of, at
+    any of the grasps asked so far; a grasp whose pre-grasp lies there is not solved again.
+    Top-down poses at one position differ in yaw alone, which the wrist's roll (more than
+    half a turn either way) takes up: the same arm posture reaches all of them or none.
+    """
     gp = run.params.grasp
     with_target = SceneState(obstacles + (estimate.obstacle(),))
     without_target = SceneState(obstacles)
     held = SceneState(obstacles, grasp.held(shrink=run.params.held_shrink))
-    pre = run.scene.solve_ik(arm, grasp.pregrasp(gp), shelf=shelf, q_seed=q_seed,
-                              opening=grasp.opening, state=with_target)
+    X_pre = grasp.pregrasp(gp)
+    position = tuple(round(float(x), 3) for x in X_pre.translation())
+    if unreached is not None and position in unreached:
+        return None, f"{arm} pre-grasp: out of reach, as at another grasp of the same position"
+    pre = run.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=q_seed, opening=grasp.opening, state=with_target)
     if not pre.success:
+        if unreached is not None and pre.failure in (BEYOND_REACH, UNSOLVED):
+            unreached.add(position)
         return None, f"{arm} pre-grasp: {pre.reason}"
     at = run.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=pre.q, opening=grasp.opening,
                              state=without_target, restarts=0)
@@ -118,7 +133,7 @@ def grasp_option(
         at = run.scene.solve_ik(arm, grasp.X_WG, shelf=shelf, q_seed=q_seed, opening=grasp.opening,
                                  state=without_target)
         if at.success:
-            pre = run.scene.solve_ik(arm, grasp.pregrasp(gp), shelf=shelf, q_seed=at.q, opening=grasp.opening,
+            pre = run.scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=at.q, opening=grasp.opening,
                                       state=with_target, restarts=0)
             if not pre.success:
                 return None, f"{arm} pre-grasp above the grasp: {pre.reason}"
@@ -126,7 +141,7 @@ def grasp_option(
         return None, f"{arm} grasp: {at.reason}"
     # Each scene (without the target, then holding it) once: changing the checker's shapes
     # costs milliseconds.
-    descend = line(run, arm, pre.q, at.q, grasp.pregrasp(gp), grasp.X_WG, grasp.opening, without_target, shelf)
+    descend = line(run, arm, pre.q, at.q, X_pre, grasp.X_WG, grasp.opening, without_target, shelf)
     if isinstance(descend, str):
         return None, f"{arm} descend: the straight line down to the grasp collides ({descend})"
     lift = run.scene.solve_ik(arm, grasp.lifted(gp), shelf=shelf, q_seed=at.q,

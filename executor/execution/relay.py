@@ -86,8 +86,10 @@ def choose_relay(
                                         support_z=sup.z, length=estimate.length + grow,
                                         width=estimate.width + grow)
             for arm in receivers:
+                unreached: set[tuple[float, float, float]] = set()
                 for index, grasp in enumerate(grasp_candidates(moved, run.params.grasp)[:3]):
-                    option, _ = grasp_option(run, arm, index, grasp, moved, shelf, run.q_home, obstacles)
+                    option, _ = grasp_option(run, arm, index, grasp, moved, shelf, run.q_home, obstacles,
+                                             unreached=unreached)
                     if option is None:
                         continue
                     # Only a few spots get the (costly) onward check: the goal's region is

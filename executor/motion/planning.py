@@ -268,22 +268,39 @@ def first_collision_batch(
 
 def _thinned(Q: FloatArray, turn: npt.NDArray[np.bool_], step: float) -> list[int]:
     """The samples of Q to check (see `first_collision_batch`): the turns (first and last
-    included), and after each kept sample the last one within `step` of it. Each kept
-    sample's distances to those after it, up to the next turn, are one array operation."""
-    kept = [0]
+    included), and after each kept sample the last one within `step` of it.
+
+    The next sample farther than `step` is usually a few samples on: each sample's distance
+    to the next `_AHEAD` is computed for all samples at once, and only a kept sample whose
+    next one lies beyond them is followed further.
+    """
+    n = len(Q)
     turns = np.flatnonzero(turn)
-    while kept[-1] < len(Q) - 1:
-        j = kept[-1]
-        t = int(turns[np.searchsorted(turns, j, side="right")])
-        # The first sample from j + 2 to t farther than `step` from sample j, looked for a
-        # window at a time (it is usually a few samples on).
-        nxt, start, size = t, j + 2, 16
-        while start <= t:
-            stop = min(start + size, t + 1)
-            far = np.flatnonzero(np.max(np.abs(Q[start:stop] - Q[j]), axis=1) > step)
-            if len(far):
-                nxt = start + int(far[0]) - 1
-                break
-            start, size = stop, 2 * size
-        kept.append(nxt)
+    next_turn = turns[np.minimum(np.searchsorted(turns, np.arange(n), side="right"), len(turns) - 1)]
+    # first_far[j]: the first sample k in j + 2 .. j + _AHEAD farther than `step` from j (n: none).
+    first_far = np.full(n, n, dtype=np.int64)
+    for w in range(_AHEAD, 1, -1):
+        far = np.flatnonzero(np.max(np.abs(Q[w:] - Q[:-w]), axis=1) > step)
+        first_far[far] = far + w
+    kept = [0]
+    j = 0
+    while j < n - 1:
+        t = int(next_turn[j])
+        k = int(first_far[j])
+        if k > t and t > j + _AHEAD:
+            # Not within the first _AHEAD: look on, a window at a time.
+            k, start, size = t + 1, j + _AHEAD + 1, 4 * _AHEAD
+            while start <= t:
+                stop = min(start + size, t + 1)
+                far = np.flatnonzero(np.max(np.abs(Q[start:stop] - Q[j]), axis=1) > step)
+                if len(far):
+                    k = start + int(far[0])
+                    break
+                start, size = stop, 2 * size
+        j = k - 1 if k <= t else t
+        kept.append(j)
     return kept
+
+
+# How many samples ahead `_thinned` looks for the next farther than the step in one pass.
+_AHEAD = 8
