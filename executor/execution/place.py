@@ -38,18 +38,21 @@ FloatArray = npt.NDArray[np.float64]
 def goal_candidates(run: Execution, shelf: ShelfPose) -> list[PlacementCandidate]:
     """hE's placement candidates, prototype first, within the margin limit."""
     pp = run.params.placement
-    try:
-        # The same samples at every call of this execution, so that a relay's check of
-        # the onward placement sees the candidates the onward plan will.
-        candidates = placement_candidates(run.goal.expectations, (shelf.x, shelf.y, shelf.yaw),
-                                          rng=np.random.default_rng(run.seed),
-                                          samples_per_model=pp.samples_per_model)
-    except PlanningError as err:
-        raise ExecutionFailure("place", err.reason) from None
-    # Candidates well inside the learned region first (both in activation order): the
-    # object lands a few millimetres off its target, and should still be clearly in.
-    inside = [c for c in candidates if c.margin <= pp.preferred_margin]
-    return inside + [c for c in candidates if pp.preferred_margin < c.margin <= pp.max_margin]
+    key = (shelf.x, shelf.y, shelf.yaw)
+    if key not in run.goal_candidates:
+        try:
+            # The same samples at every call of this execution, so that a relay's check of
+            # the onward placement sees the candidates the onward plan will (and they are
+            # drawn once for each shelf pose seen).
+            candidates = placement_candidates(run.goal.expectations, key, rng=np.random.default_rng(run.seed),
+                                              samples_per_model=pp.samples_per_model)
+        except PlanningError as err:
+            raise ExecutionFailure("place", err.reason) from None
+        # Candidates well inside the learned region first (both in activation order): the
+        # object lands a few millimetres off its target, and should still be clearly in.
+        inside = [c for c in candidates if c.margin <= pp.preferred_margin]
+        run.goal_candidates[key] = inside + [c for c in candidates if pp.preferred_margin < c.margin <= pp.max_margin]
+    return list(run.goal_candidates[key])
 
 
 def target_support(run: Execution, shelf: ShelfPose) -> Support:

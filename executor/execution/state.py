@@ -48,6 +48,8 @@ class Execution:
         runs: plans run so far (an object that failed is tried again after others moved).
         pending: the selected objects not attempted yet: a placement should leave them room.
         issues: what went wrong on the way without failing an object (lost frames, ...).
+        goal_candidates: hE's placement candidates by perceived shelf pose (x, y, yaw), kept
+            (`executor.execution.place.goal_candidates`).
         planning_s, simulated_s, simulation_wall_s: time spent planning (wall), simulated,
             and simulating (wall).
     """
@@ -71,6 +73,7 @@ class Execution:
     runs: int = 0
     pending: tuple[Track, ...] = ()
     issues: list[str] = dataclasses.field(default_factory=list)
+    goal_candidates: dict[tuple[float, float, float], list[Any]] = dataclasses.field(default_factory=dict)
     planning_s: float = 0.0
     simulated_s: float = 0.0
     simulation_wall_s: float = 0.0

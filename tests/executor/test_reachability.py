@@ -83,16 +83,14 @@ def test_ik_failure_says_why(scenario, ik):
     assert not inside_shelf.success and "clearance" in inside_shelf.reason
 
 
-def test_an_object_at_the_edge_of_reach_is_grasped_by_the_arm_that_reaches_it():
-    """T1's scene of seed 5: the red marker lies at (0.44, -0.35), where the right arm's
-    posture found for the pre-grasp has no way down to the grasp. The grasp pose is
-    then searched on its own, and the pre-grasp from it: the right arm takes it."""
-    from executor.execution.grasp import arm_options
+@pytest.fixture(scope="module")
+def edge_of_reach():
+    """T1's scene of seed 5 and its red marker, which lies at (0.44, -0.35): the execution,
+    the marker as perception saw it, the shelf and the robot's start."""
     from executor.execution.params import ExecutionParams
     from executor.execution.perceive import object_estimates, perceive, shelf_of, truth_names
     from executor.execution.state import open_execution
     from executor.experiments.evaluation import scene_layout
-    from executor.motion.grasping import grasp_candidates
     from executor.motion.scene import PlanningScene
     from executor.world.diagram import build_world
     from tests.executor.goal_fixtures import ground_truth_goal_fixture
@@ -108,7 +106,67 @@ def test_an_object_at_the_edge_of_reach_is_grasped_by_the_arm_that_reaches_it():
     shelf = shelf_of(run, state)
     names = {name: belief_id for belief_id, name in truth_names(run, state).items()}
     estimate = object_estimates(run, state, shelf)[names["marker_red"]]
-    assert estimate.p_W == pytest.approx((0.443, -0.348), abs=0.01)
     q_start = world.command_source.desired_state(context)[: len(run.q_home)]
+    return run, estimate, shelf, q_start
+
+
+def test_an_object_at_the_edge_of_reach_is_grasped_by_the_arm_that_reaches_it(edge_of_reach):
+    """The right arm's posture found for the marker's pre-grasp has no way down to the
+    grasp. The grasp pose is then searched on its own, and the pre-grasp from it: the right
+    arm takes it."""
+    from executor.execution.grasp import arm_options
+    from executor.motion.grasping import grasp_candidates
+
+    run, estimate, shelf, q_start = edge_of_reach
+    assert estimate.p_W == pytest.approx((0.443, -0.348), abs=0.01)
     options = arm_options(run, estimate, grasp_candidates(estimate, run.params.grasp), shelf, q_start, (), set())
     assert "right" in {o.arm for o in options}
+
+
+def test_the_wrist_roll_takes_up_a_top_down_poses_yaw(scenario):
+    # Why an arm that reaches no pre-grasp at a position is not asked its other yaws there:
+    # turning the last joint (over more than half a turn either way, and the hand is
+    # symmetric) keeps the gripper frame's origin and its approach axis.
+    from executor.motion.scene import PlanningScene
+
+    scene = PlanningScene(scenario)
+    rng = np.random.default_rng(0)
+    for arm in scenario.robot.arms:
+        rows = scene.arm_rows(arm)
+        roll = rows[6]
+        assert scene.upper[roll] - scene.lower[roll] > math.pi
+        for _ in range(5):
+            q = scene.home.copy()
+            q[rows[:7]] = rng.uniform(scene.lower[rows[:7]], scene.upper[rows[:7]])
+            turned = q.copy()
+            turned[roll] = rng.uniform(scene.lower[roll], scene.upper[roll])
+            X, X_turned = scene.gripper_pose(arm, q), scene.gripper_pose(arm, turned)
+            assert np.allclose(X.translation(), X_turned.translation(), atol=1e-9)
+            assert np.allclose(X.rotation().matrix()[:, 2], X_turned.rotation().matrix()[:, 2], atol=1e-9)
+
+
+def test_an_arm_is_not_asked_again_where_it_reaches_no_pre_grasp(edge_of_reach, monkeypatch):
+    # The marker is out of the left arm's reach: of its grasps (yaws at a few positions),
+    # the left arm's pre-grasp is solved once per position, not once per grasp.
+    from executor.execution.grasp import arm_options
+    from executor.motion.grasping import grasp_candidates
+
+    run, estimate, shelf, q_start = edge_of_reach
+    grasps = grasp_candidates(estimate, run.params.grasp)
+    pre_grasps = {tuple(np.round(g.pregrasp(run.params.grasp).translation(), 3)) for g in grasps}
+    assert len(pre_grasps) < len(grasps)
+    asked = []
+    solve_ik = run.scene.solve_ik
+
+    def counted(arm, X_WG, **kwargs):
+        result = solve_ik(arm, X_WG, **kwargs)
+        if arm == "left":
+            asked.append((tuple(np.round(X_WG.translation(), 3)), result.failure))
+        return result
+
+    monkeypatch.setattr(run.scene, "solve_ik", counted)
+    options = arm_options(run, estimate, grasps, shelf, q_start, (), set())
+    assert "left" not in {o.arm for o in options}
+    positions = [p for p, _ in asked]
+    assert asked and all(failure in ("unsolved", "beyond_reach") for _, failure in asked)
+    assert len(positions) == len(set(positions)) <= len(pre_grasps)
