@@ -209,9 +209,10 @@ def _overlaps_any(C: FloatArray, yaws: FloatArray, half: FloatArray, others: Seq
     ax, ay = _axes(yaws)                                                           # (t, 2)
     bx, by = _axes(np.array([o.yaw for o in others]))                              # (m, 2)
     m = len(others)
-    # The four candidate separating axes of every pair: the rectangle's two, the obstacle's two.
+    # The four candidate separating axes of every pair, (4, m, t, 2): the rectangle's two,
+    # the obstacle's two.
     N = np.stack([np.broadcast_to(ax, (m, t, 2)), np.broadcast_to(ay, (m, t, 2)),
-                  np.broadcast_to(bx[:, None, :], (m, t, 2)), np.broadcast_to(by[:, None, :], (m, t, 2))])  # (4, m, t, 2)
+                  np.broadcast_to(bx[:, None, :], (m, t, 2)), np.broadcast_to(by[:, None, :], (m, t, 2))])
     ra = ha[0] * np.abs(np.sum(ax * N, axis=-1)) + ha[1] * np.abs(np.sum(ay * N, axis=-1))               # (4, m, t)
     rb = (hb[:, 0, None] * np.abs(np.sum(N * bx[:, None, :], axis=-1))
           + hb[:, 1, None] * np.abs(np.sum(N * by[:, None, :], axis=-1)))                                # (4, m, t)
