@@ -3,9 +3,10 @@
 `CollisionScene` is built once per world: Drake's `SceneGraphCollisionChecker` over the
 robot, floor, table and shelf (the shelf on its planar joint, moved by its joint
 positions), the perceived objects added as boxes on the world body, and a held object
-added as a box on the gripper's frame, so that it moves with the hand and inherits the
-hand's collision filters (it never collides with its own fingers). `SceneState` is what
-one move's checks hold: the obstacles and the object in the hand.
+added as a box on a body of its own that rides on the gripper's frame (on a prismatic
+joint, see `CollisionScene.set_state`), with the palm's collision filters (it never
+collides with its own fingers). `SceneState` is what one move's checks hold: the
+obstacles and the object in the hand.
 """
 
 import dataclasses
@@ -16,6 +17,8 @@ import numpy as np
 import numpy.typing as npt
 from pydrake.geometry import Box
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import ModelInstanceIndex, PrismaticJoint, SpatialInertia
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
 from executor.motion.params import MotionParams
@@ -30,6 +33,10 @@ FloatArray = npt.NDArray[np.float64]
 # Names of the checker's groups of added shapes.
 OBSTACLES = "obstacles"
 HELD = "held"
+
+# How far along its tool's z axis (m) a hand that holds nothing parks its held-object
+# body: out of everything's reach (the floor is 6 m across, the arms under a metre long).
+PARKED = 100.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +83,7 @@ class Contact:
 
     Attributes:
         body: the robot body's name in the model.
-        robot: the robot body, in words (the palm "(or the held object)" while holding).
+        robot: the robot body, in words ("the object in the left hand" for a held object).
         other: what it is near, in words (a fixture's body, "a perceived object", "the
             robot itself (<body>)").
         itself: whether that is another of the robot's own bodies.
@@ -112,6 +119,7 @@ class CollisionScene:
         self.params = params
         builder = RobotDiagramBuilder(time_step=0.0)
         self.models = add_scene_models(builder.plant(), scenario, objects=False)
+        held_joints = {arm: _add_held_body(builder.plant(), self.models.robot, arm) for arm in scenario.robot.arms}
         builder.plant().Finalize()
         exclude_shelf_table_collisions(builder.plant(), builder.scene_graph(), self.models)
         self.checker = SceneGraphCollisionChecker(
@@ -124,6 +132,10 @@ class CollisionScene:
         )
         self.plant = self.checker.plant()
         robot = self.models.robot
+        self._held_bodies = {arm: self.plant.GetBodyByName(f"{arm}_held", robot) for arm in held_joints}
+        self._held_starts = {arm: self.plant.GetJointByName(f"{arm}_held", robot).position_start()
+                             for arm in held_joints}
+        self._filter_held_as_palm()
         self.command_names = [
             self.plant.get_joint_actuator(i).joint().name() for i in self.plant.GetJointActuatorIndices(robot)
         ]
@@ -132,6 +144,8 @@ class CollisionScene:
         )
         self._shelf_start = self.models.shelf_joint.position_start()
         self._q_full = self.checker.GetZeroConfiguration()
+        for start in self._held_starts.values():
+            self._q_full[start] = PARKED
         self.set_shelf(ShelfPose.default(scenario))
         self._full_lower = self.plant.GetPositionLowerLimits()
         self._full_upper = self.plant.GetPositionUpperLimits()
@@ -146,6 +160,8 @@ class CollisionScene:
         self._joint_origins: dict[str, FloatArray] = {}
         self._obstacles: dict[str, Obstacle] = {}
         self._held: tuple[str, HeldObject] | None = None
+        # The box on each hand's held-object body, parked or not.
+        self._held_shapes: dict[str, HeldObject] = {}
 
     # --- Rows of the command vector.
 
@@ -185,9 +201,11 @@ class CollisionScene:
     def set_state(self, state: SceneState, arm: str) -> None:
         """Put `state`'s obstacles in the scene and its held object in `arm`'s hand.
 
-        Each obstacle is a group of its own, so that moving from one state to the next
-        (with or without the object being grasped, say) only changes what differs: adding
-        a shape to the checker costs milliseconds.
+        Adding a shape to the checker costs milliseconds, so a state change only changes
+        what differs: each obstacle is a group of its own, and a hand that holds nothing
+        keeps its last held object's box, parked `PARKED` m away on its prismatic joint
+        (the IK of a grasp and of a placement alternate between holding and not, some
+        twenty times a pick-and-place).
         """
         wanted = {f"{OBSTACLES}:{o.name}": o for o in state.obstacles}
         if len(wanted) != len(state.obstacles):
@@ -201,13 +219,33 @@ class CollisionScene:
             if group not in self._obstacles:
                 self.checker.AddCollisionShapeToBody(group, world, Box(*obstacle.size), obstacle.X_WB())
                 self._obstacles[group] = obstacle
-        held = (arm, state.held) if state.held is not None else None
-        if held != self._held:
-            self.checker.RemoveAllAddedCollisionShapes(HELD)
-            if state.held is not None:
-                G = self.plant.GetFrameByName(f"{arm}_tool", self.models.robot)
-                self.checker.AddCollisionShapeToFrame(HELD, G, Box(*state.held.size), state.held.X_GO)
-            self._held = held
+        for hand, body in self._held_bodies.items():
+            held = state.held if hand == arm else None
+            if held is not None and self._held_shapes.get(hand) != held:
+                group = f"{HELD}:{hand}"
+                self.checker.RemoveAllAddedCollisionShapes(group)
+                # The body's frame is the tool frame G while its joint is at 0.
+                self.checker.AddCollisionShapeToBody(group, body, Box(*held.size), held.X_GO)
+                self._held_shapes[hand] = held
+            self._q_full[self._held_starts[hand]] = PARKED if held is None else 0.0
+        self._held = (arm, state.held) if state.held is not None else None
+
+    def _filter_held_as_palm(self) -> None:
+        """Filter each held-object body's collisions as its palm's are (its own fingers, the
+        wrist), and against the other hands' held-object bodies."""
+        checker, robot = self.checker, self.models.robot
+        bodies = [self.plant.get_body(i) for i in self.plant.GetBodyIndices(robot)]
+        bodies += [self.plant.get_body(i) for m in range(self.plant.num_model_instances()) if m != int(robot)
+                   for i in self.plant.GetBodyIndices(ModelInstanceIndex(m))]
+        helds = {b.index() for b in self._held_bodies.values()}
+        for arm, held in self._held_bodies.items():
+            palm = self.plant.GetBodyByName(f"{arm}_palm", robot)
+            for body in bodies:
+                if body.index() == held.index():
+                    continue
+                if (body.index() == palm.index() or body.index() in helds
+                        or checker.IsCollisionFilteredBetween(palm, body)):
+                    checker.SetCollisionFilteredBetween(held, body, True)
 
     def full_configuration(self, q: npt.ArrayLike) -> FloatArray:
         """The checker's position vector for robot positions `q` (ordered as command_names)."""
@@ -249,8 +287,10 @@ class CollisionScene:
             other = f"the robot itself ({other_body.name()})"
         else:
             other = other_body.name()
-        if robot.endswith("palm") and self._held is not None and other != robot:
-            robot = f"{robot} (or the held object)"
+        if body.endswith("_held"):
+            robot = f"the object in the {body.removesuffix('_held')} hand"
+        if other_body.name().endswith("_held"):
+            other = f"the object in the {other_body.name().removesuffix('_held')} hand"
         return Contact(body, robot, other, bool(itself), float(clearance.distances()[k]))
 
     def collision_detail(self, q: npt.ArrayLike) -> str:
@@ -296,3 +336,11 @@ class CollisionScene:
         p_E = self._joint_origin(f"{arm}_elbow")
         p_W = self._joint_origin(f"{arm}_wrist_pitch")
         return float(np.linalg.norm(p_E - p_S) + np.linalg.norm(p_W - p_E))
+
+
+def _add_held_body(plant: MultibodyPlant, robot: ModelInstanceIndex, arm: str) -> PrismaticJoint:
+    """A body for the object in `arm`'s hand, on a prismatic joint along its tool frame's z
+    axis: at 0 its frame is the tool frame; at `PARKED` it is out of the way."""
+    body = plant.AddRigidBody(f"{arm}_held", robot, SpatialInertia.SolidBoxWithMass(0.01, 0.01, 0.01, 0.01))
+    G = plant.GetFrameByName(f"{arm}_tool", robot)
+    return plant.AddJoint(PrismaticJoint(f"{arm}_held", G, body.body_frame(), [0.0, 0.0, 1.0], 0.0, PARKED))

@@ -216,3 +216,48 @@ def test_a_held_object_moves_with_the_hand_in_the_checker(scene, approach):
     assert not scene.is_free(q)
     scene.set_state(SceneState(), arm)
     assert scene.is_free(q)
+    # Parked while the hand holds nothing, the same box is back when it holds it again,
+    # and in the other hand it is where that hand is, not here.
+    scene.set_state(SceneState(held=tall), arm)
+    assert not scene.is_free(q)
+    other = next(a for a in scene.scenario.robot.arms if a != arm)
+    scene.set_state(SceneState(held=tall), other)
+    assert scene.is_free(q)
+    scene.set_state(SceneState(), arm)
+
+
+def test_a_held_object_clears_its_own_fingers_but_not_the_other_hand(scene, approach):
+    arm, _, motion, _ = approach
+    q = scene.home.copy()
+    q[scene.arm_rows(arm)] = motion.waypoints["approach"][-1]  # 7.5 cm above the table
+    rows = scene.arm_rows(arm)
+    # Fingers closed to 3 cm inside a 5 cm box between them: the box is in the hand.
+    q[rows[7:]] = 0.015
+    scene.set_state(SceneState(held=HeldObject((0.03, 0.05, 0.04), RigidTransform())), arm)
+    assert scene.is_free(q)
+    # A box held where the other hand is (at home) collides with it: the robot itself.
+    other = next(a for a in scene.scenario.robot.arms if a != arm)
+    p_GO = scene.gripper_pose(arm, q).inverse() @ scene.gripper_pose(other, q).translation()
+    scene.set_state(SceneState(held=HeldObject((0.04, 0.04, 0.04), RigidTransform(p_GO))), arm)
+    contact = scene.nearest_contact(q)
+    assert not scene.is_free(q)
+    assert contact is not None and contact.itself
+    assert f"the object in the {arm} hand" in (contact.robot, contact.other)
+    scene.set_state(SceneState(), arm)
+
+
+
+def test_the_arm_chain_moves_the_tool_frame_as_the_planning_plant_does(scene):
+    rng = np.random.default_rng(3)
+    for arm, chain in scene._chains.items():
+        rows = scene.arm_rows(arm)[:7]
+        for _ in range(20):
+            q = scene.home.copy()
+            q[rows] = rng.uniform(scene.lower[rows], scene.upper[rows])
+            q_chain = np.zeros(7)
+            q_chain[chain.index] = q[rows]
+            chain.plant.SetPositions(chain.context, q_chain)
+            X_chain = chain.tool.CalcPoseInWorld(chain.context)
+            X_plant = scene.gripper_pose(arm, q)
+            assert np.allclose(X_chain.GetAsMatrix4(), X_plant.GetAsMatrix4(), atol=1e-12)
+        assert np.array_equal(chain.lower, scene.lower[rows]) and np.array_equal(chain.upper, scene.upper[rows])
