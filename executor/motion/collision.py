@@ -10,8 +10,9 @@ obstacles and the object in the hand.
 """
 
 import dataclasses
+import functools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -100,6 +101,79 @@ class Contact:
         return f"{self.robot} is {self.distance * 1000:.0f} mm from {self.other}"
 
 
+@dataclasses.dataclass(frozen=True, eq=False)
+class Boxes:
+    """Oriented boxes in W: centres (n, 3), rotations R_WB (n, 3, 3), half widths (n, 3)."""
+
+    center: FloatArray
+    rotation: FloatArray
+    half: FloatArray
+
+    @classmethod
+    def of(cls, obstacles: Sequence[Obstacle]) -> "Boxes":
+        """The obstacles' boxes."""
+        yaw = np.array([o.yaw for o in obstacles], dtype=np.float64)
+        R = np.zeros((len(obstacles), 3, 3))
+        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1] = np.cos(yaw), -np.sin(yaw), np.sin(yaw), np.cos(yaw)
+        R[:, 2, 2] = 1.0
+        return cls(np.array([o.center for o in obstacles], dtype=np.float64).reshape(-1, 3), R,
+                   0.5 * np.array([o.size for o in obstacles], dtype=np.float64).reshape(-1, 3))
+
+    def __len__(self) -> int:
+        return len(self.center)
+
+    def near(self, other: "Boxes", margin: float) -> bool:
+        """Whether any of these boxes, grown by `margin` on every side, overlaps any of
+        `other`'s (then some two may be within `margin`; else every two are farther apart).
+
+        Pairs whose world-axis-aligned bounds overlap get the separating-axis test of two
+        oriented boxes (the 3 face normals of each and their 9 cross products).
+        """
+        if len(self) == 0 or len(other) == 0:
+            return False
+        low, high = self.bounds(margin)
+        low_b, high_b = other.bounds(0.0)
+        # Only the boxes within the bounds of all the others can meet one of them.
+        close = np.flatnonzero(np.all((low < high_b.max(axis=0)) & (low_b.min(axis=0) < high), axis=1))
+        n, k = np.nonzero(np.all((low[close, None] < high_b[None]) & (low_b[None] < high[close, None]), axis=2))
+        n = close[n]
+        if len(n) == 0:
+            return False
+        hA, hB = self.half[n] + margin, other.half[k]
+        RA, RB = self.rotation[n], other.rotation[k]
+        C = np.einsum("pji,pjl->pil", RA, RB)  # C[i, l] = a_i . b_l
+        A = np.abs(C) + 1e-9  # parallel edges give a zero cross product
+        t = np.einsum("pji,pj->pi", RA, other.center[k] - self.center[n])
+        apart = np.any(np.abs(t) > hA + np.einsum("pil,pl->pi", A, hB), axis=1)
+        apart |= np.any(np.abs(np.einsum("pi,pil->pl", t, C)) > np.einsum("pi,pil->pl", hA, A) + hB, axis=1)
+        for i in range(3):
+            i1, i2 = (i + 1) % 3, (i + 2) % 3
+            for j in range(3):
+                j1, j2 = (j + 1) % 3, (j + 2) % 3
+                ra = hA[:, i1] * A[:, i2, j] + hA[:, i2] * A[:, i1, j]
+                rb = hB[:, j1] * A[:, i, j2] + hB[:, j2] * A[:, i, j1]
+                apart |= np.abs(t[:, i2] * C[:, i1, j] - t[:, i1] * C[:, i2, j]) > ra + rb
+        return not bool(apart.all())
+
+    def bounds(self, margin: float) -> tuple[FloatArray, FloatArray]:
+        """The world-axis-aligned bounds of each box grown by `margin` on every side: lower
+        and upper corners."""
+        extent = self._extent[0] + margin * self._extent[1]
+        return self.center - extent, self.center + extent
+
+    @functools.cached_property
+    def _extent(self) -> tuple[FloatArray, FloatArray]:
+        # |R| h and |R| 1: a box's half extent along W's axes is |R| (h + margin).
+        absolute = np.abs(self.rotation)
+        return np.einsum("nij,nj->ni", absolute, self.half), absolute.sum(axis=2)
+
+    def unique(self) -> "Boxes":
+        """These boxes, each one once."""
+        rows = np.concatenate([self.center, self.rotation.reshape(-1, 9), self.half], axis=1)
+        keep = np.sort(np.unique(rows, axis=0, return_index=True)[1])
+        return Boxes(self.center[keep], self.rotation[keep], self.half[keep])
+
+
 def describe(contact: Contact | None) -> str:
     """A nearest contact in words (`CollisionScene.nearest_contact`)."""
     return "nothing within 5 cm" if contact is None else str(contact)
@@ -160,6 +234,9 @@ class CollisionScene:
         self._joint_origins: dict[str, FloatArray] = {}
         self._obstacles: dict[str, Obstacle] = {}
         self._held: tuple[str, HeldObject] | None = None
+        # The robot's collision geometry, for `robot_boxes` (built on first use).
+        self._geometry: tuple[list, npt.NDArray[np.int64], FloatArray, FloatArray] | None = None
+        self._shelf_boxes: tuple[bytes, Boxes] | None = None
         # The box on each hand's held-object body, parked or not.
         self._held_shapes: dict[str, HeldObject] = {}
 
@@ -310,6 +387,67 @@ class CollisionScene:
             return np.asarray(self.checker.CheckConfigsCollisionFree(list(Q), parallelize=True), dtype=bool)
 
         return valid
+
+    # --- Bounds of what the robot sweeps (to tell what a remembered check still holds for).
+
+    def robot_boxes(self, Q: npt.ArrayLike) -> "Boxes":
+        """The bounding box of each of the robot's collision geometries at each of robot
+        positions `Q` (m, 18, ordered as command_names), each distinct box once (a body
+        that does not move has one)."""
+        bodies, b_of, X_BO, half = self._robot_geometry()
+        R_WB = np.empty((len(Q), len(bodies), 3, 3))
+        p_WB = np.empty((len(Q), len(bodies), 3))
+        for i, q in enumerate(np.asarray(Q, dtype=np.float64)):
+            self.plant.SetPositions(self._fk_context, self.full_configuration(q))
+            for j, body in enumerate(bodies):
+                X = body.EvalPoseInWorld(self._fk_context)
+                R_WB[i, j] = X.rotation().matrix()
+                p_WB[i, j] = X.translation()
+        R = R_WB[:, b_of] @ X_BO[:, :3, :3]  # (m, g, 3, 3)
+        p = p_WB[:, b_of] + np.einsum("mgij,gj->mgi", R_WB[:, b_of], X_BO[:, :3, 3])
+        return Boxes(p.reshape(-1, 3), R.reshape(-1, 3, 3), np.tile(half, (len(Q), 1))).unique()
+
+    def shelf_boxes(self) -> "Boxes":
+        """The shelf's collision geometries (boxes) where it stands (`set_shelf`)."""
+        pose = self._q_full[self._shelf_start : self._shelf_start + 3].tobytes()
+        if self._shelf_boxes is not None and self._shelf_boxes[0] == pose:
+            return self._shelf_boxes[1]
+        context = self._fk_context
+        self.plant.SetPositions(context, self._q_full)
+        centers, rotations, halves = [], [], []
+        inspector = self.checker.model().scene_graph().model_inspector()
+        for i in self.plant.GetBodyIndices(self.models.shelf):
+            body = self.plant.get_body(i)
+            X_WB = body.EvalPoseInWorld(context)
+            for gid in self.plant.GetCollisionGeometriesForBody(body):
+                obb = inspector.GetObbInGeometryFrame(gid)
+                X = X_WB @ inspector.GetPoseInFrame(gid) @ obb.pose()
+                centers.append(X.translation())
+                rotations.append(X.rotation().matrix())
+                halves.append(obb.half_width())
+        boxes = Boxes(np.array(centers).reshape(-1, 3), np.array(rotations).reshape(-1, 3, 3),
+                      np.array(halves).reshape(-1, 3))
+        self._shelf_boxes = (pose, boxes)
+        return boxes
+
+    def _robot_geometry(self) -> tuple[list, npt.NDArray[np.int64], FloatArray, FloatArray]:
+        """The robot's bodies with collision geometry, and for each geometry its body's
+        index among them, its bounding box's pose in the body (4x4) and half widths."""
+        if self._geometry is None:
+            inspector = self.checker.model().scene_graph().model_inspector()
+            bodies, b_of, X_BO, half = [], [], [], []
+            for i in self.plant.GetBodyIndices(self.models.robot):
+                body = self.plant.get_body(i)
+                geometries = self.plant.GetCollisionGeometriesForBody(body)
+                for gid in geometries:
+                    obb = inspector.GetObbInGeometryFrame(gid)
+                    b_of.append(len(bodies))
+                    X_BO.append((inspector.GetPoseInFrame(gid) @ obb.pose()).GetAsMatrix4())
+                    half.append(obb.half_width())
+                if len(geometries):
+                    bodies.append(body)
+            self._geometry = (bodies, np.array(b_of, dtype=np.int64), np.array(X_BO), np.array(half))
+        return self._geometry
 
     # --- Fixed geometry and forward kinematics.
 

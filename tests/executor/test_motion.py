@@ -5,9 +5,11 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pydrake.math import RigidTransform
 
-from executor.motion.collision import HeldObject, Obstacle, SceneState
+from executor.motion.collision import Boxes, HeldObject, Obstacle, SceneState
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, top_down_pose
 from executor.motion.moves import Move, plan_motion
 from executor.motion.planning import PlanningError, first_collision_batch
@@ -261,3 +263,42 @@ def test_the_arm_chain_moves_the_tool_frame_as_the_planning_plant_does(scene):
             X_plant = scene.gripper_pose(arm, q)
             assert np.allclose(X_chain.GetAsMatrix4(), X_plant.GetAsMatrix4(), atol=1e-12)
         assert np.array_equal(chain.lower, scene.lower[rows]) and np.array_equal(chain.upper, scene.upper[rows])
+
+
+def _boxes_overlap_lp(A, B, margin: float) -> bool:
+    """Ground truth: whether a point lies in box A grown by `margin` and in box B (LP)."""
+    from scipy.optimize import linprog
+
+    rows, bounds = [], []
+    for box, grow in ((A, margin), (B, 0.0)):
+        R, c, h = box.rotation[0], box.center[0], box.half[0] + grow
+        # |R^T (x - c)| <= h, as two one-sided rows per axis.
+        rows += [R.T, -R.T]
+        bounds += [h + R.T @ c, h - R.T @ c]
+    result = linprog(np.zeros(3), A_ub=np.vstack(rows), b_ub=np.concatenate(bounds), bounds=[(None, None)] * 3)
+    return result.status == 0
+
+
+def _random_box(draw_floats, st_):
+    from scipy.spatial.transform import Rotation
+
+    center = np.array(draw_floats(st_.lists(st_.floats(-0.3, 0.3), min_size=3, max_size=3)))
+    half = np.array(draw_floats(st_.lists(st_.floats(0.005, 0.2), min_size=3, max_size=3)))
+    quat = np.array(draw_floats(st_.lists(st_.floats(-1, 1), min_size=4, max_size=4))) + [0, 0, 0, 1e-3]
+    return Boxes(center[None], Rotation.from_quat(quat).as_matrix()[None], half[None])
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.data(), st.floats(0.0, 0.05))
+def test_boxes_near_is_the_separating_axis_test_of_two_grown_boxes(data, margin):
+    A, B = _random_box(data.draw, st), _random_box(data.draw, st)
+    grown = Boxes(A.center, A.rotation, A.half + 1e-6)
+    shrunk = Boxes(A.center, A.rotation, A.half - 1e-6)
+    truth = _boxes_overlap_lp(grown, B, margin)
+    if truth != _boxes_overlap_lp(shrunk, B, margin):
+        return  # touching within a micrometre: either answer is right
+    assert A.near(B, margin) == truth
+    # Among others, far away, the pair is still found.
+    far = Boxes(np.vstack([B.center + 5.0, B.center]), np.vstack([B.rotation, B.rotation]),
+                np.vstack([B.half, B.half]))
+    assert A.near(far, margin) == truth
