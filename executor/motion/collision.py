@@ -167,11 +167,6 @@ class Boxes:
         absolute = np.abs(self.rotation)
         return np.einsum("nij,nj->ni", absolute, self.half), absolute.sum(axis=2)
 
-    def unique(self) -> "Boxes":
-        """These boxes, each one once."""
-        rows = np.concatenate([self.center, self.rotation.reshape(-1, 9), self.half], axis=1)
-        keep = np.sort(np.unique(rows, axis=0, return_index=True)[1])
-        return Boxes(self.center[keep], self.rotation[keep], self.half[keep])
 
 
 def describe(contact: Contact | None) -> str:
@@ -392,20 +387,31 @@ class CollisionScene:
 
     def robot_boxes(self, Q: npt.ArrayLike) -> "Boxes":
         """The bounding box of each of the robot's collision geometries at each of robot
-        positions `Q` (m, 18, ordered as command_names), each distinct box once (a body
-        that does not move has one)."""
+        positions `Q` (m, 18, ordered as command_names); a body that the positions that
+        change do not move, once."""
+        Q = np.asarray(Q, dtype=np.float64)
         bodies, b_of, X_BO, half = self._robot_geometry()
+        changing = [self.plant.GetJointByName(self.command_names[r], self.models.robot).index()
+                    for r in np.flatnonzero(np.ptp(Q, axis=0) > 0)]
+        affected = {int(i) for i in self.plant.GetBodiesKinematicallyAffectedBy(changing)} if changing else set()
+        moving = np.array([int(b.index()) in affected for b in bodies], dtype=bool)
         R_WB = np.empty((len(Q), len(bodies), 3, 3))
         p_WB = np.empty((len(Q), len(bodies), 3))
-        for i, q in enumerate(np.asarray(Q, dtype=np.float64)):
+        for i, q in enumerate(Q):
             self.plant.SetPositions(self._fk_context, self.full_configuration(q))
             for j, body in enumerate(bodies):
-                X = body.EvalPoseInWorld(self._fk_context)
-                R_WB[i, j] = X.rotation().matrix()
-                p_WB[i, j] = X.translation()
-        R = R_WB[:, b_of] @ X_BO[:, :3, :3]  # (m, g, 3, 3)
-        p = p_WB[:, b_of] + np.einsum("mgij,gj->mgi", R_WB[:, b_of], X_BO[:, :3, 3])
-        return Boxes(p.reshape(-1, 3), R.reshape(-1, 3, 3), np.tile(half, (len(Q), 1))).unique()
+                if i == 0 or moving[j]:
+                    X = body.EvalPoseInWorld(self._fk_context)
+                    R_WB[i, j] = X.rotation().matrix()
+                    p_WB[i, j] = X.translation()
+        # Per geometry: every configuration where its body moves, else the first only.
+        g_moving = moving[b_of]
+        rows = [(0, g) for g in np.flatnonzero(~g_moving)]
+        rows += [(i, g) for i in range(len(Q)) for g in np.flatnonzero(g_moving)]
+        i, g = (np.array(x, dtype=np.int64) for x in zip(*rows))
+        R = R_WB[i, b_of[g]] @ X_BO[g, :3, :3]
+        p = p_WB[i, b_of[g]] + np.einsum("nij,nj->ni", R_WB[i, b_of[g]], X_BO[g, :3, 3])
+        return Boxes(p, R, half[g])
 
     def shelf_boxes(self) -> "Boxes":
         """The shelf's collision geometries (boxes) where it stands (`set_shelf`)."""

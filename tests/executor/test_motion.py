@@ -1,6 +1,7 @@
 """Arm motion on the real planning scene: key poses, timed moves within the model's limits,
 the held object in the checker, and the dense check catching a trajectory made to collide."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -302,3 +303,26 @@ def test_boxes_near_is_the_separating_axis_test_of_two_grown_boxes(data, margin)
     far = Boxes(np.vstack([B.center + 5.0, B.center]), np.vstack([B.rotation, B.rotation]),
                 np.vstack([B.half, B.half]))
     assert A.near(far, margin) == truth
+
+
+def test_a_remembered_move_is_given_again_only_while_nothing_comes_near_it(scene, approach, monkeypatch):
+    arm, moves, _, _ = approach
+    shelf = ShelfPose.default(scene.scenario)
+    leg = Move("leg", moves[1].goal, SceneState(), 0.8, remember=True)
+    first = plan_motion(scene, arm, scene.home, [moves[0], leg], shelf=shelf, seed=0)
+    q_mid = scene.home.copy()
+    q_mid[scene.arm_rows(arm)] = first.path.q[len(first.path.q) // 2]
+    p_mid = scene.gripper_pose(arm, q_mid).translation()
+    swept = []
+    monkeypatch.setattr(scene, "robot_boxes", lambda Q: swept.append(len(Q)) or type(scene).robot_boxes(scene, Q))
+    # An object far from the leg: the remembered timed path, not checked again.
+    far = Obstacle("far", (0.9, -0.6, 0.8), (0.05, 0.05, 0.05), 0.0)
+    again = plan_motion(scene, arm, scene.home, [moves[0], dataclasses.replace(leg, state=SceneState((far,)))],
+                        shelf=shelf, seed=0)
+    assert np.array_equal(again.path.q, first.path.q) and swept == []
+    # One where the hand passes half way: checked again, and the straight leg refused.
+    on_the_way = Obstacle("on the way", tuple(p_mid), (0.04, 0.04, 0.04), 0.0)
+    with pytest.raises(PlanningError, match="path:leg"):
+        plan_motion(scene, arm, scene.home, [moves[0], dataclasses.replace(leg, state=SceneState((on_the_way,)))],
+                    shelf=shelf, seed=0)
+    scene.set_state(SceneState(), arm)
