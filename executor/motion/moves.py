@@ -266,13 +266,15 @@ def _remember(scene: PlanningScene, key: bytes, kept: _Remembered) -> None:
 
 
 def _memory_key(scene: PlanningScene, arm: str, q_base: FloatArray, polyline: FloatArray, share: float) -> bytes:
-    """What a remembered move's check depends on besides what `_Remembered.clear_of`
-    tests: the arm, the rest of the robot, the polyline and the speed, the positions to a
-    nanoradian (an arm brought back home by its trajectory is there to some 1e-22 rad)."""
+    """What a remembered move depends on besides what `_Remembered.clear_of` tests: the
+    arm, its polyline and speed exactly (they make the timed path: a remembered one is the
+    one a fresh timing would give, so an execution does not depend on which came first),
+    and the rest of the robot to a nanoradian (it enters only the check; an arm brought
+    back home by its trajectory is there to some 1e-22 rad)."""
     rest = np.array(q_base, dtype=np.float64)
     rest[scene.arm_rows(arm)] = 0.0
-    positions = np.round(np.concatenate([rest, np.ravel(polyline)]) * 1e9).astype(np.int64)
-    return arm.encode() + positions.tobytes() + np.float64(share).tobytes()
+    return (arm.encode() + np.round(rest * 1e9).astype(np.int64).tobytes()
+            + np.ascontiguousarray(polyline, dtype=np.float64).tobytes() + np.float64(share).tobytes())
 
 
 def first_contact(
