@@ -166,30 +166,14 @@ def pick_place_moves(
     X_place = place_pose(grasp, [placement.footprint.x, placement.footprint.y], placement.support.z, turn, gp)
     X_preplace = RigidTransform(X_place.rotation(), X_place.translation() + [0.0, 0.0, gp.approach_height])
     with_target = SceneState(obstacles + (estimate.obstacle(),))
-    after = SceneState(obstacles + (placed,))
     ready = run.scene.ready.get(arm)
 
-    def at_ready(opening: float | None) -> FloatArray:
-        """The ready posture, the fingers at `opening` (None: as they start)."""
+    def via_ready(opening: float) -> tuple[FloatArray, ...]:
+        if ready is None:
+            return ()
         out = ready.copy()
-        out[7:] = q_start[rows[7:]] if opening is None else 0.5 * opening
-        return out
-
-    def free_at_ready(state: SceneState, *openings: float | None) -> bool:
-        run.scene.set_state(state, arm)
-        q = q_start.copy()
-        for opening in openings:
-            q[rows] = at_ready(opening)
-            if not run.scene.is_free(q):
-                return False
-        return True
-
-    # Out and back through the ready posture, the fingers opened and closed there: the
-    # legs between home and ready are then the same in every pick-and-place, timed and
-    # checked once while nothing comes near them (`Move.remember`). Where the ready
-    # posture itself collides, straight from the start to the pre-grasp and back.
-    out_ready = ready is not None and free_at_ready(with_target, None, grasp.opening)
-    back_ready = ready is not None and free_at_ready(after, release, home_opening)
+        out[7:] = 0.5 * opening
+        return (out,)
 
     # Transit over the top: rise to the higher of the two ends, cross, then descend.
     X_lift = grasp.lifted(gp)
@@ -202,21 +186,10 @@ def pick_place_moves(
                                        state=carrying, restarts=0)
             if high.success:
                 carry_via.append(row(high.q, grasp.closed))
-    if out_ready:
-        out = [Move("ready", at_ready(None), with_target, mp.transit_speed, plan=True, remember=True),
-               Move("open", at_ready(grasp.opening), with_target, mp.finger_speed)]
-    else:
-        out = [Move("open", row(q_start, grasp.opening), with_target, mp.finger_speed)]
-    if back_ready:
-        back = [Move("return", at_ready(release), after, mp.transit_speed, plan=True),
-                Move("rest", at_ready(home_opening), after, mp.finger_speed),
-                Move("home", row(run.q_home, home_opening), after, mp.transit_speed, plan=True, remember=True)]
-    else:
-        back = [Move("return", row(run.q_home, release), after, mp.transit_speed, plan=True),
-                Move("rest", row(run.q_home, home_opening), after, mp.finger_speed)]
     return [
-        *out,
-        Move("approach", row(option.q_pregrasp, grasp.opening), with_target, mp.transit_speed, plan=True),
+        Move("open", row(q_start, grasp.opening), with_target, mp.finger_speed),
+        Move("approach", row(option.q_pregrasp, grasp.opening), with_target, mp.transit_speed, plan=True,
+             via=via_ready(grasp.opening)),
         Move("descend", row(option.q_grasp, grasp.opening), free, mp.contact_speed, via=option.descend),
         Move("close", row(option.q_grasp, grasp.closed), free, mp.finger_speed, dwell=0.3, check=False),
         Move("lift", row(option.q_lift, grasp.closed), carrying, mp.contact_speed, via=option.lift,
@@ -227,5 +200,7 @@ def pick_place_moves(
              check_opening=grasp.across),
         Move("release", row(solution.q_place, release), free, mp.finger_speed, dwell=0.3, check=False),
         Move("retreat", row(solution.q_retreat, release), free, mp.contact_speed, via=solution.retreat),
-        *back,
+        Move("return", row(run.q_home, release), SceneState(obstacles + (placed,)), mp.transit_speed, plan=True,
+             via=via_ready(release)),
+        Move("rest", row(run.q_home, home_opening), SceneState(obstacles + (placed,)), mp.finger_speed),
     ]

@@ -3,23 +3,19 @@
 `CollisionScene` is built once per world: Drake's `SceneGraphCollisionChecker` over the
 robot, floor, table and shelf (the shelf on its planar joint, moved by its joint
 positions), the perceived objects added as boxes on the world body, and a held object
-added as a box on a body of its own that rides on the gripper's frame (on a prismatic
-joint, see `CollisionScene.set_state`), with the palm's collision filters (it never
-collides with its own fingers). `SceneState` is what one move's checks hold: the
-obstacles and the object in the hand.
+added as a box on the gripper's frame, so that it moves with the hand and inherits the
+hand's collision filters (it never collides with its own fingers). `SceneState` is what
+one move's checks hold: the obstacles and the object in the hand.
 """
 
 import dataclasses
-import functools
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 
 import numpy as np
 import numpy.typing as npt
 from pydrake.geometry import Box
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.multibody.plant import MultibodyPlant
-from pydrake.multibody.tree import ModelInstanceIndex, PrismaticJoint, SpatialInertia
 from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
 
 from executor.motion.params import MotionParams
@@ -34,10 +30,6 @@ FloatArray = npt.NDArray[np.float64]
 # Names of the checker's groups of added shapes.
 OBSTACLES = "obstacles"
 HELD = "held"
-
-# How far along its tool's z axis (m) a hand that holds nothing parks its held-object
-# body: out of everything's reach (the floor is 6 m across, the arms under a metre long).
-PARKED = 100.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,7 +76,7 @@ class Contact:
 
     Attributes:
         body: the robot body's name in the model.
-        robot: the robot body, in words ("the object in the left hand" for a held object).
+        robot: the robot body, in words (the palm "(or the held object)" while holding).
         other: what it is near, in words (a fixture's body, "a perceived object", "the
             robot itself (<body>)").
         itself: whether that is another of the robot's own bodies.
@@ -99,74 +91,6 @@ class Contact:
 
     def __str__(self) -> str:
         return f"{self.robot} is {self.distance * 1000:.0f} mm from {self.other}"
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class Boxes:
-    """Oriented boxes in W: centres (n, 3), rotations R_WB (n, 3, 3), half widths (n, 3)."""
-
-    center: FloatArray
-    rotation: FloatArray
-    half: FloatArray
-
-    @classmethod
-    def of(cls, obstacles: Sequence[Obstacle]) -> "Boxes":
-        """The obstacles' boxes."""
-        yaw = np.array([o.yaw for o in obstacles], dtype=np.float64)
-        R = np.zeros((len(obstacles), 3, 3))
-        R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1] = np.cos(yaw), -np.sin(yaw), np.sin(yaw), np.cos(yaw)
-        R[:, 2, 2] = 1.0
-        return cls(np.array([o.center for o in obstacles], dtype=np.float64).reshape(-1, 3), R,
-                   0.5 * np.array([o.size for o in obstacles], dtype=np.float64).reshape(-1, 3))
-
-    def __len__(self) -> int:
-        return len(self.center)
-
-    def near(self, other: "Boxes", margin: float) -> bool:
-        """Whether any of these boxes, grown by `margin` on every side, overlaps any of
-        `other`'s (then some two may be within `margin`; else every two are farther apart).
-
-        Pairs whose world-axis-aligned bounds overlap get the separating-axis test of two
-        oriented boxes (the 3 face normals of each and their 9 cross products).
-        """
-        if len(self) == 0 or len(other) == 0:
-            return False
-        low, high = self.bounds(margin)
-        low_b, high_b = other.bounds(0.0)
-        # Only the boxes within the bounds of all the others can meet one of them.
-        close = np.flatnonzero(np.all((low < high_b.max(axis=0)) & (low_b.min(axis=0) < high), axis=1))
-        n, k = np.nonzero(np.all((low[close, None] < high_b[None]) & (low_b[None] < high[close, None]), axis=2))
-        n = close[n]
-        if len(n) == 0:
-            return False
-        hA, hB = self.half[n] + margin, other.half[k]
-        RA, RB = self.rotation[n], other.rotation[k]
-        C = np.einsum("pji,pjl->pil", RA, RB)  # C[i, l] = a_i . b_l
-        A = np.abs(C) + 1e-9  # parallel edges give a zero cross product
-        t = np.einsum("pji,pj->pi", RA, other.center[k] - self.center[n])
-        apart = np.any(np.abs(t) > hA + np.einsum("pil,pl->pi", A, hB), axis=1)
-        apart |= np.any(np.abs(np.einsum("pi,pil->pl", t, C)) > np.einsum("pi,pil->pl", hA, A) + hB, axis=1)
-        for i in range(3):
-            i1, i2 = (i + 1) % 3, (i + 2) % 3
-            for j in range(3):
-                j1, j2 = (j + 1) % 3, (j + 2) % 3
-                ra = hA[:, i1] * A[:, i2, j] + hA[:, i2] * A[:, i1, j]
-                rb = hB[:, j1] * A[:, i, j2] + hB[:, j2] * A[:, i, j1]
-                apart |= np.abs(t[:, i2] * C[:, i1, j] - t[:, i1] * C[:, i2, j]) > ra + rb
-        return not bool(apart.all())
-
-    def bounds(self, margin: float) -> tuple[FloatArray, FloatArray]:
-        """The world-axis-aligned bounds of each box grown by `margin` on every side: lower
-        and upper corners."""
-        extent = self._extent[0] + margin * self._extent[1]
-        return self.center - extent, self.center + extent
-
-    @functools.cached_property
-    def _extent(self) -> tuple[FloatArray, FloatArray]:
-        # |R| h and |R| 1: a box's half extent along W's axes is |R| (h + margin).
-        absolute = np.abs(self.rotation)
-        return np.einsum("nij,nj->ni", absolute, self.half), absolute.sum(axis=2)
-
 
 
 def describe(contact: Contact | None) -> str:
@@ -188,7 +112,6 @@ class CollisionScene:
         self.params = params
         builder = RobotDiagramBuilder(time_step=0.0)
         self.models = add_scene_models(builder.plant(), scenario, objects=False)
-        held_joints = {arm: _add_held_body(builder.plant(), self.models.robot, arm) for arm in scenario.robot.arms}
         builder.plant().Finalize()
         exclude_shelf_table_collisions(builder.plant(), builder.scene_graph(), self.models)
         self.checker = SceneGraphCollisionChecker(
@@ -201,10 +124,6 @@ class CollisionScene:
         )
         self.plant = self.checker.plant()
         robot = self.models.robot
-        self._held_bodies = {arm: self.plant.GetBodyByName(f"{arm}_held", robot) for arm in held_joints}
-        self._held_starts = {arm: self.plant.GetJointByName(f"{arm}_held", robot).position_start()
-                             for arm in held_joints}
-        self._filter_held_as_palm()
         self.command_names = [
             self.plant.get_joint_actuator(i).joint().name() for i in self.plant.GetJointActuatorIndices(robot)
         ]
@@ -213,8 +132,6 @@ class CollisionScene:
         )
         self._shelf_start = self.models.shelf_joint.position_start()
         self._q_full = self.checker.GetZeroConfiguration()
-        for start in self._held_starts.values():
-            self._q_full[start] = PARKED
         self.set_shelf(ShelfPose.default(scenario))
         self._full_lower = self.plant.GetPositionLowerLimits()
         self._full_upper = self.plant.GetPositionUpperLimits()
@@ -229,11 +146,6 @@ class CollisionScene:
         self._joint_origins: dict[str, FloatArray] = {}
         self._obstacles: dict[str, Obstacle] = {}
         self._held: tuple[str, HeldObject] | None = None
-        # The robot's collision geometry, for `robot_boxes` (built on first use).
-        self._geometry: tuple[list, npt.NDArray[np.int64], FloatArray, FloatArray] | None = None
-        self._shelf_boxes: tuple[bytes, Boxes] | None = None
-        # The box on each hand's held-object body, parked or not.
-        self._held_shapes: dict[str, HeldObject] = {}
 
     # --- Rows of the command vector.
 
@@ -273,11 +185,9 @@ class CollisionScene:
     def set_state(self, state: SceneState, arm: str) -> None:
         """Put `state`'s obstacles in the scene and its held object in `arm`'s hand.
 
-        Adding a shape to the checker costs milliseconds, so a state change only changes
-        what differs: each obstacle is a group of its own, and a hand that holds nothing
-        keeps its last held object's box, parked `PARKED` m away on its prismatic joint
-        (the IK of a grasp and of a placement alternate between holding and not, some
-        twenty times a pick-and-place).
+        Each obstacle is a group of its own, so that moving from one state to the next
+        (with or without the object being grasped, say) only changes what differs: adding
+        a shape to the checker costs milliseconds.
         """
         wanted = {f"{OBSTACLES}:{o.name}": o for o in state.obstacles}
         if len(wanted) != len(state.obstacles):
@@ -291,33 +201,13 @@ class CollisionScene:
             if group not in self._obstacles:
                 self.checker.AddCollisionShapeToBody(group, world, Box(*obstacle.size), obstacle.X_WB())
                 self._obstacles[group] = obstacle
-        for hand, body in self._held_bodies.items():
-            held = state.held if hand == arm else None
-            if held is not None and self._held_shapes.get(hand) != held:
-                group = f"{HELD}:{hand}"
-                self.checker.RemoveAllAddedCollisionShapes(group)
-                # The body's frame is the tool frame G while its joint is at 0.
-                self.checker.AddCollisionShapeToBody(group, body, Box(*held.size), held.X_GO)
-                self._held_shapes[hand] = held
-            self._q_full[self._held_starts[hand]] = PARKED if held is None else 0.0
-        self._held = (arm, state.held) if state.held is not None else None
-
-    def _filter_held_as_palm(self) -> None:
-        """Filter each held-object body's collisions as its palm's are (its own fingers, the
-        wrist), and against the other hands' held-object bodies."""
-        checker, robot = self.checker, self.models.robot
-        bodies = [self.plant.get_body(i) for i in self.plant.GetBodyIndices(robot)]
-        bodies += [self.plant.get_body(i) for m in range(self.plant.num_model_instances()) if m != int(robot)
-                   for i in self.plant.GetBodyIndices(ModelInstanceIndex(m))]
-        helds = {b.index() for b in self._held_bodies.values()}
-        for arm, held in self._held_bodies.items():
-            palm = self.plant.GetBodyByName(f"{arm}_palm", robot)
-            for body in bodies:
-                if body.index() == held.index():
-                    continue
-                if (body.index() == palm.index() or body.index() in helds
-                        or checker.IsCollisionFilteredBetween(palm, body)):
-                    checker.SetCollisionFilteredBetween(held, body, True)
+        held = (arm, state.held) if state.held is not None else None
+        if held != self._held:
+            self.checker.RemoveAllAddedCollisionShapes(HELD)
+            if state.held is not None:
+                G = self.plant.GetFrameByName(f"{arm}_tool", self.models.robot)
+                self.checker.AddCollisionShapeToFrame(HELD, G, Box(*state.held.size), state.held.X_GO)
+            self._held = held
 
     def full_configuration(self, q: npt.ArrayLike) -> FloatArray:
         """The checker's position vector for robot positions `q` (ordered as command_names)."""
@@ -359,10 +249,8 @@ class CollisionScene:
             other = f"the robot itself ({other_body.name()})"
         else:
             other = other_body.name()
-        if body.endswith("_held"):
-            robot = f"the object in the {body.removesuffix('_held')} hand"
-        if other_body.name().endswith("_held"):
-            other = f"the object in the {other_body.name().removesuffix('_held')} hand"
+        if robot.endswith("palm") and self._held is not None and other != robot:
+            robot = f"{robot} (or the held object)"
         return Contact(body, robot, other, bool(itself), float(clearance.distances()[k]))
 
     def collision_detail(self, q: npt.ArrayLike) -> str:
@@ -382,78 +270,6 @@ class CollisionScene:
             return np.asarray(self.checker.CheckConfigsCollisionFree(list(Q), parallelize=True), dtype=bool)
 
         return valid
-
-    # --- Bounds of what the robot sweeps (to tell what a remembered check still holds for).
-
-    def robot_boxes(self, Q: npt.ArrayLike) -> "Boxes":
-        """The bounding box of each of the robot's collision geometries at each of robot
-        positions `Q` (m, 18, ordered as command_names); a body that the positions that
-        change do not move, once."""
-        Q = np.asarray(Q, dtype=np.float64)
-        bodies, b_of, X_BO, half = self._robot_geometry()
-        changing = [self.plant.GetJointByName(self.command_names[r], self.models.robot).index()
-                    for r in np.flatnonzero(np.ptp(Q, axis=0) > 0)]
-        affected = {int(i) for i in self.plant.GetBodiesKinematicallyAffectedBy(changing)} if changing else set()
-        moving = np.array([int(b.index()) in affected for b in bodies], dtype=bool)
-        R_WB = np.empty((len(Q), len(bodies), 3, 3))
-        p_WB = np.empty((len(Q), len(bodies), 3))
-        for i, q in enumerate(Q):
-            self.plant.SetPositions(self._fk_context, self.full_configuration(q))
-            for j, body in enumerate(bodies):
-                if i == 0 or moving[j]:
-                    X = body.EvalPoseInWorld(self._fk_context)
-                    R_WB[i, j] = X.rotation().matrix()
-                    p_WB[i, j] = X.translation()
-        # Per geometry: every configuration where its body moves, else the first only.
-        g_moving = moving[b_of]
-        rows = [(0, g) for g in np.flatnonzero(~g_moving)]
-        rows += [(i, g) for i in range(len(Q)) for g in np.flatnonzero(g_moving)]
-        i, g = (np.array(x, dtype=np.int64) for x in zip(*rows))
-        R = R_WB[i, b_of[g]] @ X_BO[g, :3, :3]
-        p = p_WB[i, b_of[g]] + np.einsum("nij,nj->ni", R_WB[i, b_of[g]], X_BO[g, :3, 3])
-        return Boxes(p, R, half[g])
-
-    def shelf_boxes(self) -> "Boxes":
-        """The shelf's collision geometries (boxes) where it stands (`set_shelf`)."""
-        pose = self._q_full[self._shelf_start : self._shelf_start + 3].tobytes()
-        if self._shelf_boxes is not None and self._shelf_boxes[0] == pose:
-            return self._shelf_boxes[1]
-        context = self._fk_context
-        self.plant.SetPositions(context, self._q_full)
-        centers, rotations, halves = [], [], []
-        inspector = self.checker.model().scene_graph().model_inspector()
-        for i in self.plant.GetBodyIndices(self.models.shelf):
-            body = self.plant.get_body(i)
-            X_WB = body.EvalPoseInWorld(context)
-            for gid in self.plant.GetCollisionGeometriesForBody(body):
-                obb = inspector.GetObbInGeometryFrame(gid)
-                X = X_WB @ inspector.GetPoseInFrame(gid) @ obb.pose()
-                centers.append(X.translation())
-                rotations.append(X.rotation().matrix())
-                halves.append(obb.half_width())
-        boxes = Boxes(np.array(centers).reshape(-1, 3), np.array(rotations).reshape(-1, 3, 3),
-                      np.array(halves).reshape(-1, 3))
-        self._shelf_boxes = (pose, boxes)
-        return boxes
-
-    def _robot_geometry(self) -> tuple[list, npt.NDArray[np.int64], FloatArray, FloatArray]:
-        """The robot's bodies with collision geometry, and for each geometry its body's
-        index among them, its bounding box's pose in the body (4x4) and half widths."""
-        if self._geometry is None:
-            inspector = self.checker.model().scene_graph().model_inspector()
-            bodies, b_of, X_BO, half = [], [], [], []
-            for i in self.plant.GetBodyIndices(self.models.robot):
-                body = self.plant.get_body(i)
-                geometries = self.plant.GetCollisionGeometriesForBody(body)
-                for gid in geometries:
-                    obb = inspector.GetObbInGeometryFrame(gid)
-                    b_of.append(len(bodies))
-                    X_BO.append((inspector.GetPoseInFrame(gid) @ obb.pose()).GetAsMatrix4())
-                    half.append(obb.half_width())
-                if len(geometries):
-                    bodies.append(body)
-            self._geometry = (bodies, np.array(b_of, dtype=np.int64), np.array(X_BO), np.array(half))
-        return self._geometry
 
     # --- Fixed geometry and forward kinematics.
 
@@ -480,11 +296,3 @@ class CollisionScene:
         p_E = self._joint_origin(f"{arm}_elbow")
         p_W = self._joint_origin(f"{arm}_wrist_pitch")
         return float(np.linalg.norm(p_E - p_S) + np.linalg.norm(p_W - p_E))
-
-
-def _add_held_body(plant: MultibodyPlant, robot: ModelInstanceIndex, arm: str) -> PrismaticJoint:
-    """A body for the object in `arm`'s hand, on a prismatic joint along its tool frame's z
-    axis: at 0 its frame is the tool frame; at `PARKED` it is out of the way."""
-    body = plant.AddRigidBody(f"{arm}_held", robot, SpatialInertia.SolidBoxWithMass(0.01, 0.01, 0.01, 0.01))
-    G = plant.GetFrameByName(f"{arm}_tool", robot)
-    return plant.AddJoint(PrismaticJoint(f"{arm}_held", G, body.body_frame(), [0.0, 0.0, 1.0], 0.0, PARKED))

@@ -7,28 +7,18 @@ rest-to-rest per edge with phase synchronisation (executor.motion.timing), then 
 check of the timed motion against the move's own scene (the only check of a straight move;
 a planned one's edges were checked by the planner too). Every failure raises
 `PlanningError` with the stage ("path:transit", "check:lower", ...).
-
-A move marked `remember` (the same leg in every pick-and-place: home to the ready posture
-and back) is timed and checked once per scene: its free timed path is kept with the
-world box of each of the robot's geometries at each configuration the check checked, and
-given again while no obstacle and no part of the shelf comes within the checker's
-padding of any of those boxes (then nothing the check saw has changed: the robot, the
-table and the floor are the same, and what moved stays clear of every configuration it
-checks).
 """
 
 import dataclasses
 import math
-import weakref
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 
 import numpy as np
 import numpy.typing as npt
 from pydrake.math import RigidTransform
 
-from executor.motion.collision import Boxes, Obstacle, SceneState
-from executor.motion.planning import PlanningError, checked_configurations, densify, first_bad, plan_path
+from executor.motion.collision import SceneState
+from executor.motion.planning import PlanningError, densify, first_collision_batch, plan_path
 from executor.motion.scene import PlanningScene
 from executor.motion.timing import TimedPath, TimingError, time_path
 from executor.world.tasks import ShelfPose
@@ -54,9 +44,6 @@ class Move:
             object, which is in contact by design).
         check_opening: the fingers' opening (m) to collision-check with instead of the
             commanded one: fingers commanded inside a held object stop at its sides.
-        remember: whether its straight timed path, once checked free, is remembered for
-            the scene (see the module's docstring); for a move made the same way again
-            and again, holding nothing.
     """
 
     name: str
@@ -68,7 +55,6 @@ class Move:
     dwell: float = 0.0
     check: bool = True
     check_opening: float | None = None
-    remember: bool = False
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -186,12 +172,6 @@ def _plan_and_time(
     if move.plan and not np.allclose(goal[7:], current[7:]):
         raise ValueError(f"move {move.name!r}: a planned move keeps the fingers still")
     polyline = np.vstack([current, *move.via, goal])
-    key = None
-    if move.remember and move.check and move.check_opening is None and move.state.held is None:
-        key = _memory_key(scene, arm, q_base, polyline, move.share)
-        kept = _remembered(scene).get(key)
-        if kept is not None and kept.clear_of(move.state.obstacles, scene.shelf_boxes(), scene.params.padding):
-            return kept.path, kept.timed
     # The polyline is checked by the dense check of its timed samples alone: between the
     # waypoints the motion runs straight (phase synchronisation), so those samples lie on
     # its edges, as finely spaced as an edge check would space them.
@@ -212,14 +192,9 @@ def _plan_and_time(
         # The timed samples at the waypoints are where the motion turns; between them it
         # runs straight, which lets the check skip samples closer than its step.
         corners = np.searchsorted(timed.t, timed.waypoint_times - 1e-9)
-        points, owners = checked_configurations(timed.q, step=scene.params.dense_step,
-                                                corners=np.clip(corners, 0, len(timed.t) - 1))
-        hit = first_bad(batch_valid(points), owners)
+        hit = first_collision_batch(timed.q, batch_valid, step=scene.params.dense_step,
+                                    corners=np.clip(corners, 0, len(timed.t) - 1))
         if hit is None:
-            if key is not None and polyline_free:
-                Q = np.tile(q_base, (len(points), 1))
-                Q[:, scene.arm_rows(arm)] = points
-                _remember(scene, key, _Remembered(path, timed, scene.robot_boxes(Q)))
             return path, timed
         if not move.plan:
             contact = first_contact(scene, arm, q_base, polyline, valid)
@@ -231,50 +206,6 @@ def _plan_and_time(
                 + (f" (after {searches} searches)" if searches else "")
             )
         polyline_free = False
-
-
-@dataclasses.dataclass(frozen=True, eq=False)
-class _Remembered:
-    """A move's free timed path, with the bounding box of each robot geometry at each
-    configuration its check checked."""
-
-    path: FloatArray
-    timed: TimedPath
-    boxes: Boxes
-
-    def clear_of(self, obstacles: Sequence[Obstacle], shelf: Boxes, padding: float) -> bool:
-        """Whether every obstacle and every part of the shelf stays farther than `padding`
-        (and a millimetre) from every one of the robot's boxes."""
-        margin = padding + 1e-3
-        return not (self.boxes.near(Boxes.of(obstacles), margin) or self.boxes.near(shelf, margin))
-
-
-# Remembered moves by scene (a few legs an arm each; kept for the scene's life, capped).
-_MEMORY: "weakref.WeakKeyDictionary[PlanningScene, OrderedDict[bytes, _Remembered]]" = weakref.WeakKeyDictionary()
-_MEMORY_SIZE = 64
-
-
-def _remembered(scene: PlanningScene) -> "OrderedDict[bytes, _Remembered]":
-    return _MEMORY.setdefault(scene, OrderedDict())
-
-
-def _remember(scene: PlanningScene, key: bytes, kept: _Remembered) -> None:
-    memory = _remembered(scene)
-    memory[key] = kept
-    while len(memory) > _MEMORY_SIZE:
-        memory.popitem(last=False)
-
-
-def _memory_key(scene: PlanningScene, arm: str, q_base: FloatArray, polyline: FloatArray, share: float) -> bytes:
-    """What a remembered move depends on besides what `_Remembered.clear_of` tests: the
-    arm, its polyline and speed exactly (they make the timed path: a remembered one is the
-    one a fresh timing would give, so an execution does not depend on which came first),
-    and the rest of the robot to a nanoradian (it enters only the check; an arm brought
-    back home by its trajectory is there to some 1e-22 rad)."""
-    rest = np.array(q_base, dtype=np.float64)
-    rest[scene.arm_rows(arm)] = 0.0
-    return (arm.encode() + np.round(rest * 1e9).astype(np.int64).tobytes()
-            + np.ascontiguousarray(polyline, dtype=np.float64).tobytes() + np.float64(share).tobytes())
 
 
 def first_contact(

@@ -241,19 +241,11 @@ def first_collision_batch(
     corners: npt.ArrayLike | None = None,
 ) -> int | None:
     """`first_collision` with one batched validity call (e.g. the checker's parallel
-    CheckConfigsCollisionFree) over the densified samples (`checked_configurations`)."""
-    points, owners = checked_configurations(q, step=step, corners=corners)
-    return first_bad(are_free(points), owners)
-
-
-def checked_configurations(
-    q: npt.ArrayLike, *, step: float = 0.01, corners: npt.ArrayLike | None = None
-) -> tuple[FloatArray, npt.NDArray[np.int64]]:
-    """The configurations a dense check of samples `q` (k, d) checks, and for each the
-    index of the sample whose outgoing edge it lies on.
+    CheckConfigsCollisionFree) over the densified samples.
 
     Args:
         q: the samples, shape (k, d).
+        are_free: validity of configurations (m, d) at once.
         step: largest joint step between checked configurations.
         corners: indices of the samples where the motion may turn (a path's waypoints).
             When given, the motion is taken to be straight between them (as ruckig's
@@ -269,13 +261,9 @@ def checked_configurations(
         turn[[0, -1]] = True
         index = np.array(_thinned(Q, turn, step))
     points, owners = densify(Q[index], step=step)
-    return points, index[owners]
-
-
-def first_bad(free: npt.ArrayLike, owners: npt.NDArray[np.int64]) -> int | None:
-    """The sample whose edge holds the first configuration that is not free (None: all are)."""
-    bad = np.flatnonzero(~np.asarray(free, dtype=bool))
-    return None if len(bad) == 0 else int(owners[bad[0]])
+    free = np.asarray(are_free(points), dtype=bool)
+    bad = np.flatnonzero(~free)
+    return None if len(bad) == 0 else int(index[owners[bad[0]]])
 
 
 def _thinned(Q: FloatArray, turn: npt.NDArray[np.bool_], step: float) -> list[int]:

@@ -3,11 +3,10 @@
 
 Key poses are top-down gripper poses (`executor.motion.ik.top_down_pose`) solved by
 `PlanningScene.solve_ik` and checked against the perceived objects too. They are solved in
-two stages: first without collision constraints from several seeds (on the arm's chain
-alone, `executor.motion.arm_chain`: a few milliseconds each, and quick to fail when the
-pose is out of reach), each solution checked against the whole scene; only when every
-solution collides is the IK solved again with Drake's minimum-distance constraint, from
-the colliding solutions.
+two stages: first without collision constraints from several seeds (about a millisecond
+each, and quick to fail when the pose is out of reach), each solution checked against the
+whole scene; only when every solution collides is the IK solved again with Drake's
+minimum-distance constraint, from the colliding solutions.
 
 A first-stage solve depends only on the arm, the pose and the initial guess of the arm's
 joints (no obstacle, fixture or other joint enters it), and the searches ask the same one
@@ -23,10 +22,8 @@ import numpy.typing as npt
 from pydrake.math import RigidTransform, RotationMatrix
 
 from pydrake.multibody.inverse_kinematics import InverseKinematics
-from pydrake.multibody.tree import Frame
 from pydrake.solvers import SnoptSolver, SolverOptions
 
-from executor.motion.arm_chain import ArmChain
 from executor.motion.collision import CollisionScene, SceneState, describe
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, IkResult
 from executor.motion.params import MotionParams
@@ -64,13 +61,11 @@ class PlanningScene(CollisionScene):
             options = SolverOptions()
             options.SetOption(self._snopt.solver_id(), "Major iterations limit", limit)
             self._snopt_options[stage] = options
-        # The bodies whose pose a key pose fixes: the palm, the held object, the fingers.
-        self._hand = {arm: frozenset({f"{arm}_palm", f"{arm}_held",
-                                      *(f"{arm}_{j.removesuffix('_joint')}" for j in FINGER_JOINTS)})
+        # The bodies whose pose a key pose fixes: the palm (and a held object on it), the fingers.
+        self._hand = {arm: frozenset({f"{arm}_palm", *(f"{arm}_{j.removesuffix('_joint')}" for j in FINGER_JOINTS)})
                       for arm in scenario.robot.arms}
         # First-stage answers (the arm's 7 joints, or None) by (arm, X_WG, initial guess).
         self._first_stage: OrderedDict[tuple[str, bytes, bytes], FloatArray | None] = OrderedDict()
-        self._chains = {arm: ArmChain(self.plant, self.models.robot, arm) for arm in scenario.robot.arms}
         self.ready = {arm: self._ready_posture(arm) for arm in scenario.robot.arms}
 
     # --- Key poses.
@@ -184,38 +179,37 @@ class PlanningScene(CollisionScene):
     def _solve_arm(
         self, arm: str, X_WG: RigidTransform, base: FloatArray, guess7: FloatArray, *, min_distance: float | None
     ) -> FloatArray | None:
-        """One SNOPT solve of the arm's 7 joints (None when it fails): on the arm's chain
-        alone without a minimum distance (`ArmChain`), else on the planning plant, whose
-        scene graph holds the fixtures, the obstacles and the held object."""
-        if min_distance is None:
-            chain = self._chains[arm]
-            ik = InverseKinematics(chain.plant, chain.context, with_joint_limits=True)
-            q = ik.q()[chain.index]
-            _constrain_pose(ik, chain.tool, chain.plant.world_frame(), X_WG)
-            initial = np.zeros(len(chain.index))
-            initial[chain.index] = np.clip(guess7, chain.lower, chain.upper)
-            options = self._snopt_options["first"]
-        else:
-            free = self._q_index[self.arm_rows(arm)[:7]]
-            q_full = self.full_configuration(base)
-            fixed = np.ones(len(q_full), dtype=bool)
-            fixed[free] = False
-            self.plant.SetPositions(self._ik_plant_context, q_full)
-            ik = InverseKinematics(self.plant, self._ik_plant_context, with_joint_limits=True)
-            _constrain_pose(ik, self.plant.GetFrameByName(f"{arm}_tool", self.models.robot), self.plant.world_frame(),
-                            X_WG)
+        """One SNOPT solve of the arm's 7 joints (None when it fails)."""
+        rows = self.arm_rows(arm)[:7]
+        free = self._q_index[rows]
+        q_full = self.full_configuration(base)
+        fixed = np.ones(len(q_full), dtype=bool)
+        fixed[free] = False
+        self.plant.SetPositions(self._ik_plant_context, q_full)
+        ik = InverseKinematics(self.plant, self._ik_plant_context, with_joint_limits=True)
+        q = ik.q()
+        G = self.plant.GetFrameByName(f"{arm}_tool", self.models.robot)
+        W = self.plant.world_frame()
+        p = X_WG.translation()
+        tol = 1e-3
+        ik.AddPositionConstraint(G, np.zeros(3), W, p - tol, p + tol)
+        R_WG = X_WG.rotation()
+        # z_G along the approach; x_G perpendicular to the closing line (y_G along it,
+        # either way round: the parallel-jaw hand is symmetric).
+        ik.AddAngleBetweenVectorsConstraint(W, R_WG.col(2), G, [0, 0, 1], 0.0, 0.015)
+        ik.AddAngleBetweenVectorsConstraint(W, R_WG.col(1), G, [1, 0, 0], math.pi / 2 - 0.015, math.pi / 2 + 0.015)
+        if min_distance is not None:
             ik.AddMinimumDistanceLowerBoundConstraint(min_distance, min_distance + 0.03)
-            ik.get_mutable_prog().AddBoundingBoxConstraint(q_full[fixed], q_full[fixed], ik.q()[fixed])
-            q = ik.q()[free]
-            initial = q_full.copy()
-            initial[free] = np.clip(guess7, self._full_lower[free], self._full_upper[free])
-            options = self._snopt_options["repair"]
         prog = ik.get_mutable_prog()
-        prog.AddQuadraticErrorCost(0.01 * np.eye(7), guess7, q)
+        prog.AddBoundingBoxConstraint(q_full[fixed], q_full[fixed], q[fixed])
+        prog.AddQuadraticErrorCost(0.01 * np.eye(7), guess7, q[free])
+        initial = q_full.copy()
+        initial[free] = np.clip(guess7, self._full_lower[free], self._full_upper[free])
+        options = self._snopt_options["first" if min_distance is None else "repair"]
         result = self._snopt.Solve(prog, initial, options)
         if not result.is_success():
             return None
-        return result.GetSolution(q).copy()
+        return result.GetSolution(q)[free].copy()
 
     def _ready_posture(self, arm: str) -> FloatArray | None:
         """A posture between home and the table (hand high over the table's near edge,
@@ -226,18 +220,6 @@ class PlanningScene(CollisionScene):
         result = self.solve_ik(arm, X, shelf=ShelfPose.default(self.scenario), q_seed=self.home, opening=0.04,
                                state=SceneState())
         return None if not result.success else result.q[self.arm_rows(arm)]
-
-
-def _constrain_pose(ik: InverseKinematics, G: Frame, W: Frame, X_WG: RigidTransform) -> None:
-    """The key pose's constraints on G: its position to 1 mm, z_G along the approach to
-    0.015 rad, x_G perpendicular to the closing line (y_G along it, either way round: the
-    parallel-jaw hand is symmetric)."""
-    p = X_WG.translation()
-    tol = 1e-3
-    ik.AddPositionConstraint(G, np.zeros(3), W, p - tol, p + tol)
-    R_WG = X_WG.rotation()
-    ik.AddAngleBetweenVectorsConstraint(W, R_WG.col(2), G, [0, 0, 1], 0.0, 0.015)
-    ik.AddAngleBetweenVectorsConstraint(W, R_WG.col(1), G, [1, 0, 0], math.pi / 2 - 0.015, math.pi / 2 + 0.015)
 
 
 # How many first-stage answers a scene remembers (a few hundred are asked per object).

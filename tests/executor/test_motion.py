@@ -1,16 +1,13 @@
 """Arm motion on the real planning scene: key poses, timed moves within the model's limits,
 the held object in the checker, and the dense check catching a trajectory made to collide."""
 
-import dataclasses
 import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
 from pydrake.math import RigidTransform
 
-from executor.motion.collision import Boxes, HeldObject, Obstacle, SceneState
+from executor.motion.collision import HeldObject, Obstacle, SceneState
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, top_down_pose
 from executor.motion.moves import Move, plan_motion
 from executor.motion.planning import PlanningError, first_collision_batch
@@ -219,110 +216,3 @@ def test_a_held_object_moves_with_the_hand_in_the_checker(scene, approach):
     assert not scene.is_free(q)
     scene.set_state(SceneState(), arm)
     assert scene.is_free(q)
-    # Parked while the hand holds nothing, the same box is back when it holds it again,
-    # and in the other hand it is where that hand is, not here.
-    scene.set_state(SceneState(held=tall), arm)
-    assert not scene.is_free(q)
-    other = next(a for a in scene.scenario.robot.arms if a != arm)
-    scene.set_state(SceneState(held=tall), other)
-    assert scene.is_free(q)
-    scene.set_state(SceneState(), arm)
-
-
-def test_a_held_object_clears_its_own_fingers_but_not_the_other_hand(scene, approach):
-    arm, _, motion, _ = approach
-    q = scene.home.copy()
-    q[scene.arm_rows(arm)] = motion.waypoints["approach"][-1]  # 7.5 cm above the table
-    rows = scene.arm_rows(arm)
-    # Fingers closed to 3 cm inside a 5 cm box between them: the box is in the hand.
-    q[rows[7:]] = 0.015
-    scene.set_state(SceneState(held=HeldObject((0.03, 0.05, 0.04), RigidTransform())), arm)
-    assert scene.is_free(q)
-    # A box held where the other hand is (at home) collides with it: the robot itself.
-    other = next(a for a in scene.scenario.robot.arms if a != arm)
-    p_GO = scene.gripper_pose(arm, q).inverse() @ scene.gripper_pose(other, q).translation()
-    scene.set_state(SceneState(held=HeldObject((0.04, 0.04, 0.04), RigidTransform(p_GO))), arm)
-    contact = scene.nearest_contact(q)
-    assert not scene.is_free(q)
-    assert contact is not None and contact.itself
-    assert f"the object in the {arm} hand" in (contact.robot, contact.other)
-    scene.set_state(SceneState(), arm)
-
-
-
-def test_the_arm_chain_moves_the_tool_frame_as_the_planning_plant_does(scene):
-    rng = np.random.default_rng(3)
-    for arm, chain in scene._chains.items():
-        rows = scene.arm_rows(arm)[:7]
-        for _ in range(20):
-            q = scene.home.copy()
-            q[rows] = rng.uniform(scene.lower[rows], scene.upper[rows])
-            q_chain = np.zeros(7)
-            q_chain[chain.index] = q[rows]
-            chain.plant.SetPositions(chain.context, q_chain)
-            X_chain = chain.tool.CalcPoseInWorld(chain.context)
-            X_plant = scene.gripper_pose(arm, q)
-            assert np.allclose(X_chain.GetAsMatrix4(), X_plant.GetAsMatrix4(), atol=1e-12)
-        assert np.array_equal(chain.lower, scene.lower[rows]) and np.array_equal(chain.upper, scene.upper[rows])
-
-
-def _boxes_overlap_lp(A, B, margin: float) -> bool:
-    """Ground truth: whether a point lies in box A grown by `margin` and in box B (LP)."""
-    from scipy.optimize import linprog
-
-    rows, bounds = [], []
-    for box, grow in ((A, margin), (B, 0.0)):
-        R, c, h = box.rotation[0], box.center[0], box.half[0] + grow
-        # |R^T (x - c)| <= h, as two one-sided rows per axis.
-        rows += [R.T, -R.T]
-        bounds += [h + R.T @ c, h - R.T @ c]
-    result = linprog(np.zeros(3), A_ub=np.vstack(rows), b_ub=np.concatenate(bounds), bounds=[(None, None)] * 3)
-    return result.status == 0
-
-
-def _random_box(draw_floats, st_):
-    from scipy.spatial.transform import Rotation
-
-    center = np.array(draw_floats(st_.lists(st_.floats(-0.3, 0.3), min_size=3, max_size=3)))
-    half = np.array(draw_floats(st_.lists(st_.floats(0.005, 0.2), min_size=3, max_size=3)))
-    quat = np.array(draw_floats(st_.lists(st_.floats(-1, 1), min_size=4, max_size=4))) + [0, 0, 0, 1e-3]
-    return Boxes(center[None], Rotation.from_quat(quat).as_matrix()[None], half[None])
-
-
-@settings(max_examples=300, deadline=None)
-@given(st.data(), st.floats(0.0, 0.05))
-def test_boxes_near_is_the_separating_axis_test_of_two_grown_boxes(data, margin):
-    A, B = _random_box(data.draw, st), _random_box(data.draw, st)
-    grown = Boxes(A.center, A.rotation, A.half + 1e-6)
-    shrunk = Boxes(A.center, A.rotation, A.half - 1e-6)
-    truth = _boxes_overlap_lp(grown, B, margin)
-    if truth != _boxes_overlap_lp(shrunk, B, margin):
-        return  # touching within a micrometre: either answer is right
-    assert A.near(B, margin) == truth
-    # Among others, far away, the pair is still found.
-    far = Boxes(np.vstack([B.center + 5.0, B.center]), np.vstack([B.rotation, B.rotation]),
-                np.vstack([B.half, B.half]))
-    assert A.near(far, margin) == truth
-
-
-def test_a_remembered_move_is_given_again_only_while_nothing_comes_near_it(scene, approach, monkeypatch):
-    arm, moves, _, _ = approach
-    shelf = ShelfPose.default(scene.scenario)
-    leg = Move("leg", moves[1].goal, SceneState(), 0.8, remember=True)
-    first = plan_motion(scene, arm, scene.home, [moves[0], leg], shelf=shelf, seed=0)
-    q_mid = scene.home.copy()
-    q_mid[scene.arm_rows(arm)] = first.path.q[len(first.path.q) // 2]
-    p_mid = scene.gripper_pose(arm, q_mid).translation()
-    swept = []
-    monkeypatch.setattr(scene, "robot_boxes", lambda Q: swept.append(len(Q)) or type(scene).robot_boxes(scene, Q))
-    # An object far from the leg: the remembered timed path, not checked again.
-    far = Obstacle("far", (0.9, -0.6, 0.8), (0.05, 0.05, 0.05), 0.0)
-    again = plan_motion(scene, arm, scene.home, [moves[0], dataclasses.replace(leg, state=SceneState((far,)))],
-                        shelf=shelf, seed=0)
-    assert np.array_equal(again.path.q, first.path.q) and swept == []
-    # One where the hand passes half way: checked again, and the straight leg refused.
-    on_the_way = Obstacle("on the way", tuple(p_mid), (0.04, 0.04, 0.04), 0.0)
-    with pytest.raises(PlanningError, match="path:leg"):
-        plan_motion(scene, arm, scene.home, [moves[0], dataclasses.replace(leg, state=SceneState((on_the_way,)))],
-                    shelf=shelf, seed=0)
-    scene.set_state(SceneState(), arm)
