@@ -432,16 +432,7 @@ class GoalLearner:
     def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
         """The goal and selections for the usable demonstrations in `table`."""
         n = len(table)
-        # Per role: percept -> its values (and, for an expectation, their start values).
-        values: dict[str, dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]]] = {
-            CRITERION: {name: (table.start[name], None) for name in self.percepts},
-            EXPECTATION: {},
-        }
-        for name in self.percepts:
-            mask = table.changed[name]
-            if mask.sum() == 0 or mask.sum() < self.expectation_support * n:
-                continue
-            values[EXPECTATION][name] = (table.end[name][mask], table.start[name][mask])
+        values = self._role_values(table)
         self._scored: dict[tuple[str, str], list[tuple[CandidateScore, PerceptModel]]] = {}
         self._frame_choices: list[FrameChoice] = []
         terms: dict[str, list[GoalTerm]] = {CRITERION: [], EXPECTATION: []}
@@ -460,6 +451,23 @@ class GoalLearner:
         goal = TaskGoal(self.task_, tuple(terms[CRITERION]), tuple(terms[EXPECTATION]), n_demonstrations=n,
                         teachers=teachers)
         return goal, selections
+
+    def _role_values(
+        self, table: DemonstrationTable
+    ) -> dict[str, dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]]]:
+        """Per role: percept -> the values its term is chosen on (and, for an expectation,
+        their start values). An expectation is modelled where enough demonstrations changed
+        the percept."""
+        values: dict[str, dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]]] = {
+            CRITERION: {name: (table.start[name], None) for name in self.percepts},
+            EXPECTATION: {},
+        }
+        for name in self.percepts:
+            mask = table.changed[name]
+            if mask.sum() == 0 or mask.sum() < self.expectation_support * len(table):
+                continue
+            values[EXPECTATION][name] = (table.end[name][mask], table.start[name][mask])
+        return values
 
     def _choose_role(
         self, role: str, values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]]
@@ -526,9 +534,11 @@ class GoalLearner:
         candidates: Sequence[Concept],
         *,
         before: npt.NDArray[np.float64] | None = None,
+        reference: npt.NDArray[np.float64] | None = None,
     ) -> list[tuple[CandidateScore, PerceptModel]]:
         """Every candidate for the values X, scored and ranked (best first), each with the
-        model it would use.
+        model it would use; the sizes are shares of `reference` (default: the library's
+        observed values) and X.
 
         For an expectation, `before` holds the changed objects' start values: a teacher
         moves an object that does not satisfy the task yet, so a region that held an
@@ -538,7 +548,7 @@ class GoalLearner:
         eps = self.percepts[percept].eps
         rho = self.outlier_share
         Xs = canonical(np.asarray(X, dtype=np.float64))
-        universe = Universe.of(self._reference.get(percept), Xs)
+        universe = Universe.of(self._reference.get(percept) if reference is None else reference, Xs)
         before = None if before is None or len(before) == 0 else np.asarray(before, dtype=np.float64)
 
         def unmoved(model: PerceptModel) -> float:
@@ -654,8 +664,15 @@ class GoalLearner:
             raise ValueError("the library's percept set differs from the learner's")
         teachers = self.goal_.teachers
         new: list[Concept] = []
+        # Observed first: the frame a place is grounded in is chosen on shares of what was
+        # seen, this task's scenes included.
+        states = [s for a in self.analyses_ if a.demonstration is not None for s in (a.demonstration.start, a.demonstration.end)]
+        library.observe(states)
+        elsewhere = set() if self.paper else self._other_frames(library)
 
         def grounded(term: GoalTerm) -> GoalTerm:
+            if (term.role, term.percept) in elsewhere:
+                return term
             if term.concept_id is not None:
                 # A general concept is rebuilt from the observed values: nothing to record.
                 if term.concept_id in library and not term.concept_id.startswith(GENERAL_PREFIX):
@@ -677,9 +694,37 @@ class GoalLearner:
         criteria = tuple(grounded(t) for t in self.goal_.criteria)
         expectations = tuple(grounded(t) for t in self.goal_.expectations)
         self.goal_ = dataclasses.replace(self.goal_, criteria=criteria, expectations=expectations)
-        states = [s for a in self.analyses_ if a.demonstration is not None for s in (a.demonstration.start, a.demonstration.end)]
-        library.observe(states)
         return new
+
+    def _other_frames(self, library: ConceptLibrary) -> set[tuple[str, str]]:
+        """(role, percept) of the continuous terms that are not grounded because their place
+        is grounded in another frame.
+
+        A task learned without a library (the first tasks) models where an object is in
+        every frame, each a continuous model of the same places. Grounded in every frame,
+        one region would become a concept in each, and a later task would find two
+        versions of "right side of the table", the one in the shelf's frame made of the
+        source task's spots as the shelf happened to stand, and take the smaller
+        (docs/learner.md, "One place, one frame"). So, as a task learned with a library
+        does, the place is grounded in one frame per role: the one whose new model predicts
+        the values best (the learner's score, sizes measured on what the library has seen);
+        the goal keeps its other terms as they were learned."""
+        values = self._role_values(self.table_)
+        terms = {(t.role, t.percept) for t in (*self.goal_.criteria, *self.goal_.expectations) if t.concept_id is None}
+        out: set[tuple[str, str]] = set()
+        for role in ROLES:
+            for group in self._frame_groups():
+                members = [p for p in group if (role, p) in terms and p in values[role]]
+                if len(members) < 2:
+                    continue
+                score = {}
+                for p in members:
+                    X, before = self._canonical(*values[role][p])
+                    rows = self._choose(p, X, [], before=before, reference=library.reference.get(p))
+                    score[p] = next(s.log_score for s, _ in rows if s.kind == NEW)
+                best = max(members, key=lambda p: (round(score[p], 9), -members.index(p)))
+                out |= {(role, p) for p in members if p != best}
+        return out
 
     def summary(self) -> str:
         """The learned goal, each term with the concept chosen, its posterior and the

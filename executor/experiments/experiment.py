@@ -120,12 +120,17 @@ def run_experiment(
                 ray_address=ray_address,
             )
 
-    # The first tasks ground the library with continuous models only, as in the paper.
+    # The first tasks ground the library with continuous models only, as in the paper: the
+    # paper's rule gets the paper's library (every term grounded), the learner its own (a
+    # place grounded in one frame, docs/learner.md); the first tasks' goals are the same.
     library = ConceptLibrary(datasets[tasks[0]].percepts)
+    paper_library = ConceptLibrary(datasets[tasks[0]].percepts)
     goals: dict[str, dict[str, TaskGoal]] = {}
     table1: dict[str, dict[str, Any]] = {}
     for task in SOURCE_TASKS:
         result = teach_task(task, scenario=scenario, dataset=datasets[task], library=library, transfer=False)
+        teach_task(task, scenario=scenario, dataset=datasets[task], library=paper_library, transfer=False,
+                   learner=GoalLearner(paper=True))
         goals[task] = {"continuous": result.goal}
     for task in tasks:
         demos = list(datasets[task].demonstrations)
@@ -139,8 +144,8 @@ def run_experiment(
             row["grounded"] = coverage(grounded.goal_, grounded.analyses_, learner=grounded)
             row["grounded_concepts"] = _concept_names(grounded.selections_, library)
             goals[task]["grounded"] = grounded.goal_
-            # The paper's own rule (eq. 5) with the same library, for comparison.
-            paper = GoalLearner(library=library, paper=True).fit(demos, task=task)
+            # The paper's own rule (eq. 5) with the paper's library, for comparison.
+            paper = GoalLearner(library=paper_library, paper=True).fit(demos, task=task)
             row["grounded_paper"] = coverage(paper.goal_, paper.analyses_, learner=paper)
             goals[task]["grounded_paper"] = paper.goal_
         table1[task] = row
@@ -150,12 +155,12 @@ def run_experiment(
     for tolerance in config.tolerances:
         rows = {}
         for task in TRANSFER_TASKS:
-            fitted = GoalLearner(library=library, paper=True, consistency_tolerance=tolerance).fit(
+            fitted = GoalLearner(library=paper_library, paper=True, consistency_tolerance=tolerance).fit(
                 list(datasets[task].demonstrations), task=task
             )
             rows[task] = {
                 "grounded": coverage(fitted.goal_, fitted.analyses_, learner=fitted),
-                "grounded_concepts": _concept_names(fitted.selections_, library),
+                "grounded_concepts": _concept_names(fitted.selections_, paper_library),
             }
             goals[task][f"grounded_tolerance_{tolerance:g}"] = fitted.goal_
         sensitivity[f"{tolerance:g}"] = rows
@@ -165,7 +170,7 @@ def run_experiment(
         curve = {
             "continuous": learning_curve(curve_demos, orderings=config.orderings, seed=config.seed),
             "grounded": learning_curve(curve_demos, library=library, orderings=config.orderings, seed=config.seed),
-            "grounded_paper": learning_curve(curve_demos, library=library, orderings=config.orderings,
+            "grounded_paper": learning_curve(curve_demos, library=paper_library, orderings=config.orderings,
                                              seed=config.seed, learner=GoalLearner(paper=True)),
         }
         per_teacher = {

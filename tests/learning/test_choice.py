@@ -166,10 +166,11 @@ def test_parameters_are_validated(library):
 def test_the_paper_mode_learns_exactly_as_the_paper_did_on_the_paper_tasks():
     # Recorded from the learner before this change, with its beyond-the-paper rules off
     # (general concepts, extensions and the informativeness rule): eq. 5 on the synthetic T1-T5.
+    # The paper grounded every continuous term of the first tasks, a place in both frames.
     golden = json.loads((Path(__file__).parent / "data" / "paper_mode_synthetic.json").read_text())
     library = ConceptLibrary()
     for task, seed in (("T1", 1), ("T2", 2)):
-        GoalLearner().fit(make_demonstrations(task, seed=seed)).ground(library)
+        GoalLearner(paper=True).fit(make_demonstrations(task, seed=seed)).ground(library)
     for task in ("T3", "T4", "T5"):
         data = make_demonstrations(task, seed=10)
         fitted = GoalLearner(library=library, paper=True).fit(data)

@@ -389,6 +389,36 @@ def test_a_learned_goal_places_its_objects_in_one_frame_per_role():
     assert shuffled.goal_.to_json() == learner.goal_.to_json()
 
 
+def test_a_first_task_grounds_each_place_in_one_frame_and_keeps_its_goal():
+    from learning.synthetic import make_demonstrations as synthetic
+
+    def places(library: ConceptLibrary) -> list[tuple[str, str]]:
+        return sorted((c.role, c.base_percept) for c in library if c.base_percept in ("location", "shelf_location"))
+
+    ours, papers = ConceptLibrary(), ConceptLibrary()
+    learner = GoalLearner().fit(synthetic("T2", seed=2))
+    goal_before = learner.goal_.to_json()
+    learner.ground(ours)
+    paper = GoalLearner(paper=True).fit(synthetic("T2", seed=2))
+    paper.ground(papers)
+    # T2's objects end on the right side of the table, wherever the shelf stands: the table's
+    # frame holds them tighter, so that is where "right side of the table" is grounded.
+    assert ("expectation", "location") in places(ours) and ("expectation", "shelf_location") not in places(ours)
+    assert [r for r, _ in places(ours)].count("criterion") == 1
+    # The paper grounded every term; and the goal itself is the one learned, terms and models.
+    assert places(papers) == sorted((r, p) for r in ("criterion", "expectation") for p in ("location", "shelf_location"))
+    after = learner.goal_.to_json()
+    for role in ("criteria", "expectations"):
+        assert [t["model"] for t in after[role]] == [t["model"] for t in goal_before[role]]
+    kept = {t["percept"] for t in after["expectations"] if t["concept_id"] is None}
+    assert kept == {"shelf_location"}
+    # A later task to the same side finds the one version of it.
+    ours_t4 = GoalLearner(library=ours).fit(synthetic("T4", seed=3))
+    chosen = {s.percept: s for s in ours_t4.selections_ if s.role == "expectation"}
+    right = next(c for c in ours if (c.role, c.base_percept) == ("expectation", "location"))
+    assert chosen["location"].chosen == right.id and chosen["shelf_location"].kind == GENERAL
+
+
 @pytest.mark.parametrize("groups", [(("location",),), (("location", "nowhere"),), "location", (("hue", "hue"),),
                                     (("location", "shelf_location"), ("shelf_location", "hue"))])
 def test_bad_frame_groups_are_refused_with_the_value(groups):
