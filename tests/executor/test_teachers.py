@@ -122,13 +122,19 @@ def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
     result = teach_task("T1", scenario=scenario, seed=1, library=library, transfer=False, teacher_names=["ann"],
                         per_teacher=3, recorder=recorder, cache_dir=None)
     assert result.goal.n_demonstrations >= 2
-    assert len(result.new_concepts) == len(result.goal.criteria) + len(result.goal.expectations)
+    # Every term becomes a concept but, in each role, the place in the frame it is not
+    # grounded in (docs/learner.md, "One place, one frame").
+    kept = [(t.role, t.percept) for t in (*result.goal.criteria, *result.goal.expectations) if t.concept_id is None]
+    assert sorted(r for r, _ in kept) == ["criterion", "expectation"]
+    assert {p for _, p in kept} <= {"location", "shelf_location"}
+    assert len(result.new_concepts) == len(result.goal.criteria) + len(result.goal.expectations) - 2
     labels = {(c.base_percept, c.role): c.auto_label for c in result.new_concepts}
     assert labels[("width", "criterion")] == "marker"
-    assert labels[("shelf_location", "expectation")] == "on the shelf"
+    place = next(p for p in ("location", "shelf_location") if (p, "expectation") in labels)
+    assert labels[(place, "expectation")] == "on the shelf", labels
     paths = write_teaching(result, tmp_path)
     goal = TaskGoal.load(paths["goal"])
-    assert goal.term("expectation", "shelf_location").label == "on the shelf"
+    assert goal.term("expectation", place).label == "on the shelf"
     assert "on the shelf" in paths["summary"].read_text()
 
 
