@@ -109,8 +109,10 @@ def test_a_good_teach_writes_goal_summary_and_library(tmp_path, dataset_file, ca
     code = main(["teach", "--task", "T1", "--dataset", str(dataset_file), "--library", str(library),
                  "--out", str(tmp_path / "out"), "--no-transfer"])
     assert code == 0
-    assert len(ConceptLibrary.load(library)) == 9
     goal = json.loads((tmp_path / "out" / "goal_T1.json").read_text())
+    # Every term is grounded but, in each role, the place in the frame it is not grounded in.
+    terms = goal["criteria"] + goal["expectations"]
+    assert len(ConceptLibrary.load(library)) == sum(t["concept_id"] is not None for t in terms) == len(terms) - 2
     assert goal["format"] == "grounded-goals.goal" and goal["n_demonstrations"] == 4
     assert GoalLearner().clone() is not None
 

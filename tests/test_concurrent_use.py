@@ -145,7 +145,12 @@ def test_four_teach_processes_into_one_library_keep_every_tasks_concepts(tmp_pat
         named = goal_concept_ids(goal_path)
         assert sorted(named) == sorted(grouped[task])
         goal = json.loads(goal_path.read_text())
-        for term in goal["criteria"] + goal["expectations"]:
+        terms = goal["criteria"] + goal["expectations"]
+        # A place is grounded in one frame per role (docs/learner.md, "One place, one frame").
+        ungrounded = [(t["role"], t["percept"]) for t in terms if t["concept_id"] is None]
+        assert sorted(r for r, _ in ungrounded) == ["criterion", "expectation"], ungrounded
+        assert {p for _, p in ungrounded} <= {"location", "shelf_location"}
+        for term in (t for t in terms if t["concept_id"] is not None):
             concept = lib[term["concept_id"]]
             assert concept.task == task and concept.base_percept == term["percept"]
             assert concept.model.mean_.tolist() == pytest.approx(term["model"]["mean"])
