@@ -38,6 +38,12 @@ an Occam factor: |h| for each of the two numbers fitted (centre and width, each 
 about the box's size), so |h|^2 for a new model, and |h|^(g/m) for an extension that grew
 g of its 2m sides. It was measured against "prequential" on the generalisation suite
 (docs/learner.md) and is kept for that comparison.
+
+`GoalLearner(choice_sets=True)` sizes a place criterion by `ChoiceSets` instead: in each
+demonstration, the share of the objects the teacher could have chosen (those the goal's
+other criteria accept and its expectations do not yet hold) that the region holds. Where an
+object lay is then evidence for a place only as far as it set the object apart from those
+others (docs/learner.md, "Sizing the start place by the teacher's choices").
 """
 
 import dataclasses
@@ -92,11 +98,13 @@ class Universe:
         count = np.maximum(inside.sum(axis=-1), 0.5)
         return np.log(count / len(self.points))
 
-    def model_log_share(self, model: PerceptModel) -> float:
-        """log |h| of a model's region: the log share of the observed values it holds."""
+    def model_log_share(self, model: PerceptModel, which: npt.NDArray[np.int_] | None = None) -> float:
+        """log |h| of a model's region: the log share of the observed values it holds
+        (`which`, the values it predicts, is one universe for all of them)."""
         return float(self._log_count(model.membership(self.points).astype(bool)))
 
-    def boxes_log_share(self, mean: FloatArray, components: FloatArray, tau: FloatArray) -> FloatArray:
+    def boxes_log_share(self, mean: FloatArray, components: FloatArray, tau: FloatArray,
+                        which: npt.NDArray[np.int_] | None = None) -> FloatArray:
         """log |h| of boxes centred at `mean` (..., m), axes `components` (..., m, m) as
         rows, half-widths `tau` (..., m)."""
         # v' = (v - mu) . e_i, as v . e_i - mu . e_i: one batched product (BLAS).
@@ -104,7 +112,8 @@ class Universe:
         offset = np.matmul(components, mean[..., :, None])[..., None, :, 0]  # (..., 1, m)
         return self._log_count(np.all(np.abs(proj - offset) < tau[..., None, :], axis=-1))
 
-    def growing_log_share(self, model: PerceptModel, lo: FloatArray, hi: FloatArray) -> FloatArray:
+    def growing_log_share(self, model: PerceptModel, lo: FloatArray, hi: FloatArray,
+                          which: npt.NDArray[np.int_] | None = None) -> FloatArray:
         """`frame_log_share` of boxes (p, n, m) that grow along axis 1 (lo never rises, hi
         never falls): a value once inside stays inside, so each value's first box is
         found by bisection instead of testing every box."""
@@ -127,9 +136,91 @@ class Universe:
         return self._log_count(inside)
 
 
+@dataclasses.dataclass(frozen=True)
+class ChoiceSets:
+    """The objects each demonstration's teacher chose among, the measure of a place
+    criterion's size: in demonstration k, |h|_k = #(its choices inside h) / #(its choices).
+
+    The shares are per value, so every method takes `which`: the index of the
+    demonstration whose choices measure each box (default: one box per demonstration, in
+    order).
+
+    Attributes:
+        points: (n, S, m) the choices' values, demonstration by demonstration, padded.
+        valid: (n, S) which of `points` are choices (at least one a demonstration: the
+            object moved).
+    """
+
+    points: FloatArray
+    valid: npt.NDArray[np.bool_]
+
+    def __post_init__(self) -> None:
+        if self.points.ndim != 3 or self.valid.shape != self.points.shape[:2] or not self.valid.any(axis=1).all():
+            raise ValueError("choice sets need (n, S, m) points and an (n, S) mask with a choice in every row")
+
+    @classmethod
+    def of(cls, choices: Sequence[FloatArray]) -> "ChoiceSets":
+        """Choice sets from each demonstration's (S_k, m) values."""
+        width = max(len(c) for c in choices)
+        dim = choices[0].shape[1]
+        points = np.zeros((len(choices), width, dim))
+        valid = np.zeros((len(choices), width), dtype=bool)
+        for k, c in enumerate(choices):
+            points[k, :len(c)] = c
+            valid[k, :len(c)] = True
+        return cls(points, valid)
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def take(self, order: npt.NDArray[np.int_]) -> "ChoiceSets":
+        """The choice sets reordered as the values are."""
+        return ChoiceSets(self.points[order], self.valid[order])
+
+    def _log_count(self, inside: npt.NDArray[np.bool_], which: npt.NDArray[np.int_]) -> FloatArray:
+        valid = self.valid[which]
+        # The object moved is one of the choices; a region that holds none is given half
+        # of one, as a universe's is.
+        count = np.maximum((inside & valid).sum(axis=-1), 0.5)
+        return np.log(count / valid.sum(axis=-1))
+
+    def _which(self, which: npt.NDArray[np.int_] | None) -> npt.NDArray[np.int_]:
+        return np.arange(len(self)) if which is None else np.asarray(which, dtype=int)
+
+    def model_log_share(self, model: PerceptModel, which: npt.NDArray[np.int_] | None = None) -> FloatArray:
+        """log |h|_k of a model's region in each demonstration `which` (default: all)."""
+        w = self._which(which)
+        pts = self.points[w]
+        inside = model.membership(pts.reshape(-1, pts.shape[-1])).astype(bool).reshape(pts.shape[:-1])
+        return self._log_count(inside, w)
+
+    def boxes_log_share(self, mean: FloatArray, components: FloatArray, tau: FloatArray,
+                        which: npt.NDArray[np.int_] | None = None) -> FloatArray:
+        """log |h|_k of boxes (..., m) as `Universe.boxes_log_share`, box j measured by
+        the choices of demonstration which[j]."""
+        w = self._which(which)
+        pts = self.points[w]  # (..., S, m)
+        proj = np.einsum("...sm,...im->...si", pts, components)
+        offset = np.einsum("...im,...m->...i", components, mean)[..., None, :]
+        return self._log_count(np.all(np.abs(proj - offset) < tau[..., None, :], axis=-1), w)
+
+    def growing_log_share(self, model: PerceptModel, lo: FloatArray, hi: FloatArray,
+                          which: npt.NDArray[np.int_] | None = None) -> FloatArray:
+        """log |h|_k of boxes lo < v' < hi (..., m) in `model`'s own PCA frame."""
+        w = self._which(which)
+        P = (self.points[w] - model.mean_) @ model.components_.T  # (..., S, m)
+        inside = np.all((P > lo[..., None, :]) & (P < hi[..., None, :]), axis=-1)
+        return self._log_count(inside, w)
+
+
+def canonical_order(X: FloatArray) -> npt.NDArray[np.int_]:
+    """The permutation that puts the rows of X in lexicographic order."""
+    return np.lexsort(X.T[::-1]) if len(X) > 1 else np.arange(len(X))
+
+
 def canonical(X: FloatArray) -> FloatArray:
     """The rows of X in lexicographic order: a function of the set of values only."""
-    return X[np.lexsort(X.T[::-1])] if len(X) > 1 else X
+    return X[canonical_order(X)]
 
 
 def orderings(n: int, *, count: int, seed: int) -> npt.NDArray[np.int_]:
@@ -149,14 +240,14 @@ def log_density(inside: npt.ArrayLike, log_share: npt.ArrayLike, outlier_share: 
     return np.where(inside, hit, math.log(outlier_share))
 
 
-def fixed_score(model: PerceptModel, X: FloatArray, universe: Universe, outlier_share: float) -> float:
+def fixed_score(model: PerceptModel, X: FloatArray, universe: "Universe | ChoiceSets", outlier_share: float) -> float:
     """sum_k log p(x_k | h) of a region that was not fitted to X."""
     return float(np.sum(log_density(model.membership(X).astype(bool), universe.model_log_share(model), outlier_share)))
 
 
 def new_model_score(
     X: FloatArray,
-    universe: Universe,
+    universe: "Universe | ChoiceSets",
     *,
     c: float,
     sigma_floor: float,
@@ -189,14 +280,14 @@ def new_model_score(
     nxt = Xp[:, 1:]
     proj = np.einsum("pkm,pkmi->pki", nxt - mean, vectors)
     inside = np.all(np.abs(proj) < tau, axis=-1)
-    share = universe.boxes_log_share(mean, np.swapaxes(vectors, -1, -2), tau)
+    share = universe.boxes_log_share(mean, np.swapaxes(vectors, -1, -2), tau, which=perms[:, 1:])
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
 
 
 def extension_score(
     model: PerceptModel,
     X: FloatArray,
-    universe: Universe,
+    universe: "Universe | ChoiceSets",
     *,
     pad: float,
     outlier_share: float,
@@ -223,7 +314,7 @@ def extension_score(
     lo = np.minimum(lo, -model.tau_)
     hi = np.maximum(hi, model.tau_)
     inside = np.all((Pp > lo) & (Pp < hi), axis=-1)
-    share = universe.growing_log_share(model, lo, hi)
+    share = universe.growing_log_share(model, lo, hi, which=perms)
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
 
 

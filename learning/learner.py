@@ -31,6 +31,7 @@ import numpy.typing as npt
 from learning.choice import (
     CONCEPT,
     CRITERIA,
+    ChoiceSets,
     EXTENSION,
     GENERAL,
     KINDS,
@@ -38,6 +39,7 @@ from learning.choice import (
     PREQUENTIAL,
     Universe,
     canonical,
+    canonical_order,
     extension_score,
     fixed_score,
     log_density,
@@ -287,6 +289,12 @@ class GoalLearner:
             values, so that one place is not counted as evidence twice (docs/learner.md,
             "One place, one frame"). None: the location and the shelf location, where the
             percept set has both; () models every percept on its own.
+        choice_sets: size a place criterion (a frame group's, in hC) by the objects each
+            demonstration's teacher chose among, those the goal's other criteria accept
+            and its expectations do not yet hold, instead of by everything seen
+            (docs/learner.md, "Sizing the start place by the teacher's choices": better
+            from few demonstrations where the place does not matter, worse for asking
+            where it does; not the default); prequential criterion only.
 
     Attributes (after `fit`):
         goal_: the learned TaskGoal.
@@ -313,6 +321,7 @@ class GoalLearner:
         orderings: int = 12,
         seed: int = 0,
         frame_groups: tuple[tuple[str, ...], ...] | None = None,
+        choice_sets: bool = False,
     ) -> None:
         self.percepts = percepts
         self.library = library
@@ -327,6 +336,7 @@ class GoalLearner:
         self.orderings = orderings
         self.seed = seed
         self.frame_groups = frame_groups
+        self.choice_sets = choice_sets
 
     def clone(self, **changes: object) -> "GoalLearner":
         """An unfitted learner with this one's parameters, `changes` applied."""
@@ -350,8 +360,9 @@ class GoalLearner:
         positive("expectation_support", self.expectation_support, upper=1.0)
         positive("ambiguity_ratio", self.ambiguity_ratio, upper=1.0)
         positive("outlier_share", self.outlier_share, upper=1.0, open_upper=True)
-        if not isinstance(self.paper, bool):
-            raise ValueError(f"paper={self.paper!r} must be True or False")
+        for name in ("paper", "choice_sets"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
         if self.criterion not in CRITERIA:
             raise ValueError(f"criterion={self.criterion!r} must be one of {CRITERIA}")
         for name in ("orderings", "seed"):
@@ -447,6 +458,8 @@ class GoalLearner:
                 term, sel = chosen[name]
                 terms[role].append(term)
                 selections.append(sel)
+        if not (self.paper or self.library is None) and self.choice_sets and self.criterion == PREQUENTIAL:
+            terms[CRITERION], selections = self._choose_places(table, values[CRITERION], terms, selections)
         teachers = tuple(sorted({a.teacher for a in table.analyses if a.teacher}))
         goal = TaskGoal(self.task_, tuple(terms[CRITERION]), tuple(terms[EXPECTATION]), n_demonstrations=n,
                         teachers=teachers)
@@ -469,17 +482,73 @@ class GoalLearner:
             values[EXPECTATION][name] = (table.end[name][mask], table.start[name][mask])
         return values
 
+    def _choose_places(
+        self,
+        table: DemonstrationTable,
+        values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]],
+        terms: dict[str, list[GoalTerm]],
+        selections: list[Selection],
+    ) -> tuple[list[GoalTerm], list[Selection]]:
+        """hC's place chosen again, each candidate sized by the objects the teachers chose
+        among (`ChoiceSets`): in each demonstration, the objects of its start scene that
+        the goal's other criteria accept and its expectations do not hold yet, the object
+        moved among them.
+
+        Sized by everything seen, a place that holds half the table holds half of what
+        was seen, and every demonstration inside it is evidence for it, by a factor of
+        two. But a teacher of T3 chooses among the green tea bags of the scene, often
+        one: whichever half of the table it lay in, nothing else was there to be chosen,
+        and the place set it apart from nothing. So a place explains a demonstration by
+        the share of those choices it holds, and a place that held every choice in every
+        demonstration ties with "anywhere" and is not learned (docs/learner.md, "Sizing the
+        start place by the teacher's choices")."""
+        groups = [tuple(p for p in g if p in values) for g in self._frame_groups()]
+        places = {p for g in groups if len(g) > 1 for p in g}
+        if not places or any(a.demonstration is None for a in table.analyses):
+            return terms[CRITERION], selections
+        others = [t for t in terms[CRITERION] if t.percept not in places]
+        goal = TaskGoal(self.task_, tuple(others), tuple(terms[EXPECTATION]))
+        choices: dict[str, list[npt.NDArray[np.float64]]] = {p: [] for p in places}
+        for a in table.analyses:
+            beliefs = [b for b in a.demonstration.start.beliefs
+                       if not b.merged and all(p in b.values for p in self.percepts)]
+            scene = {p: np.array([b.values[p] for b in beliefs]).reshape(len(beliefs), -1) for p in self.percepts}
+            done = goal.expectation_members(scene) if goal.expectations else np.zeros(len(beliefs), dtype=bool)
+            chosen = goal.criteria_members(scene) & ~done
+            chosen |= np.array([b.id == a.start_belief.id for b in beliefs], dtype=bool)
+            if not chosen.any():
+                return terms[CRITERION], selections
+            for p in places:
+                choices[p].append(scene[p][chosen])
+        place_values = {p: values[p] for p in sorted(places, key=list(values).index)}
+        sets = {p: ChoiceSets.of(choices[p]) for p in place_values}
+        self._frame_choices = [g for g in self._frame_choices
+                               if not (g.role == CRITERION and set(g.percepts) <= places)]
+        again = self._choose_role(CRITERION, place_values, choice_sets=sets)
+        criteria = [again[t.percept][0] if t.percept in again else t for t in terms[CRITERION]]
+        selections = [again[s.percept][1] if s.role == CRITERION and s.percept in again else s for s in selections]
+        return criteria, selections
+
     def _choose_role(
-        self, role: str, values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]]
+        self,
+        role: str,
+        values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]],
+        *,
+        choice_sets: dict[str, ChoiceSets] | None = None,
     ) -> dict[str, tuple[GoalTerm, Selection]]:
         """Every percept's term and selection in one role, the percepts of a frame group
-        chosen together (see `_one_frame`)."""
+        chosen together (see `_one_frame`); a percept in `choice_sets` sized by them (in
+        the demonstrations' order)."""
         out: dict[str, tuple[GoalTerm, Selection]] = {}
         scored: dict[str, list[tuple[CandidateScore, PerceptModel]]] = {}
         fitted_on: dict[str, npt.NDArray[np.float64]] = {}
         for name, (X, before) in values.items():
+            sets = None if choice_sets is None else choice_sets.get(name)
+            if sets is not None:
+                sets = sets.take(canonical_order(np.asarray(X, dtype=np.float64)))
             fitted_on[name], before = self._canonical(X, before)
-            scored[name] = self._choose(name, fitted_on[name], self._candidates.get(name, []), before=before)
+            scored[name] = self._choose(name, fitted_on[name], self._candidates.get(name, []), before=before,
+                                        choice_sets=sets)
         for group in self._frame_groups():
             members = tuple(p for p in group if p in scored)
             if len(members) > 1 and all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members):
@@ -535,10 +604,12 @@ class GoalLearner:
         *,
         before: npt.NDArray[np.float64] | None = None,
         reference: npt.NDArray[np.float64] | None = None,
+        choice_sets: ChoiceSets | None = None,
     ) -> list[tuple[CandidateScore, PerceptModel]]:
         """Every candidate for the values X, scored and ranked (best first), each with the
         model it would use; the sizes are shares of `reference` (default: the library's
-        observed values) and X.
+        observed values) and X, or, given `choice_sets` (one per value of X, in its
+        order), each value's share of its demonstration's choices.
 
         For an expectation, `before` holds the changed objects' start values: a teacher
         moves an object that does not satisfy the task yet, so a region that held an
@@ -548,7 +619,12 @@ class GoalLearner:
         eps = self.percepts[percept].eps
         rho = self.outlier_share
         Xs = canonical(np.asarray(X, dtype=np.float64))
-        universe = Universe.of(self._reference.get(percept) if reference is None else reference, Xs)
+        if choice_sets is not None and not np.array_equal(Xs, np.asarray(X, dtype=np.float64)):
+            raise ValueError("choice sets are per value: X must come in canonical order")
+        # A region's size, as reported and as ties are broken, is its share of what was seen;
+        # given choice sets, the score is measured by them instead.
+        seen = Universe.of(self._reference.get(percept) if reference is None else reference, Xs)
+        universe = seen if choice_sets is None else choice_sets
         before = None if before is None or len(before) == 0 else np.asarray(before, dtype=np.float64)
 
         def unmoved(model: PerceptModel) -> float:
@@ -561,38 +637,45 @@ class GoalLearner:
         rows: list[tuple[CandidateScore, PerceptModel]] = []
         for concept in candidates:
             inside = concept.model.membership(Xs).astype(bool)
-            share = universe.model_log_share(concept.model)
+            size = seen.model_log_share(concept.model)
+            share = size if choice_sets is None else universe.model_log_share(concept.model)
             score = float(np.sum(log_density(inside, share, rho))) + unmoved(concept.model)
             info = self._informativeness.get(concept.id)
-            rows.append((CandidateScore(concept.id, concept.name, CONCEPT, score, 0.0, float(np.mean(inside)), share,
+            rows.append((CandidateScore(concept.id, concept.name, CONCEPT, score, 0.0, float(np.mean(inside)), size,
                                         informativeness=info), concept.model))
             if not inside.all():
                 grown = concept.model.extended(Xs, pad=eps)
                 rows.append((CandidateScore(
                     None, f"{concept.name}, extended", EXTENSION,
                     extension_score(concept.model, Xs, universe, pad=eps, **opts) + unmoved(grown), 0.0, 1.0,
-                    universe.model_log_share(grown), extends=concept.id,
+                    seen.model_log_share(grown), extends=concept.id,
                 ), grown))
         general = self._general.get(percept)
         if general is not None:
             outside = ~general.model.membership(Xs).astype(bool)
             model = general.model.extended(Xs[outside], pad=eps) if outside.any() else general.model
             rows.append((CandidateScore(general.id, general.name, GENERAL, fixed_score(model, Xs, universe, rho) + unmoved(model), 0.0,
-                                        1.0, universe.model_log_share(model)), model))
+                                        1.0, seen.model_log_share(model)), model))
         new = self._new_model(percept, Xs)
         rows.append((CandidateScore(
             None, "new model", NEW,
             new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, **opts)
             + unmoved(new), 0.0,
-            float(np.mean(new.membership(Xs))), universe.model_log_share(new),
+            float(np.mean(new.membership(Xs))), seen.model_log_share(new),
         ), new))
         # Best score first. A tie (no evidence either way, as with one value, which every
         # fitted model predicts from the universe) goes to what the library holds over a
-        # model made for these values, then to the smaller region (the more specific, as
-        # the paper's prior would have it). Scores are compared to 1e-9 nats: "any" scores
+        # model made for these values, then, sized by what was seen, to the smaller region
+        # (the more specific, as the paper's prior would have it). Scores are compared to 1e-9 nats: "any" scores
         # log((1 - rho) + rho) = 0 up to rounding, and must tie exactly with a score of 0.
-        rows.sort(key=lambda r: (-round(r[0].log_score, 9), r[0].kind in (EXTENSION, NEW), round(r[0].log_share, 9),
-                                 KINDS.index(r[0].kind), r[0].concept_id or r[0].extends or ""))
+        # Sized by the choices, a tie means that the regions set the objects moved apart from
+        # the others alike, and the larger, which rules out less that no demonstration
+        # ruled out, comes first: "anywhere" (or a concept that holds everything seen)
+        # before any place, "on the table" before "left side of the table".
+        larger = -1.0 if choice_sets is not None else 1.0
+        rows.sort(key=lambda r: (-round(r[0].log_score, 9), r[0].kind in (EXTENSION, NEW),
+                                 larger * round(r[0].log_share, 9), KINDS.index(r[0].kind),
+                                 r[0].concept_id or r[0].extends or ""))
         posterior = softmax([r[0].log_score for r in rows])
         return [(dataclasses.replace(r[0], posterior=float(p)), r[1]) for r, p in zip(rows, posterior)]
 

@@ -12,6 +12,8 @@ from hypothesis import strategies as st
 
 from learning import ConceptLibrary, GoalLearner, coverage, learning_curve
 from learning.choice import (
+    GENERAL,
+    ChoiceSets,
     Universe,
     canonical,
     fixed_score,
@@ -67,6 +69,40 @@ def test_a_concepts_share_of_what_was_seen_and_its_score_hand_computed(library):
     # "Any width" holds everything seen: |h| = 1, a value earns log 1 = 0.
     general = library.general("width").model
     assert universe.model_log_share(general) == 0.0
+
+
+def test_a_region_sized_by_each_demonstrations_choices_hand_computed(library):
+    # Two tea bags moved (widths in canonical order). In the first scene nothing else could
+    # have been chosen; in the second a marker could have, and was not.
+    X = np.array([[0.075], [0.076]])
+    alone = ChoiceSets.of([np.array([[0.075]]), np.array([[0.076]])])
+    beside = ChoiceSets.of([np.array([[0.075]]), np.array([[0.076], [0.021]])])
+    teabag = library.candidates("width")[1].model
+    assert beside.model_log_share(teabag) == pytest.approx([0.0, math.log(0.5)])
+
+    def scores(sets):
+        learner = GoalLearner(percepts=PERCEPTS, library=library)
+        learner._validate_params()
+        learner._prepare()
+        rows = learner._choose("width", X, library.candidates("width"), choice_sets=sets)
+        return rows, {s.name: s.log_score for s, _ in rows}
+
+    # Each value inside the tea bag's region is its scene's only choice: |h|_k = 1, log 1 = 0
+    # per value, as "any width" earns. No evidence for the region: "any" is kept.
+    rows, alone_scores = scores(alone)
+    assert alone_scores["teabag"] == pytest.approx(0.0, abs=1e-12) and rows[0][0].kind == GENERAL
+    # The marker passed over halves the region's share in the second scene:
+    # log((1 - rho) / (1/2) + rho) = log 1.99.
+    rows, beside_scores = scores(beside)
+    assert rows[0][0].name == "teabag"
+    assert beside_scores["teabag"] == pytest.approx(math.log(2 * (1 - RHO) + RHO))
+    assert beside_scores["marker"] == pytest.approx(2 * math.log(RHO))
+    # A new model: the first value from the universe (0), the second from the box of the
+    # first, measured by the second's scene: 1.99 when the second is 0.076 (its scene holds
+    # the marker), 1 when it is 0.075; the mean of the two orderings.
+    assert beside_scores["new model"] == pytest.approx(0.5 * math.log(2 * (1 - RHO) + RHO))
+    with pytest.raises(ValueError, match="a choice in every row"):
+        ChoiceSets(np.zeros((2, 1, 1)), np.array([[True], [False]]))
 
 
 def test_identical_values_of_an_unseen_kind_favour_a_new_concept_over_any_from_two_on(library):

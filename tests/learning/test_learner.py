@@ -1,5 +1,6 @@
 """Goal learning with and without a concept library (eq. 5), grounding, and transfer."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -10,6 +11,7 @@ from learning import (
     GoalLearner,
     NoUsableDemonstrationsError,
     TaskGoal,
+    analyse_demonstration,
     coverage,
     learning_curve,
     learning_curves_by_teacher,
@@ -215,6 +217,7 @@ def test_rejected_demonstrations_are_kept_with_reasons():
         ({"expectation_support": 0}, "expectation_support=0"),
         ({"outlier_share": 0}, r"outlier_share=0 must be a finite number in \(0, 1.0\)"),
         ({"library": "lib.json"}, "library='lib.json' must be a ConceptLibrary"),
+        ({"choice_sets": "yes"}, "choice_sets='yes' must be True or False"),
     ],
 )
 def test_learner_parameters_are_validated(kwargs, message):
@@ -417,6 +420,56 @@ def test_a_first_task_grounds_each_place_in_one_frame_and_keeps_its_goal():
     chosen = {s.percept: s for s in ours_t4.selections_ if s.role == "expectation"}
     right = next(c for c in ours if (c.role, c.base_percept) == ("expectation", "location"))
     assert chosen["location"].chosen == right.id and chosen["shelf_location"].kind == GENERAL
+
+
+def test_a_place_that_set_the_moved_objects_apart_from_none_of_the_others_is_not_learned():
+    from learning.synthetic import make_demonstrations as synthetic
+
+    lib = ConceptLibrary()
+    for task, seed in (("T1", 1), ("T2", 2)):
+        GoalLearner().fit(synthetic(task, seed=seed)).ground(lib)
+    right = next(c for c in lib if (c.role, c.base_percept) == ("expectation", "location"))
+    green = next(c for c in lib if (c.base_percept, c.task) == ("hue", "T2"))
+    # The synthetic T3 demonstrations whose green tea bag started on the right side of the
+    # table (T2's concept), each scene without its other green objects, so that the tea bag
+    # moved was the only one to choose; and the same scenes with a second green tea bag the
+    # teacher passed over on the left (the first's mirror image).
+    alone, passed_over = [], []
+    for demo in synthetic("T3", seed=6):
+        moved = analyse_demonstration(demo).start_belief
+        p_W = np.asarray(moved.values["location"])
+        mirror = p_W * [1.0, -1.0]
+        if not (right.model.membership(p_W[None])[0] and not right.model.membership(mirror[None])[0]):
+            continue
+        others = {b.id for b in demo.start.beliefs if b.id != moved.id and green.model.membership(b.values["hue"][None])[0]}
+
+        def without(state: WorldState, *extra: Belief) -> WorldState:
+            return WorldState((*(b for b in state.beliefs if b.id not in others), *extra))
+
+        alone.append(dataclasses.replace(demo, start=without(demo.start), end=without(demo.end)))
+        decoy = Belief("decoy", {**moved.values, "location": mirror})
+        passed_over.append(dataclasses.replace(demo, start=without(demo.start, decoy), end=without(demo.end, decoy)))
+    assert len(alone) >= 5
+
+    def place(demos: list[Demonstration], **params) -> tuple[str, float]:
+        sel = next(s for s in GoalLearner(library=lib, **params).fit(demos, task="T3").selections_
+                   if (s.role, s.percept) == ("criterion", "location"))
+        return sel.chosen, sel.candidates[0].log_share
+
+    # Sized by everything seen (the default), the right side holds about half of it, and
+    # every demonstration inside it is evidence for it.
+    assert place(alone)[0] == right.id
+    # Sized by the choices: no other green tea bag could have been taken, so the side set
+    # the moved one apart from nothing and is not learned (the region chosen holds
+    # everything seen).
+    assert place(alone, choice_sets=True)[1] == 0.0
+    # With one passed over on the left in every scene, the side holds one of two choices:
+    # log 1.99 for it per demonstration.
+    assert place(passed_over, choice_sets=True)[0] == right.id
+    # And the choice does not depend on the order of the demonstrations.
+    goals = [GoalLearner(library=lib, choice_sets=True).fit(d, task="T3").goal_.to_json()
+             for d in (passed_over, passed_over[::-1])]
+    assert goals[0] == goals[1]
 
 
 @pytest.mark.parametrize("groups", [(("location",),), (("location", "nowhere"),), "location", (("hue", "hue"),),
