@@ -136,6 +136,7 @@ def _register_generalisation(which: argparse._SubParsersAction) -> None:
     parser.add_argument("--orderings", type=int, default=None, help="random orderings per curve (default 5)")
     parser.add_argument("--heldout-scenes", type=int, default=None, help="fresh scenes per task for the score")
     parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
+    options.add_choice_sets(parser)
     options.add_parallel(parser)
     parser.set_defaults(run=run_generalisation_command)
 
@@ -195,12 +196,14 @@ def _register_questions(which: argparse._SubParsersAction) -> None:
     parser.add_argument("--teachers-file", default=None, metavar="FILE",
                         help="teacher profiles YAML (default: scenarios/teachers.yaml)")
     parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
+    options.add_choice_sets(parser)
     options.add_parallel(parser)
     parser.set_defaults(run=run_questions_command)
 
 
 def run_questions_command(args: argparse.Namespace) -> int:
     """`grounded experiment questions`: questions.json, questions.png and a table."""
+    from executor.commands import options
     import time
 
     from executor.commands.usage import UserError
@@ -243,6 +246,7 @@ def run_questions_command(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     try:
         document = run_questions(scenario, args.out, tasks=tasks, config=config, teachers=teachers,
+                                 learner=options.learner_of(args),
                                  cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
                                  ray_address=args.ray, progress=print)
     except ValueError as err:
@@ -393,6 +397,7 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
 
 def run_generalisation_command(args: argparse.Namespace) -> int:
     """`grounded experiment generalisation`: the suite's table, figure and JSON."""
+    from executor.commands import options
     import dataclasses
     import time
     from pathlib import Path
@@ -428,6 +433,7 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     claim_out(args)
     start = time.perf_counter()
     document = run_generalisation(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config,
+                                  learner=options.learner_of(args),
                                   cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
                                   ray_address=args.ray, progress=print)
     print()

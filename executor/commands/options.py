@@ -9,6 +9,21 @@ def add_scenario(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_choice_sets(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--choice-sets", action="store_true",
+        help="size where the objects must start by the objects each teacher chose among, not by everything "
+             "seen (GoalLearner(choice_sets=True); docs/learner.md)",
+    )
+
+
+def learner_of(args: argparse.Namespace):
+    """The learner the options ask for, or None for the default."""
+    from learning.learner import GoalLearner
+
+    return GoalLearner(choice_sets=True) if getattr(args, "choice_sets", False) else None
+
+
 def add_seed(parser: argparse.ArgumentParser, what: str = "every random choice") -> None:
     parser.add_argument("--seed", type=int, default=0, help=f"seed of {what} (default 0)")
 

@@ -163,6 +163,7 @@ def run_generalisation(
             "sources": {t: list(sources_of(scenario, t)) for t in tasks},
             "criterion": base.criterion,
             "outlier_share": base.outlier_share,
+            "choice_sets": base.choice_sets,
         },
         "tasks": results,
         "heldout": {t: {"scenes": o.scenes, "objects": o.objects, "unseen": o.unseen, "skipped": list(o.skipped)}

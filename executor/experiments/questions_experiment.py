@@ -202,6 +202,7 @@ def run_questions(
             "per_teacher": config.per_teacher or teachers.demonstrations_per_task,
             "sources": {t: list(scenario.task(t).transfer_from) for t in tasks},
             "outlier_share": base.outlier_share,
+            "choice_sets": base.choice_sets,
             "execute": {"tasks": [t for t in tasks if t in config.execute_tasks], "orderings": config.execute_orderings,
                         "scenes": config.execute_scenes, "scene_seeds_from": config.seed + SCENE_SEED_OFFSET},
         },
