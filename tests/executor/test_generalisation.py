@@ -88,6 +88,7 @@ def test_a_small_generalisation_run_writes_its_table_and_figure(small_run):
             assert set(row["figures"][mode]) == {"criteria_precision", "criteria_recall", "goal_precision",
                                                  "goal_recall", "accuracy"}
     assert document["protocol"]["sources"] == {"T3": ["T1", "T2"]}
+    assert document["protocol"]["choice_sets"] is False
     assert document["heldout"]["T3"]["objects"] == 2 * 5
     png = (out / "generalisation.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
@@ -98,6 +99,17 @@ def test_grounded_learns_t3_from_one_demonstration_better_than_continuous(small_
     row = document["tasks"]["T3"]["default"]
     # With "green", "tea bag" and "on the shelf" grounded, one demonstration does.
     assert row["grounded"][0] > row["continuous"][0] + 0.3
+
+
+def test_choice_sets_is_an_option_of_the_experiments_learner(tmp_path):
+    from executor.cli import build_parser
+    from executor.commands.options import learner_of
+
+    for command in ("generalisation", "questions"):
+        plain = build_parser().parse_args(["experiment", command, "--out", str(tmp_path)])
+        assert learner_of(plain) is None
+        chosen = build_parser().parse_args(["experiment", command, "--out", str(tmp_path), "--choice-sets"])
+        assert learner_of(chosen).choice_sets is True
 
 
 def test_the_command_names_an_unknown_task(tmp_path, capsys):
