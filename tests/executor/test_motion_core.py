@@ -151,3 +151,43 @@ def test_the_thinned_dense_check_covers_the_motion_at_its_step(waypoints, sample
             t = np.clip((p - a) @ (b - a) / max((b - a) @ (b - a), 1e-300), 0.0, 1.0)
             off.append(np.linalg.norm(p - (a + t * (b - a))))
         assert min(off) < 1e-9
+
+
+class _ArcScene:
+    """A stand-in for `PlanningScene` in `straight_line_via`: the gripper at
+    (cos q0, sin q0, 0), turned by q1 about z; its IK answers with the seed it is given,
+    so a split never brings a midpoint back to the line."""
+
+    class params:
+        straight_tolerance = 0.004
+
+    @staticmethod
+    def gripper_pose(arm, q):
+        from pydrake.math import RigidTransform, RotationMatrix
+
+        return RigidTransform(RotationMatrix.MakeZRotation(q[1]), [np.cos(q[0]), np.sin(q[0]), 0.0])
+
+    @staticmethod
+    def solve_ik(arm, X, *, q_seed, **_):
+        from types import SimpleNamespace
+
+        return SimpleNamespace(success=True, q=np.asarray(q_seed), reason="")
+
+
+@pytest.mark.parametrize("q_to", [[0.0, np.pi], [0.5, 0.0]])
+def test_a_straight_line_whose_edge_still_strays_after_its_splits_is_refused(q_to):
+    from executor.motion.moves import straight_line_via
+    from executor.motion.planning import PlanningError
+
+    scene = _ArcScene()
+    q_from, q_to = np.zeros(2), np.asarray(q_to)
+    X_from, X_to = scene.gripper_pose("right", q_from), scene.gripper_pose("right", q_to)
+    # A half turn of the wrist between the ends (its middle 7.9 cm off the line, as the
+    # fingers sweep), or an arc 3 cm from its chord: the joint-space edge loops away from
+    # the line, through the object the hand reaches for. It used to pass after 3 splits.
+    with pytest.raises(PlanningError, match="strays .* cm from the straight line"):
+        straight_line_via(scene, "right", q_from, q_to, X_from, X_to, shelf=None, opening=0.1, state=None)
+    # A line the joint-space edge follows needs no via point.
+    near = np.array([1e-4, 0.0])
+    assert straight_line_via(scene, "right", q_from, near, X_from, scene.gripper_pose("right", near),
+                             shelf=None, opening=0.1, state=None) == []
