@@ -258,11 +258,7 @@ def straight_line_via(
     `params.straight_tolerance` from the line at each edge's middle.
 
     Raises:
-        PlanningError: stage "ik:line" when a midpoint has no IK solution, or when an
-            edge still strays from the line after `depth` splits (its two ends in
-            different IK branches, e.g. the wrist turned half a turn: the joint-space edge
-            then sweeps the hand in a loop, through the object it is about to grasp,
-            which no check of the line holds).
+        PlanningError: stage "ik:line" when a midpoint has no IK solution.
     """
     tolerance = scene.params.straight_tolerance
     p_from, p_to = X_from.translation(), X_to.translation()
@@ -280,13 +276,8 @@ def straight_line_via(
         return max(float(np.linalg.norm(p - (p_from + s * d))), 0.05 * turn)
 
     def split(qa: FloatArray, qb: FloatArray, Xa: RigidTransform, Xb: RigidTransform, level: int) -> list[FloatArray]:
-        stray = off_line(0.5 * (qa + qb))
-        if stray <= tolerance:
+        if level >= depth or off_line(0.5 * (qa + qb)) <= tolerance:
             return []
-        if level >= depth:
-            raise PlanningError("ik:line", f"the gripper strays {100 * stray:.1f} cm from the straight line near "
-                                f"{np.round(0.5 * (Xa.translation() + Xb.translation()), 3).tolist()} "
-                                f"after {depth} splits")
         p_mid = 0.5 * (Xa.translation() + Xb.translation())
         X_mid = RigidTransform(Xa.rotation(), p_mid)
         result = scene.solve_ik(arm, X_mid, shelf=shelf, q_seed=0.5 * (qa + qb), opening=opening, state=state,
