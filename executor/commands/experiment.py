@@ -203,9 +203,9 @@ def _register_questions(which: argparse._SubParsersAction) -> None:
 
 def run_questions_command(args: argparse.Namespace) -> int:
     """`grounded experiment questions`: questions.json, questions.png and a table."""
-    from executor.commands import options
     import time
 
+    from executor.commands import options
     from executor.commands.usage import UserError
     from executor.experiments.questions_experiment import QuestionsConfig, run_questions
     from executor.teaching.recording import DEFAULT_CACHE
@@ -397,11 +397,11 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
 
 def run_generalisation_command(args: argparse.Namespace) -> int:
     """`grounded experiment generalisation`: the suite's table, figure and JSON."""
-    from executor.commands import options
     import dataclasses
     import time
     from pathlib import Path
 
+    from executor.commands import options
     from executor.commands.usage import UserError
     from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
     from executor.teaching.recording import DEFAULT_CACHE

@@ -1,6 +1,10 @@
 """Options shared by the subcommands, so they are spelt and explained the same everywhere."""
 
 import argparse
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from learning.learner import GoalLearner
 
 
 def add_scenario(parser: argparse.ArgumentParser) -> None:
@@ -17,7 +21,7 @@ def add_choice_sets(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def learner_of(args: argparse.Namespace):
+def learner_of(args: argparse.Namespace) -> "GoalLearner | None":
     """The learner the options ask for, or None for the default."""
     from learning.learner import GoalLearner
 
