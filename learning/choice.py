@@ -70,6 +70,12 @@ _EXACT_UP_TO = 4
 REFERENCE_POINTS = 300
 
 
+def log_share(count: npt.ArrayLike, total: npt.ArrayLike) -> FloatArray:
+    """log(count / total), a region that holds none of the values given half of one: its
+    share is small, not zero."""
+    return np.log(np.maximum(count, 0.5) / total)
+
+
 @dataclasses.dataclass(frozen=True)
 class Universe:
     """What the robot has seen of a percept: the library's observed values and the task's,
@@ -93,10 +99,7 @@ class Universe:
         return cls(np.vstack([reference, X]))
 
     def _log_count(self, inside: npt.NDArray[np.bool_]) -> FloatArray:
-        # A region that holds none of the values seen is given half of one: its share is
-        # small, not zero.
-        count = np.maximum(inside.sum(axis=-1), 0.5)
-        return np.log(count / len(self.points))
+        return log_share(inside.sum(axis=-1), len(self.points))
 
     def model_log_share(self, model: PerceptModel, which: npt.NDArray[np.int_] | None = None) -> float:
         """log |h| of a model's region: the log share of the observed values it holds
@@ -127,7 +130,7 @@ class Universe:
                 above = np.searchsorted(hi[a, :, i], P[:, i], side="right")
                 np.maximum(first[a], np.maximum(below, above), out=first[a])
         counts = np.stack([np.cumsum(np.bincount(f, minlength=n + 1))[:n] for f in first])
-        return np.log(np.maximum(counts, 0.5) / len(self.points))
+        return log_share(counts, len(self.points))
 
     def frame_log_share(self, model: PerceptModel, lo: FloatArray, hi: FloatArray) -> FloatArray:
         """log |h| of boxes lo < v' < hi (..., m) in `model`'s own PCA frame."""
@@ -179,10 +182,7 @@ class ChoiceSets:
 
     def _log_count(self, inside: npt.NDArray[np.bool_], which: npt.NDArray[np.int_]) -> FloatArray:
         valid = self.valid[which]
-        # The object moved is one of the choices; a region that holds none is given half
-        # of one, as a universe's is.
-        count = np.maximum((inside & valid).sum(axis=-1), 0.5)
-        return np.log(count / valid.sum(axis=-1))
+        return log_share((inside & valid).sum(axis=-1), valid.sum(axis=-1))
 
     def _which(self, which: npt.NDArray[np.int_] | None) -> npt.NDArray[np.int_]:
         return np.arange(len(self)) if which is None else np.asarray(which, dtype=int)

@@ -666,8 +666,9 @@ class GoalLearner:
         # Best score first. A tie (no evidence either way, as with one value, which every
         # fitted model predicts from the universe) goes to what the library holds over a
         # model made for these values, then, sized by what was seen, to the smaller region
-        # (the more specific, as the paper's prior would have it). Scores are compared to 1e-9 nats: "any" scores
-        # log((1 - rho) + rho) = 0 up to rounding, and must tie exactly with a score of 0.
+        # (the more specific, as the paper's prior would have it). Scores are compared to
+        # 1e-9 nats: "any" scores log((1 - rho) + rho) = 0 up to rounding, and must tie
+        # exactly with a score of 0.
         # Sized by the choices, a tie means that the regions set the objects moved apart from
         # the others alike, and the larger, which rules out less that no demonstration
         # ruled out, comes first: "anywhere" (or a concept that holds everything seen)
