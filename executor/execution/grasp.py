@@ -19,7 +19,7 @@ from executor.motion.grasping import (
     place_pose,
 )
 from executor.motion.ik import BEYOND_REACH, COLLIDES, UNSOLVED
-from executor.motion.moves import first_contact, straight_line_via
+from executor.motion.moves import first_contact, straight_line_via, strays_into
 from executor.motion.planning import PlanningError, first_collision_batch
 from executor.world.footprints import Footprint, Support
 from executor.world.tasks import ShelfPose
@@ -141,7 +141,8 @@ def grasp_option(
         return None, f"{arm} grasp: {at.reason}"
     # Each scene (without the target, then holding it) once: changing the checker's shapes
     # costs milliseconds.
-    descend = line(run, arm, pre.q, at.q, X_pre, grasp.X_WG, grasp.opening, without_target, shelf)
+    descend = line(run, arm, pre.q, at.q, X_pre, grasp.X_WG, grasp.opening, without_target, shelf,
+                   target=estimate.obstacle())
     if isinstance(descend, str):
         return None, f"{arm} descend: the straight line down to the grasp collides ({descend})"
     lift = run.scene.solve_ik(arm, grasp.lifted(gp), shelf=shelf, q_seed=at.q,
@@ -167,10 +168,12 @@ def line(
     shelf: ShelfPose,
     *,
     command: float | None = None,
+    target: Obstacle | None = None,
 ) -> tuple[FloatArray, ...] | str:
     """Via points (the arm's 9 rows, fingers at `command`, default `opening`) keeping the
     gripper on the straight line Xa -> Xb, or why there are none: what the line meets
-    (checked with the fingers at `opening`)."""
+    (checked with the fingers at `opening`), or that it strays into `target`, the object
+    it approaches (not in `state`)."""
     try:
         via = straight_line_via(run.scene, arm, qa, qb, Xa, Xb, shelf=shelf, opening=opening, state=state)
     except PlanningError as err:
@@ -183,6 +186,10 @@ def line(
     step = run.params.motion.planner.edge_step / 2
     if first_collision_batch(polyline, run.scene.arm_batch_validity(arm, qa), step=step) is not None:
         return first_contact(run.scene, arm, qa, polyline, run.scene.arm_validity(arm, qa)) or "a grazing contact"
+    if target is not None:
+        stray = strays_into(run.scene, arm, qa, polyline, Xa, Xb, state=state, target=target)
+        if stray is not None:
+            return stray
     polyline[:, 7:] = 0.5 * (opening if command is None else command)
     return tuple(polyline[1:-1])
 

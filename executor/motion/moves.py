@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 from pydrake.math import RigidTransform
 
-from executor.motion.collision import SceneState
+from executor.motion.collision import Obstacle, SceneState
 from executor.motion.planning import PlanningError, densify, first_collision_batch, plan_path
 from executor.motion.scene import PlanningScene
 from executor.motion.timing import TimedPath, TimingError, time_path
@@ -206,6 +206,52 @@ def _plan_and_time(
                 + (f" (after {searches} searches)" if searches else "")
             )
         polyline_free = False
+
+
+def strays_into(
+    scene: PlanningScene,
+    arm: str,
+    q_base: FloatArray,
+    polyline: FloatArray,
+    X_from: RigidTransform,
+    X_to: RigidTransform,
+    *,
+    state: SceneState,
+    target: Obstacle,
+) -> str | None:
+    """Whether the gripper, moving along a straight line's via polyline (the arm's 9 rows,
+    densely), strays from the line X_from -> X_to by more than `params.stray_tolerance`
+    and meets `target` there, and where; None otherwise.
+
+    A line is checked without the object it approaches (the fingers close around it at its
+    end), so a line whose IK solutions lie on two branches of the arm (half a wrist turn
+    apart, say), and which the splits of `straight_line_via` could not straighten, would
+    loop the hand through that object unseen. On the line the hand only meets the object
+    as intended; off it, it must clear it.
+    """
+    p_from, p_to = X_from.translation(), X_to.translation()
+    d = p_to - p_from
+    points, _ = densify(polyline, step=scene.params.dense_step)
+    rows = scene.arm_rows(arm)
+    q = np.asarray(q_base, dtype=np.float64).copy()
+    strayed, distances = [], []
+    for point in points:
+        q[rows] = point
+        p = scene.gripper_pose(arm, q).translation()
+        s = float(np.clip((p - p_from) @ d / max(d @ d, 1e-12), 0.0, 1.0))
+        off = float(np.linalg.norm(p - (p_from + s * d)))
+        if off > scene.params.stray_tolerance:
+            strayed.append(point)
+            distances.append(off)
+    if not strayed:
+        return None
+    scene.set_state(SceneState(state.obstacles + (target,), state.held), arm)
+    free = scene.arm_batch_validity(arm, q_base)(np.array(strayed))
+    if bool(np.all(free)):
+        return None
+    k = int(np.flatnonzero(~free)[0])
+    return (f"the hand strays {distances[k] * 1000:.0f} mm from the straight line and meets the object it "
+            f"approaches there")
 
 
 def first_contact(

@@ -31,6 +31,9 @@ class MotionParams:
         sample_dt: sampling step of the timed trajectory (s).
         straight_tolerance: how far (m) the gripper may stray from the straight line of an
             approach or retreat before the edge is split by an IK midpoint.
+        stray_tolerance: how far (m) the gripper may stray from the straight line down to
+            a grasp before it must clear the object grasped there (see
+            `moves.strays_into`): the fingers close around it only at the line's end.
     """
 
     planner: PlannerParams = PlannerParams(time_limit=1.0, edge_step=0.02, range=0.5)
@@ -47,6 +50,7 @@ class MotionParams:
     replans: int = 2
     sample_dt: float = 0.005
     straight_tolerance: float = 0.004
+    stray_tolerance: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("transit_speed", "contact_speed", "finger_speed"):
