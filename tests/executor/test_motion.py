@@ -9,7 +9,7 @@ from pydrake.math import RigidTransform
 
 from executor.motion.collision import HeldObject, Obstacle, SceneState
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, top_down_pose
-from executor.motion.moves import Move, plan_motion
+from executor.motion.moves import Move, plan_motion, strays_into
 from executor.motion.planning import PlanningError, first_collision_batch
 from executor.motion.scene import PlanningScene
 from executor.world.scenario import load_scenario
@@ -216,3 +216,33 @@ def test_a_held_object_moves_with_the_hand_in_the_checker(scene, approach):
     assert not scene.is_free(q)
     scene.set_state(SceneState(), arm)
     assert scene.is_free(q)
+
+
+def test_a_line_down_that_strays_must_clear_the_object_it_approaches(scene, shelf):
+    # A line down to a grasp is checked without the object grasped (the fingers close
+    # around it); where the hand leaves the line, though, it must clear it.
+    arm = "right"
+    X_pre = top_down_pose([0.36, -0.30, 0.85], math.radians(25))
+    X_at = top_down_pose([0.36, -0.30, 0.775], math.radians(25))
+    X_side = top_down_pose([0.26, -0.30, 0.85], math.radians(25))
+    pre = scene.solve_ik(arm, X_pre, shelf=shelf, q_seed=scene.home, opening=0.06, state=SceneState())
+    at = scene.solve_ik(arm, X_at, shelf=shelf, q_seed=pre.q, opening=0.06, state=SceneState())
+    side = scene.solve_ik(arm, X_side, shelf=shelf, q_seed=pre.q, opening=0.06, state=SceneState())
+    assert pre.success and at.success and side.success
+    straight = np.array([_row(scene, arm, q, 0.06) for q in (pre.q, at.q)])
+    # Out 10 cm to the side at the pre-grasp's height, back, and down.
+    looping = np.array([_row(scene, arm, q, 0.06) for q in (pre.q, side.q, pre.q, at.q)])
+    # The object under the grasp, its box (with the estimate's margins) reaching into the
+    # open fingers there.
+    under = Obstacle("grasped", (0.36, -0.30, 0.765), (0.03, 0.08, 0.03), math.radians(25))
+    scene.set_state(SceneState((under,)), arm)
+    assert not scene.is_free(at.q)
+    aside = Obstacle("grasped", (0.26, -0.30, 0.84), (0.08, 0.08, 0.03), 0.0)
+    check = dict(state=SceneState(), target=under)
+    assert strays_into(scene, arm, scene.home, straight, X_pre, X_at, **check) is None
+    # The detour, in free space: allowed.
+    assert strays_into(scene, arm, scene.home, looping, X_pre, X_at, **check) is None
+    # The same detour through the object: refused, with how far it strayed.
+    reason = strays_into(scene, arm, scene.home, looping, X_pre, X_at, state=SceneState(), target=aside)
+    assert reason is not None and "strays" in reason and "meets the object it approaches" in reason
+    scene.set_state(SceneState(), arm)
