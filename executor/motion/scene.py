@@ -48,10 +48,11 @@ class PlanningScene(CollisionScene):
     def __init__(self, scenario: Scenario, *, params: MotionParams = MotionParams(), seed: int = 0) -> None:
         super().__init__(scenario, params=params)
         self.seed = seed
-        # IK runs on the checker's model in a context of its own (its scene graph gives
-        # the minimum-distance constraint the fixtures).
-        self._ik_context = self.checker.MakeStandaloneModelContext()
-        self._ik_plant_context = self._ik_context.plant_context()
+        # IK runs on the checker's model in the checker's own context (its scene graph gives
+        # the minimum-distance constraint the fixtures and the added shapes): each solve sets
+        # the positions it starts from, and each check the positions it checks. A context
+        # of its own would double the cost of every shape added to the checker.
+        self._ik_plant_context = self.checker.model_context().plant_context()
         self._snopt = SnoptSolver()
         # A failing solve should fail fast: these poses are either easy or out of reach. A
         # repair that succeeds does so within some 40 iterations (13 of the bench's 14; one
