@@ -45,10 +45,6 @@ def _execute(full_shelf, params: ExecutionParams):
     return world, context, execute_task(world, context, goal, "T3", seed=3, params=params)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a known loss since perception works from the frames alone: in layout 0 the green tea bag "
-    "lies at the image's border, touching a neighbour; after the red tea bag is moved aside, the "
-    "grasp lifts it 2 cm and it is lost to perception (stage perceive)"))
 def test_the_tea_bag_at_the_image_border_is_done_after_making_room():
     world, goal, layout = _full_shelf(0)
     context = world.create_context()
