@@ -230,16 +230,13 @@ def strays_into(
     as intended; off it, it must clear it.
     """
     p_from, p_to = X_from.translation(), X_to.translation()
-    d = p_to - p_from
     points, _ = densify(polyline, step=scene.params.dense_step)
     rows = scene.arm_rows(arm)
     q = np.asarray(q_base, dtype=np.float64).copy()
     strayed, distances = [], []
     for point in points:
         q[rows] = point
-        p = scene.gripper_pose(arm, q).translation()
-        s = float(np.clip((p - p_from) @ d / max(d @ d, 1e-12), 0.0, 1.0))
-        off = float(np.linalg.norm(p - (p_from + s * d)))
+        off = _from_segment(scene.gripper_pose(arm, q).translation(), p_from, p_to)
         if off > scene.params.stray_tolerance:
             strayed.append(point)
             distances.append(off)
@@ -313,13 +310,10 @@ def straight_line_via(
 
     def off_line(q: FloatArray) -> float:
         X = scene.gripper_pose(arm, q)
-        p = X.translation()
-        d = p_to - p_from
-        s = float(np.clip((p - p_from) @ d / max(d @ d, 1e-12), 0.0, 1.0))
         # A turn of the hand about its approach axis sweeps the fingers sideways: 1 rad
         # counts as 5 cm (the fingers' reach from G), modulo the hand's half-turn symmetry.
         turn = math.acos(min(1.0, abs(float(X.rotation().matrix()[:, 0] @ x_line))))
-        return max(float(np.linalg.norm(p - (p_from + s * d))), 0.05 * turn)
+        return max(_from_segment(X.translation(), p_from, p_to), 0.05 * turn)
 
     def split(qa: FloatArray, qb: FloatArray, Xa: RigidTransform, Xb: RigidTransform, level: int) -> list[FloatArray]:
         if level >= depth or off_line(0.5 * (qa + qb)) <= tolerance:
@@ -335,6 +329,13 @@ def straight_line_via(
         return split(qa, q_mid, Xa, X_mid, level + 1) + [q_mid] + split(q_mid, qb, X_mid, Xb, level + 1)
 
     return split(np.asarray(q_from, dtype=np.float64), np.asarray(q_to, dtype=np.float64), X_from, X_to, 0)
+
+
+def _from_segment(p: FloatArray, p_from: FloatArray, p_to: FloatArray) -> float:
+    """Distance (m) of point p from the segment p_from -> p_to."""
+    d = p_to - p_from
+    s = float(np.clip((p - p_from) @ d / max(d @ d, 1e-12), 0.0, 1.0))
+    return float(np.linalg.norm(p - (p_from + s * d)))
 
 
 def joint_distance(a: npt.ArrayLike, b: npt.ArrayLike) -> float:
