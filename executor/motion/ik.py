@@ -57,7 +57,8 @@ class IkResult:
         q: the robot's positions (ordered as `GraspIk.command_names`, i.e. as
             `World.command_names`) when successful, else None.
         reason: why it failed, in words (empty on success).
-        seeds_tried: how many initial guesses were solved from.
+        seeds_tried: how many initial guesses were solved from (numerical IK), or how many
+            solutions were checked against the scene (closed form).
         failure: why it failed, as one of BEYOND_REACH, UNSOLVED, COLLIDES and
             SELF_COLLISION (empty on success).
     """

@@ -4,6 +4,9 @@ import dataclasses
 
 from executor.motion.planning import PlannerParams
 
+# How key poses may be solved (`MotionParams.ik`).
+IK_METHODS = ("closed_form", "numerical")
+
 
 @dataclasses.dataclass(frozen=True)
 class MotionParams:
@@ -14,10 +17,17 @@ class MotionParams:
         padding: extra distance (m) the checker keeps between the robot (and the held
             object) and everything else; below the IK's minimum distance so that IK
             solutions pass it.
-        ik_min_distance: minimum distance (m) of the IK key poses from the fixtures.
-        ik_restarts: random IK restarts after the fixed seeds.
-        ik_repairs: how many of a key pose's colliding solutions (the first found first) are
-            solved again with the minimum-distance constraint.
+        ik: how key poses are solved: "closed_form" (every solution of an arm with a
+            spherical shoulder and wrist, `executor.motion.arm_ik`; an arm without them
+            falls back to the numerical IK) or "numerical" (Drake's InverseKinematics with
+            SNOPT from several initial guesses).
+        ik_swivels: how many swivel angles of the elbow the closed form samples.
+        ik_min_distance: minimum distance (m) of the numerical IK's repaired key poses
+            from the fixtures.
+        ik_restarts: alternatives tried after the fixed initial guesses (numerical: random
+            restarts; closed form: solutions unlike those tried).
+        ik_repairs: how many of a key pose's colliding solutions (the first found first) the
+            numerical IK solves again with the minimum-distance constraint.
         ik_repair_iterations: SNOPT's major iteration limit of such a repair.
         jerk_per_acceleration: each joint's jerk limit is this times its acceleration
             limit (1/s); the model declares velocity and acceleration limits only.
@@ -38,6 +48,8 @@ class MotionParams:
 
     planner: PlannerParams = PlannerParams(time_limit=1.0, edge_step=0.02, range=0.5)
     padding: float = 0.003
+    ik: str = "closed_form"
+    ik_swivels: int = 36
     ik_min_distance: float = 0.005
     ik_restarts: int = 6
     ik_repairs: int = 1
@@ -57,6 +69,10 @@ class MotionParams:
             value = getattr(self, name)
             if not 0.0 < value <= 1.0:
                 raise ValueError(f"{name}={value!r} must be in (0, 1] (a share of the model's limits)")
+        if self.ik not in IK_METHODS:
+            raise ValueError(f"ik={self.ik!r} must be one of {IK_METHODS}")
+        if self.ik_swivels < 1:
+            raise ValueError(f"ik_swivels={self.ik_swivels!r} must be >= 1")
         if self.ik_repair_iterations < 1:
             raise ValueError(f"ik_repair_iterations={self.ik_repair_iterations!r} must be >= 1")
         if self.ik_restarts < 0 or self.ik_repairs < 0:

@@ -2,20 +2,29 @@
 (`executor.motion.collision`) with key-pose IK for either arm.
 
 Key poses are top-down gripper poses (`executor.motion.ik.top_down_pose`) solved by
-`PlanningScene.solve_ik` and checked against the perceived objects too. They are solved in
-two stages: first without collision constraints from several seeds (about a millisecond
-each, and quick to fail when the pose is out of reach), each solution checked against the
-whole scene; only when every solution collides is the IK solved again with Drake's
-minimum-distance constraint, from the colliding solutions.
+`PlanningScene.solve_ik` and checked against the perceived objects too. An arm with a
+spherical shoulder and wrist (the humanoid's) is solved in closed form
+(`executor.motion.arm_ik`): every solution on a grid of the elbow's swivel, of which the
+one nearest the robot's posture is checked against the scene first, then the ones nearest
+the fixed initial guesses, then others unlike those (`MotionParams.ik_restarts` of them;
+all of them where a repair is wanted), the first collision-free one taken.
 
-A first-stage solve depends only on the arm, the pose and the initial guess of the arm's
-joints (no obstacle, fixture or other joint enters it), and the searches ask the same one
-again and again (a wide and a narrow grasp share their pre-grasp pose; every placement
-tried starts from the same lift): `PlanningScene` remembers the answers.
+Otherwise (or with `MotionParams.ik` "numerical") they are solved in two stages: first
+without collision constraints from several seeds (some 3 ms each, quick to fail when the
+pose is out of reach), each solution checked against the whole scene; only when every
+solution collides is the IK solved again with Drake's minimum-distance constraint, from the
+colliding solutions.
+
+The solutions of a pose (closed form), or a first-stage solve, depend only on the arm, the
+pose and the robot's posture or initial guess (no obstacle, fixture or other joint enters
+them), and the searches ask the same one again and again (a wide and a narrow grasp share
+their pre-grasp pose; every placement tried starts from the same lift): `PlanningScene`
+remembers the answers.
 """
 
 import math
 from collections import OrderedDict
+from collections.abc import Callable, Iterator
 
 import numpy as np
 import numpy.typing as npt
@@ -24,10 +33,11 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver, SolverOptions
 
+from executor.motion.arm_ik import SphericalArm
 from executor.motion.collision import CollisionScene, SceneState, describe
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, IkResult
 from executor.motion.params import MotionParams
-from executor.world.models import FINGER_JOINTS
+from executor.world.models import ARM_JOINTS, FINGER_JOINTS
 from executor.world.scenario import Scenario
 from executor.world.tasks import ShelfPose
 
@@ -66,8 +76,11 @@ class PlanningScene(CollisionScene):
         # The bodies whose pose a key pose fixes: the palm (and a held object on it), the fingers.
         self._hand = {arm: frozenset({f"{arm}_palm", *(f"{arm}_{j.removesuffix('_joint')}" for j in FINGER_JOINTS)})
                       for arm in scenario.robot.arms}
-        # First-stage answers (the arm's 7 joints, or None) by (arm, X_WG, initial guess).
+        # First-stage answers by (arm, X_WG, initial guess): the arm's 7 joints or None
+        # (numerical), every solution (closed form; the guess is the robot's posture).
         self._first_stage: OrderedDict[tuple[str, bytes, bytes], FloatArray | None] = OrderedDict()
+        self._closed_form = {arm: self._spherical_arm(arm) if params.ik == "closed_form" else None
+                             for arm in scenario.robot.arms}
         self.ready = {arm: self._ready_posture(arm) for arm in scenario.robot.arms}
 
     # --- Key poses.
@@ -91,14 +104,16 @@ class PlanningScene(CollisionScene):
             arm: the arm.
             X_WG: the gripper pose (`top_down_pose`).
             shelf: the perceived shelf pose.
-            q_seed: the robot's positions (18): the first initial guess, and where the
-                rest of the robot stays.
+            q_seed: the robot's positions (18): the posture the answer should be near (the
+                first initial guess), and where the rest of the robot stays.
             opening: the fingers' opening (m, both together).
             state: the obstacles and held object the solution must clear.
-            restarts: random initial guesses after the fixed ones (default
-                `MotionParams.ik_restarts`); 0 for poses near a known solution.
-            repair: when every solution collides, solve again with the minimum-distance
-                constraint (slow; False when many alternative poses are being screened).
+            restarts: alternatives after the fixed initial guesses (default
+                `MotionParams.ik_restarts`): random initial guesses, or closed-form
+                solutions unlike those tried; 0 for poses near a known solution.
+            repair: when every solution tried collides, try harder (numerical: solve again
+                with the minimum-distance constraint; closed form: check every solution
+                unlike those tried); False when many alternative poses are being screened.
 
         Returns:
             The result; `q` has all 18 positions.
@@ -113,12 +128,15 @@ class PlanningScene(CollisionScene):
         if distance > self.reach(arm):
             return IkResult(False, arm, None, f"out of reach: the wrist would be {distance:.3f} m from the {arm} "
                             f"shoulder, the arm reaches {self.reach(arm):.3f} m", 0, BEYOND_REACH)
+        restarts = self.params.ik_restarts if restarts is None else restarts
+        if self._closed_form[arm] is not None:
+            return self._solve_closed_form(arm, X_WG, base, restarts=restarts, repair=repair)
         rng = np.random.default_rng(self.seed)
         arm7 = rows[:7]
         seeds = [base[arm7]]
         for posture in (_REACHING_POSTURE, self.home[arm7]):
             seeds.append(np.asarray(posture, dtype=np.float64))
-        for _ in range(self.params.ik_restarts if restarts is None else restarts):
+        for _ in range(restarts):
             seeds.append(rng.uniform(self.lower[arm7], self.upper[arm7]))
         colliding = []
         tried = 0
@@ -147,13 +165,53 @@ class PlanningScene(CollisionScene):
             if q is not None and self.is_free(q):
                 return IkResult(True, arm, q, "", tried)
         if colliding:
-            reason = (f"every configuration of the {arm} arm that reaches the pose collides "
-                      f"({describe(contact)})")
-            failure = SELF_COLLISION if contact is not None and contact.itself else COLLIDES
-        else:
-            reason = f"no configuration of the {arm} arm reaches the pose (from {len(seeds)} initial guesses)"
-            failure = UNSOLVED
-        return IkResult(False, arm, None, reason, tried, failure)
+            return _collides(arm, contact, tried)
+        reason = f"no configuration of the {arm} arm reaches the pose (from {len(seeds)} initial guesses)"
+        return IkResult(False, arm, None, reason, tried, UNSOLVED)
+
+    def _solve_closed_form(self, arm: str, X_WG: RigidTransform, base: FloatArray, *, restarts: int,
+                           repair: bool) -> IkResult:
+        """`solve_ik` by the arm's closed form: the first collision-free of its solutions in
+        the order of `_checking_order`."""
+        arm7 = self.arm_rows(arm)[:7]
+        references = np.array([base[arm7], _REACHING_POSTURE, self.home[arm7]])
+        R_WG, p_WG = X_WG.rotation().matrix(), X_WG.translation()
+        kinematics = self._closed_form[arm]
+        key = (arm, X_WG.GetAsMatrix4().tobytes(), references[0].tobytes())
+        solutions = self._remembered(key, lambda: kinematics.solve(
+            np.array([R_WG, R_WG @ _HALF_TURN_Z]), p_WG, swivels=self.params.ik_swivels, references=references))
+        if len(solutions) == 0:
+            return IkResult(False, arm, None, f"no configuration of the {arm} arm reaches the pose within its "
+                            "joint limits", 0, UNSOLVED)
+        order = _checking_order(solutions, references, alternatives=len(solutions) if repair else restarts)
+        contact = None
+        for tried, i in enumerate(order, start=1):
+            q = base.copy()
+            q[arm7] = solutions[i]
+            if self.is_free(q):
+                return IkResult(True, arm, q, "", tried)
+            if contact is None:
+                contact = self.nearest_contact(q)
+                # The hand's pose is the one asked for: where it (or what it holds) meets the
+                # scene, it does so in every posture of the arm.
+                if contact is not None and contact.body in self._hand[arm] and not contact.itself:
+                    break
+        return _collides(arm, contact, tried)
+
+    def _remembered(self, key: tuple[str, bytes, bytes], solve: Callable[[], FloatArray | None]) -> FloatArray | None:
+        """The answer to a first-stage query `key`, solved once (the least recently asked forgotten)."""
+        if key in self._first_stage:
+            self._first_stage.move_to_end(key)
+            return self._first_stage[key]
+        answer = self._first_stage[key] = solve()
+        if len(self._first_stage) > FIRST_STAGE_MEMORY:
+            self._first_stage.popitem(last=False)
+        return answer
+
+    def _spherical_arm(self, arm: str) -> SphericalArm | None:
+        joints = [self.plant.GetJointByName(f"{arm}_{j}", self.models.robot) for j in ARM_JOINTS]
+        tool = self.plant.GetFrameByName(f"{arm}_tool", self.models.robot)
+        return SphericalArm.from_plant(self.plant, self._zero_context, joints, tool)
 
     def _solve(
         self, arm: str, X_WG: RigidTransform, base: FloatArray, guess7: FloatArray, *, min_distance: float | None
@@ -164,14 +222,7 @@ class PlanningScene(CollisionScene):
             arm7 = self._solve_arm(arm, X_WG, base, guess7, min_distance=min_distance)
         else:
             key = (arm, X_WG.GetAsMatrix4().tobytes(), np.asarray(guess7, dtype=np.float64).tobytes())
-            if key in self._first_stage:
-                self._first_stage.move_to_end(key)
-                arm7 = self._first_stage[key]
-            else:
-                arm7 = self._solve_arm(arm, X_WG, base, guess7, min_distance=None)
-                self._first_stage[key] = arm7
-                if len(self._first_stage) > FIRST_STAGE_MEMORY:
-                    self._first_stage.popitem(last=False)
+            arm7 = self._remembered(key, lambda: self._solve_arm(arm, X_WG, base, guess7, min_distance=None))
         if arm7 is None:
             return None
         q = base.copy()
@@ -223,6 +274,39 @@ class PlanningScene(CollisionScene):
                                state=SceneState())
         return None if not result.success else result.q[self.arm_rows(arm)]
 
+
+def _collides(arm: str, contact, tried: int) -> IkResult:  # noqa: ANN001 (a Contact or None)
+    """The failure of a key pose whose every solution tried collides."""
+    reason = f"every configuration of the {arm} arm that reaches the pose collides ({describe(contact)})"
+    failure = SELF_COLLISION if contact is not None and contact.itself else COLLIDES
+    return IkResult(False, arm, None, reason, tried, failure)
+
+
+def _checking_order(solutions: FloatArray, references: FloatArray, *, alternatives: int) -> Iterator[int]:
+    """The order in which closed-form solutions (k, 7) are checked against the scene, as
+    they are needed: the nearest to each of `references` (the robot's posture first), then
+    up to `alternatives` more, nearest the first reference first, each unlike every one
+    before it (a solution next to one that collides mostly collides too)."""
+    order: list[int] = []
+    for reference in references:
+        i = int(np.argmin(np.linalg.norm(solutions - reference, axis=1)))
+        if i not in order:
+            order.append(i)
+            yield i
+    for i in np.argsort(np.linalg.norm(solutions - references[0], axis=1), kind="stable"):
+        if alternatives <= 0:
+            return
+        if np.abs(solutions[order] - solutions[i]).max(axis=1).min() > _UNLIKE:
+            order.append(int(i))
+            alternatives -= 1
+            yield int(i)
+
+
+# How far apart (rad, in some joint) two closed-form solutions must be to be tried both.
+_UNLIKE = 0.5
+
+# The gripper is symmetric: a grasp turned half a turn about z_G is the same grasp.
+_HALF_TURN_Z = np.diag([-1.0, -1.0, 1.0])
 
 # How many first-stage answers a scene remembers (a few hundred are asked per object).
 FIRST_STAGE_MEMORY = 20_000

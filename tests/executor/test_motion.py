@@ -9,7 +9,9 @@ from pydrake.math import RigidTransform
 
 from executor.motion.collision import HeldObject, Obstacle, SceneState
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, top_down_pose
+from executor.motion.arm_ik import SphericalArm
 from executor.motion.moves import Move, plan_motion, strays_into
+from executor.motion.params import MotionParams
 from executor.motion.planning import PlanningError, first_collision_batch
 from executor.motion.scene import PlanningScene
 from executor.world.scenario import load_scenario
@@ -24,6 +26,12 @@ def scenario():
 @pytest.fixture(scope="module")
 def scene(scenario):
     return PlanningScene(scenario, seed=0)
+
+
+@pytest.fixture(scope="module")
+def numerical(scenario):
+    """The scene with Drake's numerical IK (SNOPT from several initial guesses)."""
+    return PlanningScene(scenario, params=MotionParams(ik="numerical"), seed=0)
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +85,8 @@ def test_ik_rejects_a_solution_that_touches_a_perceived_object(scene, shelf):
     assert not result.success and "perceived object" in result.reason and result.failure == COLLIDES
 
 
-def test_a_remembered_first_stage_answer_is_still_checked_against_the_scene(scene, shelf, monkeypatch):
+def test_a_remembered_first_stage_answer_is_still_checked_against_the_scene(numerical, shelf, monkeypatch):
+    scene = numerical
     solves = []
     solve_arm = scene._solve_arm
 
@@ -106,7 +115,8 @@ def test_a_remembered_first_stage_answer_is_still_checked_against_the_scene(scen
     assert not blocked.success and blocked.failure == COLLIDES
 
 
-def test_no_repair_is_tried_for_a_hand_that_touches_an_object(scene, shelf, monkeypatch):
+def test_no_repair_is_tried_for_a_hand_that_touches_an_object(numerical, shelf, monkeypatch):
+    scene = numerical
     repairs = []
     solve = scene._solve
 
@@ -124,6 +134,54 @@ def test_no_repair_is_tried_for_a_hand_that_touches_an_object(scene, shelf, monk
     body = scene.solve_ik("left", top_down_pose([0.05, 0.0, 0.78], 0.0), shelf=shelf, q_seed=scene.home,
                           opening=0.05, state=SceneState())
     assert body.failure == SELF_COLLISION and len(repairs) >= 1
+
+
+def test_the_closed_form_answer_is_the_solution_nearest_the_robots_posture(scene, shelf):
+    X = top_down_pose([0.38, -0.30, 0.79], math.radians(10))
+    first = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState())
+    assert first.success and first.seeds_tried == 1
+    # From a posture that already holds the pose, that posture is the answer.
+    again = scene.solve_ik("right", scene.gripper_pose("right", first.q), shelf=shelf, q_seed=first.q, opening=0.05,
+                           state=SceneState())
+    np.testing.assert_allclose(again.q, first.q, atol=1e-9)
+    # A pose a centimetre lower, from there: a posture a small step away, not another branch.
+    lower = top_down_pose([0.38, -0.30, 0.78], math.radians(10))
+    near = scene.solve_ik("right", lower, shelf=shelf, q_seed=first.q, opening=0.05, state=SceneState(), restarts=0)
+    assert near.success and np.abs(near.q - first.q).max() < 0.1
+
+
+def test_a_remembered_closed_form_answer_is_still_checked_against_the_scene(scene, shelf, monkeypatch):
+    solves = []
+    solve = SphericalArm.solve
+
+    def counted(self, *args, **kwargs):
+        solves.append(1)
+        return solve(self, *args, **kwargs)
+
+    monkeypatch.setattr(SphericalArm, "solve", counted)
+    X = top_down_pose([0.40, -0.26, 0.80], math.radians(20))
+    free = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState())
+    again = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState())
+    assert free.success and len(solves) == 1
+    np.testing.assert_array_equal(again.q, free.q)
+    block = Obstacle("block", (0.40, -0.26, 0.81), (0.06, 0.06, 0.06), 0.0)
+    blocked = scene.solve_ik("right", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState((block,)))
+    assert not blocked.success and blocked.failure == COLLIDES and len(solves) == 1
+
+
+def test_the_closed_form_stops_at_a_hand_that_touches_an_object_and_tries_others_round_the_body(scene, shelf):
+    # The fingers at the pose asked for are inside the block: no posture of the arm moves them.
+    block = Obstacle("block", (0.40, -0.28, 0.80), (0.06, 0.06, 0.06), 0.0)
+    touching = scene.solve_ik("right", top_down_pose([0.40, -0.28, 0.78], 0.0), shelf=shelf, q_seed=scene.home,
+                              opening=0.05, state=SceneState((block,)))
+    assert touching.failure == COLLIDES and "finger" in touching.reason and touching.seeds_tried == 1
+    # The arm against its own body may find a way round: other solutions are tried, every
+    # one unlike those before where a repair is wanted.
+    X = top_down_pose([0.05, 0.0, 0.78], 0.0)
+    body = scene.solve_ik("left", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState(), repair=False)
+    repaired = scene.solve_ik("left", X, shelf=shelf, q_seed=scene.home, opening=0.05, state=SceneState())
+    assert body.failure == repaired.failure == SELF_COLLISION
+    assert 1 < body.seeds_tried <= 3 + scene.params.ik_restarts <= repaired.seeds_tried
 
 
 def test_ik_failures_say_what_stopped_them(scene, shelf):
