@@ -92,9 +92,14 @@ class SphericalArm:
         p_WC = _meeting_point(axes[4:], points[4:])
         if p_WS is None or p_WC is None:
             return None
-        # The decomposition into three angles needs each middle axis perpendicular to the last.
+        # The decomposition into three angles needs each middle axis perpendicular to the last,
+        # and the elbow must bend: its axis off the line through either centre.
         if abs(axes[1] @ axes[2]) > _EXACT or abs(axes[5] @ axes[6]) > _EXACT:
             return None
+        for centre in (p_WS, p_WC):
+            offset = centre - points[3]
+            if np.linalg.norm(offset - (offset @ axes[3]) * axes[3]) < _EXACT:
+                return None
         X_WT0 = tool.CalcPoseInWorld(zero)
         lower = np.array([j.position_lower_limits()[0] for j in joints], dtype=np.float64)
         upper = np.array([j.position_upper_limits()[0] for j in joints], dtype=np.float64)
