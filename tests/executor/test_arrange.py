@@ -5,8 +5,11 @@ bag in its middle and the green marker already lying across its right part, and 
 to do, the red one that only the right hand takes and the blue one that only the left hand
 takes. Put down on its own, at the
 first free spot the right hand reaches, the red marker takes the left part of the shelf;
-the left hand holding the blue one then meets the torso wherever it could still go. Arranged
-for both, the red marker goes to the right part and the blue one fits on the left.
+the left hand holding the blue one then meets the torso wherever it could still go, and
+the blue marker is done only by handing it over to the right hand on the way (a relay; with
+the numerical IK, which found fewer of the arms' postures, it was not done at all). Arranged
+for both, the red marker goes to the right part and the blue one fits on the left, each
+carried by its own hand alone.
 """
 
 import dataclasses
@@ -44,7 +47,7 @@ def _execute(scene, params: ExecutionParams):
 def test_arranged_the_first_marker_leaves_the_second_a_spot_its_arm_reaches(scene):
     report = _execute(scene, ExecutionParams())
     assert [(o.truth, o.arm) for o in report.objects] == [("marker_red", "right"), ("marker_blue", "left")]
-    assert all(o.verdict_true in SUCCESSES for o in report.objects), report.objects
+    assert all(o.verdict_true in SUCCESSES and o.relays == 0 for o in report.objects), report.objects
     red, blue = (o.target for o in report.objects)
     assert red[1] < 0 < blue[1]  # each on its own hand's side
 
@@ -55,4 +58,6 @@ def test_placed_on_its_own_the_first_marker_takes_the_part_the_second_needs(scen
     alone = dataclasses.replace(params, placement=dataclasses.replace(params.placement, arrange_objects=1))
     red, blue = _execute(scene, alone).objects
     assert red.verdict_true in SUCCESSES and red.target[1] > 0
-    assert blue.stage == "place" and blue.verdict_true not in SUCCESSES, blue
+    # The left hand cannot put it down: it is relayed to the right one, or not done.
+    assert blue.relays >= 1 or blue.stage == "place", blue
+    assert blue.arm == "right" or blue.verdict_true not in SUCCESSES, blue

@@ -90,28 +90,49 @@ def test_make_room_is_validated():
         ExecutionParams(make_room=-1)
 
 
-def test_a_bystander_on_the_goals_support_is_pushed_along_it_when_nothing_off_it_is_free():
-    """T1 (markers onto the shelf) in the first layout of seed 17: a marker already on the
-    shelf and the book in its middle leave no spot for the two markers still to do, and the
-    table outside hE's region has no free spot for the book. It is moved along the shelf
-    instead, to a spot that leaves room for both markers, and the first is placed. The goal
-    is the true predicate's, so that the scene tests making room, not what was learned."""
+@pytest.fixture(scope="module")
+def t1_seed_17():
     from executor.experiments.evaluation import scene_layout
 
     scenario = load_scenario()
     world = build_world(scenario, time_step=0.005)
-    goal = ground_truth_goal_fixture(world, "T1")
+    return scenario, world, ground_truth_goal_fixture(world, "T1"), scene_layout(scenario, "T1", 17)[0]
+
+
+def _run_t1_seed_17(t1_seed_17, params: ExecutionParams):
+    scenario, world, goal, layout = t1_seed_17
     context = world.create_context()
-    world.apply_layout(context, scene_layout(scenario, "T1", 17)[0])
-    report = execute_task(world, context, goal, "T1", seed=17)
+    world.apply_layout(context, layout)
+    report = execute_task(world, context, goal, "T1", seed=17, params=params)
     books = [m for m in report.moved_aside if m.truth == "book_blue"]
     assert books and all(m.blocked == "place" for m in books), report.to_json()["moved_aside"]
-    aside = books[-1]
-    assert aside.stage == "done", aside
+    assert books[-1].stage == "done", books[-1]
+    return report, books[-1], world.shelf_pose(context)
+
+
+def test_a_bystander_on_the_goals_support_is_pushed_along_it_when_nothing_off_it_is_free(t1_seed_17):
+    """T1 (markers onto the shelf) in the first layout of seed 17: a marker already on the
+    shelf and the book in its middle leave no spot for the two markers still to do. With the
+    numerical IK (its postures those its initial guesses lead to) no arm reaches a free spot
+    for the book on the table outside hE's region: it is moved along the shelf instead, to a
+    spot that leaves room for both markers, and the first is placed. The goal is the true
+    predicate's, so that the scene tests making room, not what was learned."""
+    scenario, _, goal, _ = t1_seed_17
+    numerical = ExecutionParams(motion=dataclasses.replace(ExecutionParams().motion, ik="numerical"))
+    report, aside, shelf = _run_t1_seed_17(t1_seed_17, numerical)
     # Still on the shelf top, now inside hE's region.
-    shelf = world.shelf_pose(context)
     x, y, z = aside.target
     assert abs(z - scenario.shelf_z()) < 1e-6
     assert satisfies_placement(goal.expectations, [[x, y]], (shelf.x, shelf.y, shelf.yaw))[0]
     done = {o.truth for o in report.objects if o.stage == "done"}
     assert "marker_blue" in done, report.to_json()["objects"]
+
+
+def test_a_bystander_goes_to_another_surface_first_where_an_arm_reaches_one(t1_seed_17):
+    """The same scene with the closed-form IK (every posture of a pose): the right arm
+    reaches a free spot on the table for the book, a surface other than the goal's, which
+    is tried first; both markers are then placed."""
+    scenario, _, goal, _ = t1_seed_17
+    report, aside, _ = _run_t1_seed_17(t1_seed_17, ExecutionParams())
+    assert abs(aside.target[2] - scenario.table.top_z) < 1e-6, aside
+    assert all(o.verdict_true in SUCCESSES for o in report.objects), report.to_json()["objects"]
