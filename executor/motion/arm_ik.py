@@ -10,7 +10,8 @@ points and how it is twisted, and the wrist's three from the rotation left over 
 three-angle decomposition has up to two branches). `SphericalArm.solve` returns every
 solution on a grid of psi that lies within the joint limits, each checked by forward
 kinematics, so that a caller can pick the one nearest a posture it likes and check the
-others against the scene in turn. docs/design.md ("Key poses") says how the executor picks.
+others against the scene in turn. docs/design.md (the stage "grasp and arm") says how the
+executor picks.
 
 The geometry is read from the model at its zero configuration (each joint's axis and a
 point on it in W; the forward kinematics is their product of exponentials), so nothing
@@ -24,6 +25,9 @@ from collections.abc import Sequence
 
 import numpy as np
 import numpy.typing as npt
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import Frame, Joint
+from pydrake.systems.framework import Context
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -67,11 +71,11 @@ class SphericalArm:
 
     def _rot(self, joint: int, angles: FloatArray) -> FloatArray:
         """Rotations (k, 3, 3) about the joint's axis by each of `angles` (k,)."""
-        s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-        return _I + s * self._K[joint] + (1.0 - c) * self._KK[joint]
+        return _rodrigues(self._K[joint], self._KK[joint], angles)
 
     @classmethod
-    def from_plant(cls, plant, context, joints: Sequence, tool) -> "SphericalArm | None":  # noqa: ANN001 (pydrake types)
+    def from_plant(cls, plant: MultibodyPlant, context: Context, joints: Sequence[Joint],
+                   tool: Frame) -> "SphericalArm | None":
         """The arm of `joints` (7 revolute joints of `plant`, shoulder to wrist) ending in
         frame `tool`, read at the zero positions of `context`; None when the joints are
         not such an arm (not revolute, not a serial chain, axes that do not meet, or a
@@ -213,23 +217,17 @@ class SphericalArm:
             return []
         theta0 = _angle_about(a4, u[None], v[None])[0]
         spread = math.acos(min(1.0, max(-1.0, cosine)))
-        angles = []
-        for q4 in {theta0 - spread, theta0 + spread}:
-            q4 = self._wrapped(q4, 3)
-            if q4 is not None and all(abs(q4 - other) > _EXACT for other in angles):
-                angles.append(q4)
+        Q = np.zeros((2, 7))
+        Q[:, 3] = theta0 - spread, theta0 + spread
+        angles: list[float] = []
+        for q4 in Q[self._inside(Q, slice(3, 4)), 3]:
+            if all(abs(q4 - other) > _EXACT for other in angles):
+                angles.append(float(q4))
         return angles
 
     def _shoulder(self, q7: FloatArray) -> FloatArray:
         """The shoulder's rotation at joint angles `q7`."""
         return (self._rot(0, q7[:1]) @ self._rot(1, q7[1:2]) @ self._rot(2, q7[2:3]))[0]
-
-    def _wrapped(self, angle: float, joint: int) -> float | None:
-        """`angle` plus or minus a turn, within the joint's limits; None when neither is."""
-        for turned in (angle, angle - 2 * math.pi, angle + 2 * math.pi):
-            if self.lower[joint] - _EXACT <= turned <= self.upper[joint] + _EXACT:
-                return turned
-        return None
 
     def _inside(self, Q: FloatArray, joints: slice) -> npt.NDArray[np.bool_]:
         """Which rows of Q have the angles of `joints` within limits, shifting those angles
@@ -248,10 +246,15 @@ def _skew(v: FloatArray) -> FloatArray:
 
 
 def _rotations(axis: FloatArray, angles: FloatArray) -> FloatArray:
-    """Rotations (k, 3, 3) about a unit `axis` by each of `angles` (k,) (Rodrigues)."""
+    """Rotations (k, 3, 3) about a unit `axis` by each of `angles` (k,)."""
     K = _skew(axis)
+    return _rodrigues(K, K @ K, angles)
+
+
+def _rodrigues(K: FloatArray, KK: FloatArray, angles: FloatArray) -> FloatArray:
+    """Rodrigues' formula for the axis whose cross-product matrix is K (KK = K @ K)."""
     s, c = np.sin(angles)[:, None, None], np.cos(angles)[:, None, None]
-    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+    return _I + s * K + (1.0 - c) * KK
 
 
 def _angle_about(axis: FloatArray, u: FloatArray, v: FloatArray) -> FloatArray:

@@ -34,7 +34,7 @@ from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import SnoptSolver, SolverOptions
 
 from executor.motion.arm_ik import SphericalArm
-from executor.motion.collision import CollisionScene, SceneState, describe
+from executor.motion.collision import CollisionScene, Contact, SceneState, describe
 from executor.motion.ik import BEYOND_REACH, COLLIDES, SELF_COLLISION, UNSOLVED, IkResult
 from executor.motion.params import MotionParams
 from executor.world.models import ARM_JOINTS, FINGER_JOINTS
@@ -156,7 +156,7 @@ class PlanningScene(CollisionScene):
         # (closer than the checker's padding) keeps about that clearance in any posture,
         # short of the repair's ik_min_distance but for a sliver. Repairing it only spends
         # the slowest solves: none of 60 such repairs on the bench's scenes succeeded.
-        futile = contact is not None and contact.body in self._hand[arm] and not contact.itself
+        futile = self._hand_meets_scene(arm, contact)
         # On the bench's scenes every repair that succeeded did so from the first colliding
         # solution; from the second none did, each failing at the iteration limit (~60 ms).
         for guess in colliding[: self.params.ik_repairs] if repair and not futile else ():
@@ -192,11 +192,14 @@ class PlanningScene(CollisionScene):
                 return IkResult(True, arm, q, "", tried)
             if contact is None:
                 contact = self.nearest_contact(q)
-                # The hand's pose is the one asked for: where it (or what it holds) meets the
-                # scene, it does so in every posture of the arm.
-                if contact is not None and contact.body in self._hand[arm] and not contact.itself:
+                if self._hand_meets_scene(arm, contact):
                     break
         return _collides(arm, contact, tried)
+
+    def _hand_meets_scene(self, arm: str, contact: Contact | None) -> bool:
+        """Whether the nearest contact is the hand's (or what it holds) with an object or
+        fixture: the hand's pose is the one asked for, so it meets it in every posture."""
+        return contact is not None and contact.body in self._hand[arm] and not contact.itself
 
     def _remembered(self, key: tuple[str, bytes, bytes], solve: Callable[[], FloatArray | None]) -> FloatArray | None:
         """The answer to a first-stage query `key`, solved once (the least recently asked forgotten)."""
@@ -275,7 +278,7 @@ class PlanningScene(CollisionScene):
         return None if not result.success else result.q[self.arm_rows(arm)]
 
 
-def _collides(arm: str, contact, tried: int) -> IkResult:  # noqa: ANN001 (a Contact or None)
+def _collides(arm: str, contact: Contact | None, tried: int) -> IkResult:
     """The failure of a key pose whose every solution tried collides."""
     reason = f"every configuration of the {arm} arm that reaches the pose collides ({describe(contact)})"
     failure = SELF_COLLISION if contact is not None and contact.itself else COLLIDES
