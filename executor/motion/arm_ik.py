@@ -155,13 +155,14 @@ class SphericalArm:
         d = float(np.linalg.norm(C_goal - S))
         n = (C_goal - S) / d
         grid = np.linspace(-math.pi, math.pi, swivels, endpoint=False)
+        # Where each reference puts the elbow (the shoulder's joints alone move it).
+        own = self._shoulders(references) @ (E - S)
         shoulders, elbows = [], []
         for q4 in self._elbow_angles(d):
             C4 = E + self._rot(3, np.array([q4]))[0] @ (C - E)
             R_align = _aligning(C4 - S, C_goal - S)
             # A reference's swivel: the angle about n from the aligned elbow to its own elbow.
             elbow = R_align @ (E - S)
-            own = np.array([self._shoulder(r) @ (E - S) for r in references]).reshape(-1, 3)
             psi = np.concatenate([grid, _angle_about(n, np.broadcast_to(elbow, own.shape), own)])
             shoulders.append(_rotations(n, psi) @ R_align)
             elbows.append(np.full(len(psi), q4))
@@ -170,7 +171,7 @@ class SphericalArm:
         R_shoulder = np.concatenate(shoulders)
         Q4 = np.column_stack([self._three_angles(R_shoulder, 0), np.tile(np.concatenate(elbows), 2)])
         Q4 = Q4[self._inside(Q4, slice(0, 4))]
-        R_elbow = self._rot(0, Q4[:, 0]) @ self._rot(1, Q4[:, 1]) @ self._rot(2, Q4[:, 2]) @ self._rot(3, Q4[:, 3])
+        R_elbow = self._shoulders(Q4) @ self._rot(3, Q4[:, 3])
         # What the wrist must turn, for each target rotation after each arm posture.
         R_wrist = np.swapaxes(R_elbow, 1, 2)[None] @ (rotations @ self.R_WT0.T)[:, None]
         Q567 = self._three_angles(R_wrist.reshape(-1, 3, 3), 4)
@@ -225,9 +226,9 @@ class SphericalArm:
                 angles.append(float(q4))
         return angles
 
-    def _shoulder(self, q7: FloatArray) -> FloatArray:
-        """The shoulder's rotation at joint angles `q7`."""
-        return (self._rot(0, q7[:1]) @ self._rot(1, q7[1:2]) @ self._rot(2, q7[2:3]))[0]
+    def _shoulders(self, Q: FloatArray) -> FloatArray:
+        """The shoulder's rotations (k, 3, 3) at the joint angles of Q's rows (its first three)."""
+        return self._rot(0, Q[:, 0]) @ self._rot(1, Q[:, 1]) @ self._rot(2, Q[:, 2])
 
     def _inside(self, Q: FloatArray, joints: slice) -> npt.NDArray[np.bool_]:
         """Which rows of Q have the angles of `joints` within limits, shifting those angles
