@@ -133,7 +133,7 @@ def _register_generalisation(which: argparse._SubParsersAction) -> None:
                         help="the second teacher set (default: scenarios/unusual_teachers.yaml)")
     parser.add_argument("--demos", type=int, default=None, metavar="N",
                         help="demonstrations per teacher (default: each teachers file's)")
-    parser.add_argument("--orderings", type=int, default=None, help="random orderings per curve (default 5)")
+    parser.add_argument("--orderings", type=int, default=None, help="random orderings per curve (default 20)")
     parser.add_argument("--heldout-scenes", type=int, default=None, help="fresh scenes per task for the score")
     parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
     options.add_choice_sets(parser)

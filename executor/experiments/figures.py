@@ -192,7 +192,8 @@ def teach_execute_figure(results: Mapping[str, Any], path: str | os.PathLike) ->
 
 def generalisation_figure(document: Mapping[str, Any], path: str | os.PathLike) -> None:
     """The held-out score against n, a panel per task: grounded (solid) and continuous
-    (dashed), a colour per teacher set."""
+    (dashed), a colour per teacher set, each point with its standard error over the
+    orderings."""
     tasks = document["tasks"]
     cols = min(4, len(tasks))
     rows = math.ceil(len(tasks) / cols)
@@ -204,8 +205,11 @@ def generalisation_figure(document: Mapping[str, Any], path: str | os.PathLike) 
             if not row or not row["n"]:
                 continue
             colour = TEACHER_COLOURS[k % len(TEACHER_COLOURS)]
-            ax.plot(row["n"], row["grounded"], "-", color=colour, marker=".", label=f"{name}: grounded")
-            ax.plot(row["n"], row["continuous"], "--", color=colour, marker=".", label=f"{name}: continuous")
+            sem = row.get("sem", {})
+            ax.errorbar(row["n"], row["grounded"], yerr=sem.get("grounded"), fmt="-", color=colour, marker=".",
+                        capsize=2, label=f"{name}: grounded")
+            ax.errorbar(row["n"], row["continuous"], yerr=sem.get("continuous"), fmt="--", color=colour, marker=".",
+                        capsize=2, label=f"{name}: continuous")
         ax.set_title(task)
         ax.set_xscale("log")
         ax.set_xlabel("demonstrations n")
@@ -215,6 +219,6 @@ def generalisation_figure(document: Mapping[str, Any], path: str | os.PathLike) 
     for ax in list(axes.flat)[len(tasks):]:
         ax.axis("off")
     axes.flat[0].legend(loc="lower right", fontsize=7)
-    fig.suptitle(f"Held-out score against n (mean over {document['protocol']['orderings']} orderings)")
+    fig.suptitle(f"Held-out score against n (mean and standard error over {document['protocol']['orderings']} orderings)")
     fig.tight_layout()
     _save(fig, path)

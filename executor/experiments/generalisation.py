@@ -42,14 +42,16 @@ class GeneralisationConfig:
 
     Attributes:
         seed: seeds the demonstrations, the orderings and the held-out scenes.
-        orderings: K, the random orderings each figure is averaged over.
+        orderings: K, the random orderings each figure is averaged over (20, as the questions
+            experiment: at n = 2 one ordering's score can differ from the mean by 0.3, so five
+            orderings leave a standard error near 0.04).
         heldout_scenes: fresh scenes per task.
         n_values: the numbers of demonstrations learned from, besides all of them.
         per_teacher: demonstrations per teacher and task (default: each teachers file's).
     """
 
     seed: int = 0
-    orderings: int = 5
+    orderings: int = 20
     heldout_scenes: int = 25
     n_values: tuple[int, ...] = (1, 2, 3, 5, 10)
     per_teacher: int | None = None
@@ -199,13 +201,15 @@ def measure_task(
     Returns:
         {"n": [...], "grounded": [...], "continuous": [...] (held-out scores),
         "demonstrations": usable demonstrations, "figures": {mode: {figure: [...]}},
-        "choices": the grounded learner's choice per role:percept at n = all}.
+        "sem": {mode: [...]} (the held-out score's standard error over the orderings, 0 at
+        n = all and with one ordering), "choices": the grounded learner's choice per
+        role:percept at n = all}.
     """
     analyses = analyse_demonstrations(list(demonstrations), learner.percepts, ambiguity_ratio=learner.ambiguity_ratio)
     table = DemonstrationTable.from_analyses(analyses, learner.percepts)
     total = len(table)
     row: dict[str, Any] = {"n": [], "grounded": [], "continuous": [], "demonstrations": total,
-                           "figures": {m: {f: [] for f in FIGURES} for m in MODES}}
+                           "figures": {m: {f: [] for f in FIGURES} for m in MODES}, "sem": {m: [] for m in MODES}}
     if total == 0:
         return row
     ns = sorted({n for n in config.n_values if n < total} | {total})
@@ -233,6 +237,7 @@ def measure_task(
                 if n == total and mode == "grounded":
                     row["choices"] = {f"{s.role}:{s.percept}": s.kind for s in selections}
             row[mode].append(float(np.mean(scores)))
+            row["sem"][mode].append(float(np.std(scores, ddof=1) / np.sqrt(len(scores))) if len(scores) > 1 else 0.0)
             for f in FIGURES:
                 known = [v for v in figures[f] if v is not None]
                 row["figures"][mode][f].append(float(np.mean(known)) if known else None)

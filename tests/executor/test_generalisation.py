@@ -87,6 +87,9 @@ def test_a_small_generalisation_run_writes_its_table_and_figure(small_run):
             assert len(row[mode]) == len(row["n"]) and all(0.0 <= v <= 1.0 for v in row[mode])
             assert set(row["figures"][mode]) == {"criteria_precision", "criteria_recall", "goal_precision",
                                                  "goal_recall", "accuracy"}
+            # Two orderings below n = all give a standard error; all demonstrations, one fit.
+            assert len(row["sem"][mode]) == len(row["n"]) and row["sem"][mode][-1] == 0.0
+            assert all(v >= 0.0 for v in row["sem"][mode])
     assert document["protocol"]["sources"] == {"T3": ["T1", "T2"]}
     assert document["protocol"]["choice_sets"] is False
     assert document["heldout"]["T3"]["objects"] == 2 * 5
