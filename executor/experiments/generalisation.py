@@ -43,8 +43,8 @@ class GeneralisationConfig:
     Attributes:
         seed: seeds the demonstrations, the orderings and the held-out scenes.
         orderings: K, the random orderings each figure is averaged over (20, as the questions
-            experiment: at n = 2 one ordering's score can differ from the mean by 0.3, so five
-            orderings leave a standard error near 0.04).
+            experiment: at n = 2 one ordering's score can differ from the mean by 0.3; twenty
+            leave a standard error of 0.02-0.04 there, five twice that).
         heldout_scenes: fresh scenes per task.
         n_values: the numbers of demonstrations learned from, besides all of them.
         per_teacher: demonstrations per teacher and task (default: each teachers file's).
