@@ -255,16 +255,22 @@ def new_model_score(
     criterion: str,
     count: int,
     seed: int,
+    share_floor: float | FloatArray = -math.inf,
 ) -> float:
     """The score of a new continuous model of X (X in canonical order): each value
-    predicted from the model of the values before it, the first by the universe (log 0)."""
+    predicted from the model of the values before it, the first by the universe (log 0).
+
+    A predicting region counts as holding at least exp(share_floor) of what was seen (a
+    log share, or one per value of X for choice sets): a region fitted to a few values that
+    lie close together is no evidence of a concept more specific than any the robot knows
+    of the percept (docs/learner.md, "How specific a new concept can be")."""
     n = len(X)
     if criterion == OCCAM:
         model = PerceptModel(c=c, sigma_floor=sigma_floor).fit(X)
-        share = universe.model_log_share(model)
+        share = np.maximum(universe.model_log_share(model), share_floor)
         fit = float(np.sum(log_density(model.membership(X).astype(bool), share, outlier_share)))
         # Two numbers fitted per axis (centre and width), each known to about the box's width.
-        return fit + 2.0 * share
+        return float(fit + 2.0 * share)
     if n == 1:
         return 0.0
     perms = orderings(n, count=count, seed=seed)
@@ -280,7 +286,10 @@ def new_model_score(
     nxt = Xp[:, 1:]
     proj = np.einsum("pkm,pkmi->pki", nxt - mean, vectors)
     inside = np.all(np.abs(proj) < tau, axis=-1)
-    share = universe.boxes_log_share(mean, np.swapaxes(vectors, -1, -2), tau, which=perms[:, 1:])
+    floor = np.asarray(share_floor, dtype=np.float64)
+    if floor.ndim:
+        floor = floor[perms[:, 1:]]
+    share = np.maximum(universe.boxes_log_share(mean, np.swapaxes(vectors, -1, -2), tau, which=perms[:, 1:]), floor)
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
 
 

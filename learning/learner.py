@@ -656,10 +656,13 @@ class GoalLearner:
             model = general.model.extended(Xs[outside], pad=eps) if outside.any() else general.model
             rows.append((CandidateScore(general.id, general.name, GENERAL, fixed_score(model, Xs, universe, rho) + unmoved(model), 0.0,
                                         1.0, seen.model_log_share(model)), model))
+        # A new concept is taken to be no more specific than the most specific concept of the
+        # percept the library holds (docs/learner.md, "How specific a new concept can be").
+        floor = np.min([universe.model_log_share(c.model) for c in candidates], axis=0) if candidates else -math.inf
         new = self._new_model(percept, Xs)
         rows.append((CandidateScore(
             None, "new model", NEW,
-            new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, **opts)
+            new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, share_floor=floor, **opts)
             + unmoved(new), 0.0,
             float(np.mean(new.membership(Xs))), seen.model_log_share(new),
         ), new))

@@ -116,17 +116,46 @@ def test_identical_values_of_an_unseen_kind_favour_a_new_concept_over_any_from_t
     # From two on the new model wins on evidence, not on the tie: the second value falls in
     # the box of the first (the noise floor), hand-computed.
     universe = Universe.of(library.reference["width"], np.full((2, 1), UNSEEN_KIND))
-    # The box of the first value (the noise floor) holds the 5 pill bottles seen and the 2 values.
-    share = 7 / 67
-    two = new_model_score(np.full((2, 1), UNSEEN_KIND), universe, c=2.5, sigma_floor=EPS / 2.5,
-                          outlier_share=RHO, criterion="prequential", count=12, seed=0)
-    assert two == pytest.approx(math.log((1 - RHO) / share + RHO))
+    # The box of the first value (the noise floor) holds the 5 pill bottles seen and the 2
+    # values, 7 of 67; but a new concept counts as no more specific than the most specific
+    # concept of the percept in the library: each kind's holds its 20 of the 67.
+    share, floor = 7 / 67, 20 / 67
+    opts = dict(c=2.5, sigma_floor=EPS / 2.5, outlier_share=RHO, criterion="prequential", count=12, seed=0)
+    assert new_model_score(np.full((2, 1), UNSEEN_KIND), universe, **opts) == pytest.approx(
+        math.log((1 - RHO) / share + RHO))
+    two = new_model_score(np.full((2, 1), UNSEEN_KIND), universe, share_floor=math.log(floor), **opts)
+    assert two == pytest.approx(math.log((1 - RHO) / floor + RHO))
     ranked = _choose(library, [UNSEEN_KIND] * 2)
     assert ranked[0][0].log_score == pytest.approx(two) and two > 1.0
     assert ranked[0][0].posterior > 0.5
     # The posterior is normalised over every candidate, concepts, extensions, "any", new.
     assert sum(s.posterior for s, _ in ranked) == pytest.approx(1.0)
     assert {s.kind for s, _ in ranked} == {"concept", "extension", "general", "new"}
+
+
+def test_close_values_inside_a_concept_do_not_make_a_new_concept_more_specific_than_the_librarys():
+    # The library knows one concept of the width, "wide" (2-10 cm), which holds 80 of the 100
+    # widths seen, spread evenly over it. Two values 1 mm apart inside it (two teachers who
+    # put the same kind of object down at one spot): the box of the first (the noise floor,
+    # +-8 mm) holds 18 of the 102 seen and so predicts the second 4.5 times better than
+    # "wide" does. Counted as no more specific than "wide", the new model predicts it as
+    # "wide" does, and the first from the universe: "wide" explains both and is chosen.
+    lib = ConceptLibrary(PERCEPTS)
+    widths = list(np.linspace(0.0, 0.0195, 20)) + list(np.linspace(0.0205, 0.0995, 80))
+    lib.observe([WorldState(tuple(Belief(f"b{i}", {"width": [w]}) for i, w in enumerate(widths)))])
+    wide = PerceptModel(c=1.0, sigma_floor=0.04).fit(np.array([[0.06]]))
+    lib.add("width", wide, task="T0", role="criterion", n_demonstrations=20, label="wide")
+    X = np.array([[0.0800], [0.0810]])
+    universe = Universe.of(lib.reference["width"], X)
+    assert universe.model_log_share(wide) == pytest.approx(math.log(82 / 102))
+    ranked = _choose(lib, X)
+    scores = {s.name: s.log_score for s, _ in ranked}
+    assert scores["wide"] == pytest.approx(2 * math.log((1 - RHO) / (82 / 102) + RHO))
+    assert scores["new model"] == pytest.approx(math.log((1 - RHO) / (82 / 102) + RHO))
+    assert ranked[0][0].name == "wide"
+    unfloored = new_model_score(X, universe, c=2.5, sigma_floor=EPS / 2.5, outlier_share=RHO,
+                                criterion="prequential", count=12, seed=0)
+    assert unfloored == pytest.approx(math.log((1 - RHO) / (18 / 102) + RHO)) and unfloored > scores["wide"]
 
 
 def test_values_of_one_grounded_kind_choose_its_concept(library):
