@@ -101,6 +101,12 @@ def test_a_region_sized_by_each_demonstrations_choices_hand_computed(library):
     # first, measured by the second's scene: 1.99 when the second is 0.076 (its scene holds
     # the marker), 1 when it is 0.075; the mean of the two orderings.
     assert beside_scores["new model"] == pytest.approx(0.5 * math.log(2 * (1 - RHO) + RHO))
+    # Bounded per demonstration (a concept that held every choice of each scene): each
+    # prediction counts as of a region holding all the choices, log 1 = 0.
+    opts = dict(c=2.5, sigma_floor=EPS / 2.5, outlier_share=RHO, criterion="prequential", count=12, seed=0)
+    assert new_model_score(X, beside, share_floor=np.zeros(2), **opts) == pytest.approx(0.0, abs=1e-12)
+    assert new_model_score(X, beside, share_floor=np.array([-np.inf, -np.inf]), **opts) == pytest.approx(
+        beside_scores["new model"])
     with pytest.raises(ValueError, match="a choice in every row"):
         ChoiceSets(np.zeros((2, 1, 1)), np.array([[True], [False]]))
 
