@@ -635,10 +635,12 @@ class GoalLearner:
 
         opts = {"outlier_share": rho, "criterion": self.criterion, "count": self.orderings, "seed": self.seed}
         rows: list[tuple[CandidateScore, PerceptModel]] = []
+        shares = []
         for concept in candidates:
             inside = concept.model.membership(Xs).astype(bool)
             size = seen.model_log_share(concept.model)
             share = size if choice_sets is None else universe.model_log_share(concept.model)
+            shares.append(share)
             score = float(np.sum(log_density(inside, share, rho))) + unmoved(concept.model)
             info = self._informativeness.get(concept.id)
             rows.append((CandidateScore(concept.id, concept.name, CONCEPT, score, 0.0, float(np.mean(inside)), size,
@@ -658,7 +660,7 @@ class GoalLearner:
                                         1.0, seen.model_log_share(model)), model))
         # A new concept is taken to be no more specific than the most specific concept of the
         # percept the library holds (docs/learner.md, "How specific a new concept can be").
-        floor = np.min([universe.model_log_share(c.model) for c in candidates], axis=0) if candidates else -math.inf
+        floor = np.min(shares, axis=0) if shares else -math.inf
         new = self._new_model(percept, Xs)
         rows.append((CandidateScore(
             None, "new model", NEW,
