@@ -32,6 +32,8 @@ PERCEPTS = PerceptSet([PerceptSpec("width", 1, EPS)])
 KINDS = {"marker": 0.021, "teabag": 0.075, "book": 0.098}
 UNSEEN_KIND = 0.042  # a pill bottle: no concept holds it
 RHO = 0.01  # the learner's default outlier share
+# A new model's scoring as the learner does it by default (c = 2.5, the noise floor EPS).
+NEW_MODEL = dict(c=2.5, sigma_floor=EPS / 2.5, outlier_share=RHO, criterion="prequential", count=12, seed=0)
 
 
 @pytest.fixture(scope="module")
@@ -103,9 +105,8 @@ def test_a_region_sized_by_each_demonstrations_choices_hand_computed(library):
     assert beside_scores["new model"] == pytest.approx(0.5 * math.log(2 * (1 - RHO) + RHO))
     # Bounded per demonstration (a concept that held every choice of each scene): each
     # prediction counts as of a region holding all the choices, log 1 = 0.
-    opts = dict(c=2.5, sigma_floor=EPS / 2.5, outlier_share=RHO, criterion="prequential", count=12, seed=0)
-    assert new_model_score(X, beside, share_floor=np.zeros(2), **opts) == pytest.approx(0.0, abs=1e-12)
-    assert new_model_score(X, beside, share_floor=np.array([-np.inf, -np.inf]), **opts) == pytest.approx(
+    assert new_model_score(X, beside, share_floor=np.zeros(2), **NEW_MODEL) == pytest.approx(0.0, abs=1e-12)
+    assert new_model_score(X, beside, share_floor=np.array([-np.inf, -np.inf]), **NEW_MODEL) == pytest.approx(
         beside_scores["new model"])
     with pytest.raises(ValueError, match="a choice in every row"):
         ChoiceSets(np.zeros((2, 1, 1)), np.array([[True], [False]]))
@@ -126,10 +127,9 @@ def test_identical_values_of_an_unseen_kind_favour_a_new_concept_over_any_from_t
     # values, 7 of 67; but a new concept counts as no more specific than the most specific
     # concept of the percept in the library: each kind's holds its 20 of the 67.
     share, floor = 7 / 67, 20 / 67
-    opts = dict(c=2.5, sigma_floor=EPS / 2.5, outlier_share=RHO, criterion="prequential", count=12, seed=0)
-    assert new_model_score(np.full((2, 1), UNSEEN_KIND), universe, **opts) == pytest.approx(
+    assert new_model_score(np.full((2, 1), UNSEEN_KIND), universe, **NEW_MODEL) == pytest.approx(
         math.log((1 - RHO) / share + RHO))
-    two = new_model_score(np.full((2, 1), UNSEEN_KIND), universe, share_floor=math.log(floor), **opts)
+    two = new_model_score(np.full((2, 1), UNSEEN_KIND), universe, share_floor=math.log(floor), **NEW_MODEL)
     assert two == pytest.approx(math.log((1 - RHO) / floor + RHO))
     ranked = _choose(library, [UNSEEN_KIND] * 2)
     assert ranked[0][0].log_score == pytest.approx(two) and two > 1.0
@@ -159,8 +159,7 @@ def test_close_values_inside_a_concept_do_not_make_a_new_concept_more_specific_t
     assert scores["wide"] == pytest.approx(2 * math.log((1 - RHO) / (82 / 102) + RHO))
     assert scores["new model"] == pytest.approx(math.log((1 - RHO) / (82 / 102) + RHO))
     assert ranked[0][0].name == "wide"
-    unfloored = new_model_score(X, universe, c=2.5, sigma_floor=EPS / 2.5, outlier_share=RHO,
-                                criterion="prequential", count=12, seed=0)
+    unfloored = new_model_score(X, universe, **NEW_MODEL)
     assert unfloored == pytest.approx(math.log((1 - RHO) / (18 / 102) + RHO)) and unfloored > scores["wide"]
 
 
