@@ -56,6 +56,9 @@ LIBRARY_VERSION = 1
 # Observed values kept per percept for informativeness: enough for a stable share, small
 # enough for the file.
 REFERENCE_CAP = 1000
+# The library's two populations of observed values (attribute and file key alike).
+REFERENCE, START_REFERENCE = "reference", "start_reference"
+_Observed = dict[str, npt.NDArray[np.float64]]
 DEFAULT_UNINFORMATIVE = 0.2
 # General concepts (ids GENERAL_PREFIX + percept): the task they are said to come from,
 # and their headroom beyond the farthest observed value (a value seen again with noise is
@@ -171,12 +174,16 @@ class ConceptLibrary:
         percepts: the base percepts every concept refers to.
         reference: observed values per percept (all beliefs the library has seen), the
             yardstick of informativeness.
+        start_reference: the values of the start states alone, the scenes as drawn before
+            a teacher moved anything: what an expectation's size is measured on (a
+            demonstration's end state crowds its target with the objects put there).
     """
 
     def __init__(self, percepts: PerceptSet = BASE_PERCEPTS) -> None:
         self.percepts = percepts
         self._concepts: dict[str, Concept] = {}
         self.reference: dict[str, npt.NDArray[np.float64]] = {}
+        self.start_reference: dict[str, npt.NDArray[np.float64]] = {}
         self._next_id = 1
         # Informativeness by concept id; cleared whenever the reference population changes.
         self._informativeness: dict[str, float | None] = {}
@@ -185,7 +192,7 @@ class ConceptLibrary:
         # What the library was when last read from or written to a file, and the values
         # observed since: what `save_merged` adds to the file as it is then.
         self._synced = _Synced(None, {})
-        self._observed_since_sync: dict[str, list[npt.NDArray[np.float64]]] = {}
+        self._observed_since_sync: dict[str, _Observed] = {REFERENCE: {}, START_REFERENCE: {}}
 
     def __len__(self) -> int:
         return len(self._concepts)
@@ -292,26 +299,33 @@ class ConceptLibrary:
         concept.label = name.strip()
         return concept
 
-    def observe(self, states: Iterable[WorldState]) -> None:
-        """Add the beliefs' values to the reference population (for informativeness)."""
-        new: dict[str, list[npt.NDArray[np.float64]]] = {}
-        for state in states:
-            for b in state.beliefs:
-                for name, value in b.values.items():
-                    if name in self.percepts:
-                        new.setdefault(name, []).append(value)
-        stacked = {name: np.stack(values) for name, values in new.items()}
-        for name, values in stacked.items():
-            # Kept for `save_merged`, thinned as the reference is (it never holds more).
-            journal = self._observed_since_sync.get(name)
-            self._observed_since_sync[name] = [_thin(values if journal is None else np.vstack([*journal, values]))]
-        self._extend_reference(stacked)
+    def observe(self, starts: Iterable[WorldState], ends: Iterable[WorldState] = ()) -> None:
+        """Add the beliefs' values to the observed values: of the start states `starts` (the
+        scenes as drawn) to both references, of the end states `ends` to `reference`."""
+        starts = _stacked(starts, self.percepts)
+        ends = _stacked(ends, self.percepts)
+        everything = {name: np.vstack([v for v in (starts.get(name), ends.get(name)) if v is not None])
+                      for name in {**starts, **ends}}
+        for which, new in ((REFERENCE, everything), (START_REFERENCE, starts)):
+            journal = self._observed_since_sync[which]
+            for name, values in new.items():
+                # Kept for `save_merged`, thinned as the reference is (it never holds more).
+                journal[name] = _thin(values if name not in journal else np.vstack([journal[name], values]))
+        self._extend_reference({REFERENCE: everything, START_REFERENCE: starts})
 
-    def _extend_reference(self, new: dict[str, npt.NDArray[np.float64]]) -> None:
-        for name, values in new.items():
-            self.reference[name] = _thin(np.vstack([self.reference[name], values]) if name in self.reference else values)
+    def _extend_reference(self, new: dict[str, _Observed]) -> None:
+        for which, observed in new.items():
+            held = getattr(self, which)
+            for name, values in observed.items():
+                held[name] = _thin(np.vstack([held[name], values]) if name in held else values)
         self._informativeness.clear()
         self._general.clear()
+
+    def expectation_reference(self, percept: str) -> npt.NDArray[np.float64] | None:
+        """The values an expectation's size is measured on: the start states' (a library
+        written before they were kept apart measures on everything it observed)."""
+        ref = self.start_reference.get(percept)
+        return self.reference.get(percept) if ref is None else ref
 
     def informativeness(self, concept: Concept) -> float | None:
         """Share of the observed values of the base percept that the concept rejects
@@ -390,6 +404,7 @@ class ConceptLibrary:
             "next_id": self._next_id,
             "concepts": [c.to_json() for c in self._concepts.values()],
             "reference": {k: v.tolist() for k, v in self.reference.items()},
+            "start_reference": {k: v.tolist() for k, v in self.start_reference.items()},
         }
 
     @classmethod
@@ -398,7 +413,7 @@ class ConceptLibrary:
             data,
             "",
             required=("format", "version", "percepts", "concepts"),
-            optional=("percepts_fingerprint", "next_id", "reference"),
+            optional=("percepts_fingerprint", "next_id", REFERENCE, START_REFERENCE),
         )
         if data["format"] != LIBRARY_FORMAT:
             raise DataFormatError("format", f"expected {LIBRARY_FORMAT!r}, got {data['format']!r}: not a concept library")
@@ -430,18 +445,8 @@ class ConceptLibrary:
         if isinstance(next_id, bool) or not isinstance(next_id, int) or next_id <= highest:
             raise DataFormatError("next_id", f"expected an integer above every concept number ({highest}), got {next_id!r}")
         library._next_id = next_id
-        reference = data.get("reference", {})
-        if not isinstance(reference, dict):
-            raise DataFormatError("reference", "expected an object of value lists")
-        for name, rows in reference.items():
-            if name not in stored:
-                raise DataFormatError(f"reference.{name}", "unknown percept")
-            if not isinstance(rows, list):
-                raise DataFormatError(f"reference.{name}", "expected a list of values")
-            dim = stored[name].dim
-            library.reference[name] = np.array(
-                [check_vector(r, f"reference.{name}[{j}]", dim=dim) for j, r in enumerate(rows)]
-            ).reshape(-1, dim)
+        for which in (REFERENCE, START_REFERENCE):
+            getattr(library, which).update(_read_reference(data.get(which, {}), stored, which))
         return library
 
     def save(self, path: str | os.PathLike, *, timeout: float | None = None) -> Path:
@@ -491,6 +496,7 @@ class ConceptLibrary:
             current._concepts[new_id] = concept
         self._concepts = current._concepts
         self.reference = current.reference
+        self.start_reference = current.start_reference
         self._next_id = current._next_id
         self._informativeness.clear()
         self._general.clear()
@@ -535,12 +541,10 @@ class ConceptLibrary:
             new.append((concept, new_id))
             if new_id != cid:
                 renamed[cid] = new_id
-        observed = (
-            {k: np.vstack(v) for k, v in other._observed_since_sync.items()}
-            if same_file
-            else dict(other.reference)
-        )
-        self._extend_reference(observed)
+        if same_file:
+            self._extend_reference(other._observed_since_sync)
+        else:
+            self._extend_reference({REFERENCE: dict(other.reference), START_REFERENCE: dict(other.start_reference)})
         result = MergeResult(
             path=Path(path), added=tuple(new_id for _, new_id in new), renamed=renamed, lost=tuple(lost)
         )
@@ -585,7 +589,7 @@ class ConceptLibrary:
         self._synced = _Synced(
             _resolved(path), {c.id: (tuple(c.used_by), c.label, c.auto_label) for c in self._concepts.values()}
         )
-        self._observed_since_sync = {}
+        self._observed_since_sync = {REFERENCE: {}, START_REFERENCE: {}}
 
     @classmethod
     def load(cls, path: str | os.PathLike, *, percepts: PerceptSet | None = BASE_PERCEPTS) -> "ConceptLibrary":
@@ -659,3 +663,29 @@ def _thin(values: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
     if len(values) <= REFERENCE_CAP:
         return values
     return values[np.linspace(0, len(values) - 1, REFERENCE_CAP).round().astype(int)]
+
+
+def _stacked(states: Iterable[WorldState], percepts: PerceptSet) -> dict[str, npt.NDArray[np.float64]]:
+    """The beliefs' values per percept of `percepts`, stacked."""
+    values: dict[str, list[npt.NDArray[np.float64]]] = {}
+    for state in states:
+        for b in state.beliefs:
+            for name, value in b.values.items():
+                if name in percepts:
+                    values.setdefault(name, []).append(value)
+    return {name: np.stack(v) for name, v in values.items()}
+
+
+def _read_reference(rows_by_percept: Any, percepts: PerceptSet, key: str) -> dict[str, npt.NDArray[np.float64]]:
+    """A file's observed values (`reference` or `start_reference`), validated."""
+    if not isinstance(rows_by_percept, dict):
+        raise DataFormatError(key, "expected an object of value lists")
+    out = {}
+    for name, rows in rows_by_percept.items():
+        if name not in percepts:
+            raise DataFormatError(f"{key}.{name}", "unknown percept")
+        if not isinstance(rows, list):
+            raise DataFormatError(f"{key}.{name}", "expected a list of values")
+        dim = percepts[name].dim
+        out[name] = np.array([check_vector(r, f"{key}.{name}[{j}]", dim=dim) for j, r in enumerate(rows)]).reshape(-1, dim)
+    return out

@@ -431,13 +431,14 @@ class GoalLearner:
         self._candidates: dict[str, list[Concept]] = {}
         self._general: dict[str, Concept | None] = {}
         self._informativeness: dict[str, float | None] = {}
-        self._reference: dict[str, npt.NDArray[np.float64] | None] = {}
+        self._reference: dict[tuple[str, str], npt.NDArray[np.float64] | None] = {}
         if library is None:
             return
         for name in self.percepts:
             self._candidates[name] = library.candidates(name)
             self._general[name] = None if self.paper else library.general(name)
-            self._reference[name] = library.reference.get(name)
+            self._reference[CRITERION, name] = library.reference.get(name)
+            self._reference[EXPECTATION, name] = library.expectation_reference(name)
             self._informativeness.update({c.id: library.informativeness(c) for c in self._candidates[name]})
 
     def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
@@ -548,7 +549,7 @@ class GoalLearner:
                 sets = sets.take(canonical_order(np.asarray(X, dtype=np.float64)))
             fitted_on[name], before = self._canonical(X, before)
             scored[name] = self._choose(name, fitted_on[name], self._candidates.get(name, []), before=before,
-                                        choice_sets=sets)
+                                        reference=self._reference.get((role, name)), choice_sets=sets)
         for group in self._frame_groups():
             members = tuple(p for p in group if p in scored)
             if len(members) > 1 and all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members):
@@ -607,9 +608,10 @@ class GoalLearner:
         choice_sets: ChoiceSets | None = None,
     ) -> list[tuple[CandidateScore, PerceptModel]]:
         """Every candidate for the values X, scored and ranked (best first), each with the
-        model it would use; the sizes are shares of `reference` (default: the library's
-        observed values) and X, or, given `choice_sets` (one per value of X, in its
-        order), each value's share of its demonstration's choices.
+        model it would use; the sizes are shares of `reference` (the library's observed
+        values for the role, an expectation's of the start states alone; default: all of them)
+        and X, or, given `choice_sets` (one per value of X, in its order), each value's
+        share of its demonstration's choices.
 
         For an expectation, `before` holds the changed objects' start values: a teacher
         moves an object that does not satisfy the task yet, so a region that held an
@@ -623,7 +625,7 @@ class GoalLearner:
             raise ValueError("choice sets are per value: X must come in canonical order")
         # A region's size, as reported and as ties are broken, is its share of what was seen;
         # given choice sets, the score is measured by them instead.
-        seen = Universe.of(self._reference.get(percept) if reference is None else reference, Xs)
+        seen = Universe.of(self._reference.get((CRITERION, percept)) if reference is None else reference, Xs)
         universe = seen if choice_sets is None else choice_sets
         before = None if before is None or len(before) == 0 else np.asarray(before, dtype=np.float64)
 
@@ -755,8 +757,8 @@ class GoalLearner:
         new: list[Concept] = []
         # Observed first: the frame a place is grounded in is chosen on shares of what was
         # seen, this task's scenes included.
-        states = [s for a in self.analyses_ if a.demonstration is not None for s in (a.demonstration.start, a.demonstration.end)]
-        library.observe(states)
+        shown = [a.demonstration for a in self.analyses_ if a.demonstration is not None]
+        library.observe([d.start for d in shown], [d.end for d in shown])
         elsewhere = set() if self.paper else self._other_frames(library)
 
         def grounded(term: GoalTerm) -> GoalTerm:
@@ -809,7 +811,8 @@ class GoalLearner:
                 score = {}
                 for p in members:
                     X, before = self._canonical(*values[role][p])
-                    rows = self._choose(p, X, [], before=before, reference=library.reference.get(p))
+                    reference = library.reference.get(p) if role == CRITERION else library.expectation_reference(p)
+                    rows = self._choose(p, X, [], before=before, reference=reference)
                     score[p] = next(s.log_score for s, _ in rows if s.kind == NEW)
                 best = max(members, key=lambda p: (round(score[p], 9), -members.index(p)))
                 out |= {(role, p) for p in members if p != best}

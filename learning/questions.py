@@ -806,7 +806,7 @@ def learner_slots(fitted: GoalLearner, *, same_share: float) -> tuple[list[Slot]
         if same_share > 0:
             # In a frame group only into the learner's choice: a fold elsewhere could move the
             # place into another frame than the learner's.
-            universe = Universe.of(fitted._reference.get(p), X)
+            universe = Universe.of(fitted._reference.get((sel.role, p)), X)
             scored = _merge_alike(scored, universe.points, same_share, into_first=(sel.role, p) in own)
         slots.append(Slot(sel.role, p, tuple(s for s, _ in scored), tuple(m for _, m in scored), X,
                           fitted.percepts[p].eps))

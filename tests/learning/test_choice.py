@@ -163,6 +163,34 @@ def test_close_values_inside_a_concept_do_not_make_a_new_concept_more_specific_t
     assert unfloored == pytest.approx(math.log((1 - RHO) / (18 / 102) + RHO)) and unfloored > scores["wide"]
 
 
+def test_an_expectation_is_sized_by_the_start_states_a_criterion_by_everything_seen():
+    # 20 objects as the scenes were drawn, evenly 0.25-9.75 cm wide: 4 of them are "far"
+    # (8-10 cm). The demonstrations put 10 of them there (the end states: 10 at 9 cm, 10
+    # at 1 cm), so of the 40 values seen 14 are far. As an expectation, "far" is the share
+    # of where the objects lay before anyone moved them, 4 of 20, and the task's 2 values:
+    # 6 / 22. As a criterion, its share of everything seen, 16 / 42.
+    lib = ConceptLibrary(PERCEPTS)
+    state = lambda widths: WorldState(tuple(Belief(f"b{i}", {"width": [w]}) for i, w in enumerate(widths)))
+    lib.observe([state(np.linspace(0.0025, 0.0975, 20))], [state([0.09] * 10 + [0.01] * 10)])
+    far = lib.add("width", PerceptModel(c=1.0, sigma_floor=0.01).fit(np.array([[0.09]])), task="T0",
+                  role="expectation", n_demonstrations=10, label="far")
+    X, before = np.array([[0.09], [0.091]]), np.array([[0.02], [0.03]])
+    learner = GoalLearner(percepts=PERCEPTS, library=lib)
+    learner._validate_params()
+    learner._prepare()
+    learner._scored, learner._frame_choices = {}, []
+
+    def far_score(role, before):
+        selection = learner._choose_role(role, {"width": (X, before)})["width"][1]
+        return next(c for c in selection.candidates if c.concept_id == far.id)
+
+    as_expectation = far_score("expectation", before)
+    assert as_expectation.log_share == pytest.approx(math.log(6 / 22))
+    # Each value predicted with density (1 - rho) / |h| + rho; neither start lay far.
+    assert as_expectation.log_score == pytest.approx(2 * math.log((1 - RHO) / (6 / 22) + RHO) + 2 * math.log1p(-RHO))
+    assert far_score("criterion", None).log_share == pytest.approx(math.log(16 / 42))
+
+
 def test_values_of_one_grounded_kind_choose_its_concept(library):
     ranked = _choose(library, [0.075, 0.0752, 0.0749])
     assert (ranked[0][0].kind, ranked[0][0].name) == ("concept", "teabag")

@@ -60,6 +60,26 @@ def test_informativeness_flags_anywhere_concepts():
     assert lib.prune() == [anywhere] and len(lib) == 1
 
 
+def test_start_and_end_values_are_kept_apart_and_survive_the_file(tmp_path):
+    lib = ConceptLibrary(LOC)
+    start = WorldState((Belief("b0", {"location": [0.1, 0.2]}), Belief("b1", {"location": [0.3, -0.2]})))
+    end = WorldState((Belief("b0", {"location": [0.5, 0.0]}), Belief("b1", {"location": [0.3, -0.2]})))
+    lib.observe([start], [end])
+    np.testing.assert_allclose(lib.start_reference["location"], [[0.1, 0.2], [0.3, -0.2]])
+    assert len(lib.reference["location"]) == 4
+    np.testing.assert_allclose(lib.expectation_reference("location"), lib.start_reference["location"])
+    again = ConceptLibrary.load(lib.save(tmp_path / "lib.json"), percepts=LOC)
+    assert again.to_json() == lib.to_json()
+    # A file written before start values were kept apart measures expectations on everything.
+    data = lib.to_json()
+    del data["start_reference"]
+    old = ConceptLibrary.from_json(data, percepts=LOC)
+    np.testing.assert_allclose(old.expectation_reference("location"), lib.reference["location"])
+    data["start_reference"] = {"location": [[0.1]]}
+    with pytest.raises(DataFormatError, match=r"start_reference\.location\[0\]"):
+        ConceptLibrary.from_json(data, percepts=LOC)
+
+
 def test_save_load_round_trip(tmp_path):
     lib = ConceptLibrary(LOC)
     c = lib.add("location", _box([0.4, 0.0], [0.1, 0.1]), task="A", role="criterion", n_demonstrations=3, teachers=["t2", "t1"])

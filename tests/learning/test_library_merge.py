@@ -67,6 +67,21 @@ def test_observed_values_of_every_writer_join_the_file(path):
     assert sorted(set(np.round(xs, 3))) == [0.1, 0.4, 0.6] and len(xs) == 10 + 5 + 7
 
 
+def test_start_values_of_every_writer_join_the_files_start_reference(path):
+    a = ConceptLibrary.load(path, percepts=LOC)
+    b = ConceptLibrary.load(path, percepts=LOC)
+    state = lambda x, n: WorldState(tuple(Belief(f"b{i}", {"location": np.array([x, 0.01 * i])}) for i in range(n)))
+    a.observe([state(0.4, 5)], [state(0.8, 5)])
+    b.observe([state(0.6, 7)])
+    a.save_merged(path)
+    b.save_merged(path)
+    on_disk = ConceptLibrary.load(path, percepts=LOC)
+    starts = on_disk.start_reference["location"][:, 0]
+    assert sorted(set(np.round(starts, 3))) == [0.1, 0.4, 0.6] and len(starts) == 10 + 5 + 7
+    # The end values join only the reference of everything observed.
+    assert len(on_disk.reference["location"]) == 10 + 5 + 5 + 7
+
+
 def test_used_by_and_labels_from_several_writers_all_stay(path):
     teach = ConceptLibrary.load(path, percepts=LOC)
     teach["c1"].used_by.append("T5")
