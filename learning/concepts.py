@@ -28,6 +28,7 @@ are lost and concept ids stay unique.
 
 import contextlib
 import dataclasses
+import itertools
 import os
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -301,11 +302,12 @@ class ConceptLibrary:
 
     def observe(self, starts: Iterable[WorldState], ends: Iterable[WorldState] = ()) -> None:
         """Add the beliefs' values to the observed values: of the start states `starts` (the
-        scenes as drawn) to both references, of the end states `ends` to `reference`."""
+        scenes as drawn) to both references, of the end states `ends` (the k-th, the k-th
+        start's demonstration's) to `reference`, in the order they were seen."""
+        starts, ends = list(starts), list(ends)
+        everything = _stacked([s for pair in itertools.zip_longest(starts, ends) for s in pair if s is not None],
+                              self.percepts)
         starts = _stacked(starts, self.percepts)
-        ends = _stacked(ends, self.percepts)
-        everything = {name: np.vstack([v for v in (starts.get(name), ends.get(name)) if v is not None])
-                      for name in {**starts, **ends}}
         for which, new in ((REFERENCE, everything), (START_REFERENCE, starts)):
             journal = self._observed_since_sync[which]
             for name, values in new.items():
