@@ -266,6 +266,7 @@ def new_model_score(
     of the percept (docs/learner.md, "How specific a new concept can be")."""
     n = len(X)
     if criterion == OCCAM:
+        _check_one_universe(universe)
         model = PerceptModel(c=c, sigma_floor=sigma_floor).fit(X)
         share = np.maximum(universe.model_log_share(model), share_floor)
         fit = float(np.sum(log_density(model.membership(X).astype(bool), share, outlier_share)))
@@ -308,6 +309,7 @@ def extension_score(
     n, _ = X.shape
     P = (X - model.mean_) @ model.components_.T  # (n, m) in the concept's frame
     if criterion == OCCAM:
+        _check_one_universe(universe)
         lo = np.minimum(-model.tau_, P.min(axis=0) - pad)
         hi = np.maximum(model.tau_, P.max(axis=0) + pad)
         share = float(universe.frame_log_share(model, lo, hi))
@@ -325,6 +327,14 @@ def extension_score(
     inside = np.all((Pp > lo) & (Pp < hi), axis=-1)
     share = universe.growing_log_share(model, lo, hi, which=perms)
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
+
+
+def _check_one_universe(universe: "Universe | ChoiceSets") -> None:
+    """The Occam criterion sizes a region once, on one universe: choice sets give each value
+    its own, which only prequential scoring uses."""
+    if not isinstance(universe, Universe):
+        raise TypeError(f"criterion {OCCAM!r} sizes a region on one Universe, got {type(universe).__name__}; "
+                        f"choice sets are scored with criterion {PREQUENTIAL!r}")
 
 
 def softmax(scores: Sequence[float]) -> FloatArray:

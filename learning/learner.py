@@ -365,6 +365,10 @@ class GoalLearner:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
         if self.criterion not in CRITERIA:
             raise ValueError(f"criterion={self.criterion!r} must be one of {CRITERIA}")
+        if self.choice_sets and self.criterion != PREQUENTIAL:
+            raise ValueError(f"choice_sets=True sizes each value by its own demonstration's choices, which only the "
+                             f"{PREQUENTIAL!r} criterion predicts value by value; criterion={self.criterion!r} "
+                             f"cannot use them: pass criterion={PREQUENTIAL!r} or choice_sets=False")
         for name in ("orderings", "seed"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < (1 if name == "orderings" else 0):
@@ -459,7 +463,7 @@ class GoalLearner:
                 term, sel = chosen[name]
                 terms[role].append(term)
                 selections.append(sel)
-        if not (self.paper or self.library is None) and self.choice_sets and self.criterion == PREQUENTIAL:
+        if not (self.paper or self.library is None) and self.choice_sets:
             terms[CRITERION], selections = self._choose_places(table, values[CRITERION], terms, selections)
         teachers = tuple(sorted({a.teacher for a in table.analyses if a.teacher}))
         goal = TaskGoal(self.task_, tuple(terms[CRITERION]), tuple(terms[EXPECTATION]), n_demonstrations=n,

@@ -256,9 +256,13 @@ def test_parameters_are_validated(library):
         ({"outlier_share": 1.0}, r"outlier_share=1.0 must be a finite number in \(0, 1.0\)"),
         ({"orderings": 0}, "orderings=0 must be an integer >= 1"),
         ({"paper": "yes"}, "paper='yes' must be True or False"),
+        ({"criterion": "occam", "choice_sets": True}, "criterion='occam' cannot use them: pass criterion='prequential'"),
     ):
         with pytest.raises(ValueError, match=message):
             _choose(library, X, **kwargs)
+    sets = ChoiceSets.of([np.array([[0.05], [0.075]])])
+    with pytest.raises(TypeError, match="criterion 'occam' sizes a region on one Universe, got ChoiceSets"):
+        new_model_score(np.array([[0.05]]), sets, **{**NEW_MODEL, "criterion": "occam"})
 
 
 def test_the_paper_mode_learns_exactly_as_the_paper_did_on_the_paper_tasks():
