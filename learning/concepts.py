@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from learning.goal import GENERAL_PREFIX, ROLES
+from learning.goal import CRITERION, GENERAL_PREFIX, ROLES
 from learning.model import PerceptModel
 from perception.files import (
     DataFormatError,
@@ -323,11 +323,10 @@ class ConceptLibrary:
         self._informativeness.clear()
         self._general.clear()
 
-    def expectation_reference(self, percept: str) -> npt.NDArray[np.float64] | None:
-        """The values an expectation's size is measured on: the start states' (a library
-        written before they were kept apart measures on everything it observed)."""
-        ref = self.start_reference.get(percept)
-        return self.reference.get(percept) if ref is None else ref
+    def reference_for(self, role: str, percept: str) -> npt.NDArray[np.float64] | None:
+        """The observed values a candidate's size is measured on in `role`: a criterion's,
+        everything seen; an expectation's, the start states alone."""
+        return (self.reference if role == CRITERION else self.start_reference).get(percept)
 
     def informativeness(self, concept: Concept) -> float | None:
         """Share of the observed values of the base percept that the concept rejects
@@ -449,6 +448,10 @@ class ConceptLibrary:
         library._next_id = next_id
         for which in (REFERENCE, START_REFERENCE):
             getattr(library, which).update(_read_reference(data.get(which, {}), stored, which))
+        if START_REFERENCE not in data:
+            # Written before start states were kept apart: what it observed is the best
+            # estimate of them, and what it observes from now on joins it.
+            library.start_reference = {k: v.copy() for k, v in library.reference.items()}
         return library
 
     def save(self, path: str | os.PathLike, *, timeout: float | None = None) -> Path:

@@ -441,8 +441,7 @@ class GoalLearner:
         for name in self.percepts:
             self._candidates[name] = library.candidates(name)
             self._general[name] = None if self.paper else library.general(name)
-            self._reference[CRITERION, name] = library.reference.get(name)
-            self._reference[EXPECTATION, name] = library.expectation_reference(name)
+            self._reference.update({(role, name): library.reference_for(role, name) for role in ROLES})
             self._informativeness.update({c.id: library.informativeness(c) for c in self._candidates[name]})
 
     def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
@@ -815,8 +814,7 @@ class GoalLearner:
                 score = {}
                 for p in members:
                     X, before = self._canonical(*values[role][p])
-                    reference = library.reference.get(p) if role == CRITERION else library.expectation_reference(p)
-                    rows = self._choose(p, X, [], before=before, reference=reference)
+                    rows = self._choose(p, X, [], before=before, reference=library.reference_for(role, p))
                     score[p] = next(s.log_score for s, _ in rows if s.kind == NEW)
                 best = max(members, key=lambda p: (round(score[p], 9), -members.index(p)))
                 out |= {(role, p) for p in members if p != best}

@@ -67,14 +67,18 @@ def test_start_and_end_values_are_kept_apart_and_survive_the_file(tmp_path):
     lib.observe([start], [end])
     np.testing.assert_allclose(lib.start_reference["location"], [[0.1, 0.2], [0.3, -0.2]])
     assert len(lib.reference["location"]) == 4
-    np.testing.assert_allclose(lib.expectation_reference("location"), lib.start_reference["location"])
+    np.testing.assert_allclose(lib.reference_for("expectation", "location"), lib.start_reference["location"])
+    np.testing.assert_allclose(lib.reference_for("criterion", "location"), lib.reference["location"])
     again = ConceptLibrary.load(lib.save(tmp_path / "lib.json"), percepts=LOC)
     assert again.to_json() == lib.to_json()
-    # A file written before start values were kept apart measures expectations on everything.
+    # A file written before start values were kept apart measures expectations on everything
+    # it observed, and the start values observed later join those.
     data = lib.to_json()
     del data["start_reference"]
     old = ConceptLibrary.from_json(data, percepts=LOC)
-    np.testing.assert_allclose(old.expectation_reference("location"), lib.reference["location"])
+    np.testing.assert_allclose(old.reference_for("expectation", "location"), lib.reference["location"])
+    old.observe([start])
+    assert len(old.reference_for("expectation", "location")) == 4 + 2
     data["start_reference"] = {"location": [[0.1]]}
     with pytest.raises(DataFormatError, match=r"start_reference\.location\[0\]"):
         ConceptLibrary.from_json(data, percepts=LOC)
