@@ -11,7 +11,9 @@ exactly when, for every component k of B,
     |(mu_A - mu_B) . e_k^B| + sum_i tau_i^A |e_i^A . e_k^B| <= tau_k^B
 (the support of box A along e_k^B). Informativeness is the share of the percept's
 observed values (every belief the library has seen) that the concept rejects: "anywhere
-on the table" or "any colour" accept nearly everything and score near 0.
+on the table" or "any colour" accept nearly everything and score near 0. The start states'
+values are kept apart too: an expectation's size is measured on them alone, the scenes as
+drawn (docs/learner.md, "Sizes").
 
 Above every hierarchy sits a general concept of the percept ("any width", "any colour"):
 the box, in the PCA frame of every value the library has observed, just wide enough to
