@@ -309,13 +309,13 @@ class ConceptLibrary:
         starts, ends = list(starts), list(ends)
         everything = _stacked([s for pair in itertools.zip_longest(starts, ends) for s in pair if s is not None],
                               self.percepts)
-        starts = _stacked(starts, self.percepts)
-        for which, new in ((REFERENCE, everything), (START_REFERENCE, starts)):
+        observed = {REFERENCE: everything, START_REFERENCE: _stacked(starts, self.percepts)}
+        for which, new in observed.items():
             journal = self._observed_since_sync[which]
             for name, values in new.items():
                 # Kept for `save_merged`, thinned as the reference is (it never holds more).
                 journal[name] = _thin(values if name not in journal else np.vstack([journal[name], values]))
-        self._extend_reference({REFERENCE: everything, START_REFERENCE: starts})
+        self._extend_reference(observed)
 
     def _extend_reference(self, new: dict[str, _Observed]) -> None:
         for which, observed in new.items():
