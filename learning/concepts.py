@@ -448,12 +448,11 @@ class ConceptLibrary:
         if isinstance(next_id, bool) or not isinstance(next_id, int) or next_id <= highest:
             raise DataFormatError("next_id", f"expected an integer above every concept number ({highest}), got {next_id!r}")
         library._next_id = next_id
-        for which in (REFERENCE, START_REFERENCE):
-            getattr(library, which).update(_read_reference(data.get(which, {}), stored, which))
-        if START_REFERENCE not in data:
-            # Written before start states were kept apart: what it observed is the best
-            # estimate of them, and what it observes from now on joins it.
-            library.start_reference = {k: v.copy() for k, v in library.reference.items()}
+        library.reference = _read_reference(data.get(REFERENCE, {}), stored, REFERENCE)
+        # A file written before start states were kept apart: what it observed is the best
+        # estimate of them, and what it observes from now on joins it.
+        library.start_reference = (_read_reference(data[START_REFERENCE], stored, START_REFERENCE)
+                                   if START_REFERENCE in data else {k: v.copy() for k, v in library.reference.items()})
         return library
 
     def save(self, path: str | os.PathLike, *, timeout: float | None = None) -> Path:
