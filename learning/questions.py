@@ -25,16 +25,20 @@ expectations, at the values it would have there; feature: N the feature's percep
 meaning "is the general concept"). A person answers wrongly with the answer noise
 epsilon (the learner's outlier share rho by default).
 
-**Choosing.** A question is worth the wrong decisions its answer is expected to correct
-(expected error reduction): the goal decides, for every object of the scene it is asked in
-and of the demonstrations' scenes, whether hC selects it and hE holds it, and for every
-placement spot whether hE would hold it there; R, the sum of the chances that those decisions are wrong under the posterior, and
+**Choosing.** A question is worth the information its answer is expected to give about the
+joint hypothesis, per a person's effort:
 
-    value = [R - P(yes) R(yes) - P(no) R(no)] / cost,   P(yes) = epsilon + (1 - 2 epsilon) P(a(h) = yes)
+    value = [H_b(P(yes)) - H_b(epsilon)] / cost,   P(yes) = epsilon + (1 - 2 epsilon) P(a(h) = yes)
 
-(`choose_by="gain"`: the expected information gain about the joint hypothesis instead,
-H_b(P(yes)) - H_b(epsilon) nats, largest where the answer is least predictable whether or not
-it would change a decision). The learner's slots are independent; the percepts of one
+nats, largest where the answer is least predictable (`choose_by="error"`: the wrong decisions
+the answer is expected to correct instead: the goal decides, for every object of the scene it
+is asked in and of the demonstrations' scenes, whether hC selects it and hE holds it, and for
+every placement spot whether hE would hold it there; R, the sum of the chances that those
+decisions are wrong under the posterior, and value = [R - P(yes) R(yes) - P(no) R(no)] / cost.
+It counts objects, and the place decides most of them: a question about a place the
+posterior doubts by a few per cent outweighs one about a kind it doubts by half, where the
+held-out score weighs the few objects of the task's work; docs/learner.md, "Questions"). The
+learner's slots are independent; the percepts of one
 feature are not (the kind decides width, height, area and corners alike), and the product of
 their chances would say that "shape does not matter" or "a book counts too" is all but
 impossible after two markers, each percept having counted the same two objects. So the
@@ -94,8 +98,8 @@ YES, NO, SKIP = "yes", "no", "skip"
 FEATURES, INDEPENDENT = "features", "independent"
 DEPENDENCES = (FEATURES, INDEPENDENT)
 REPLIES = (YES, NO, SKIP)
-# What a question is chosen by: the expected drop in the goal's wrong decisions, or the
-# information gain about the joint hypothesis.
+# What a question is chosen by: the information gain about the joint hypothesis, or the
+# expected drop in the goal's wrong decisions.
 ERROR, GAIN = "error", "gain"
 CHOICES = (ERROR, GAIN)
 # A person's effort per kind of question, relative: feature queries are the cheapest to
@@ -200,7 +204,7 @@ class ScoredQuestion:
         value: what the choice maximises, per cost: the gain, or the expected drop in wrong
             decisions (`AskingLearner(choose_by=...)`).
         error_drop: the expected drop in the goal's wrong decisions on the pool's objects and
-            spots that the answer brings (0 when not computed).
+            spots that the answer brings (None when not computed: chosen by the gain).
     """
 
     question: Question
@@ -208,13 +212,14 @@ class ScoredQuestion:
     p_yes: float
     cost: float
     value: float
-    error_drop: float = 0.0
+    error_drop: float | None = None
 
     @property
     def describe(self) -> str:
         """Its kind and worth, for people."""
-        return (f"{self.question.kind} query, expected to correct {self.error_drop:.2f} wrong decisions, "
-                f"gain {self.gain:.2f} nats, P(yes) {self.p_yes:.2f}")
+        drop = "" if self.error_drop is None else f"expected to correct {self.error_drop:.2f} wrong decisions, "
+        return f"{self.question.kind} query, {drop}gain {self.gain:.2f} nats, P(yes) {self.p_yes:.2f}"
+
 
 
 @dataclasses.dataclass(frozen=True)
@@ -269,7 +274,7 @@ class Exchange:
             "reply": self.reply,
             "by": self.by,
             "gain": round(q.gain, 6),
-            "error_drop": round(q.error_drop, 6),
+            "error_drop": None if q.error_drop is None else round(q.error_drop, 6),
             "p_yes": round(q.p_yes, 6),
             "cost": q.cost,
             "changes": [dataclasses.asdict(c) for c in self.changes],
@@ -846,9 +851,10 @@ class AskingLearner:
         same_share: candidates of a percept and role that decide at most this share of the
             values seen otherwise than a better-ranked one are one hypothesis to ask about
             (`_merge_alike`; 0: every candidate its own).
-        choose_by: "error": the question whose answer is expected to correct the most of the
+        choose_by: "gain": the largest information gain about the joint hypothesis, per
+            cost; "error": the question whose answer is expected to correct the most of the
             goal's decisions on the pool's objects and spots (expected error reduction), per
-            cost; "gain": the largest information gain about the joint hypothesis, per cost.
+            cost.
 
     Attributes (after `fit`):
         learner_: the fitted GoalLearner (the demonstrations alone).
@@ -871,7 +877,7 @@ class AskingLearner:
         kinds: Sequence[str] = QUESTION_KINDS,
         dependence: str = FEATURES,
         same_share: float = 0.02,
-        choose_by: str = ERROR,
+        choose_by: str = GAIN,
     ) -> None:
         self.choose_by = choose_by
         self.dependence = dependence
@@ -1007,12 +1013,12 @@ class AskingLearner:
             p_yes = self.space_.p_yes(q, dependence=self.dependence)
             gain = self.space_.gain(q, dependence=self.dependence)
             cost = float(costs[q.kind])
-            drop = 0.0
-            if items:
+            drop = None
+            if self.choose_by == ERROR:
                 after = sum(p * self.space_.answered(q, reply).decision_risk(items)
-                            for p, reply in ((p_yes, YES), (1.0 - p_yes, NO)))
+                            for p, reply in ((p_yes, YES), (1.0 - p_yes, NO))) if items else 0.0
                 drop = max(0.0, risk - after)
-            value = (drop if self.choose_by == ERROR else gain) / cost
+            value = (gain if drop is None else drop) / cost
             rows.append((k, ScoredQuestion(q, gain, p_yes, cost, value, drop)))
         rows.sort(key=lambda r: (-round(r[1].value, _DECIMALS), -round(r[1].gain, _DECIMALS), r[0]))
         return [r[1] for r in rows]

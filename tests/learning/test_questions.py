@@ -220,6 +220,28 @@ def test_a_feature_answer_puts_the_general_concept_in_place(library):
                 assert asker.goal_.term(role, t.percept).concept_id == t.concept_id
 
 
+def test_questions_are_chosen_by_their_gain_per_cost_unless_asked_to_count_wrong_decisions(library):
+    demos = make_demonstrations("T5", seed=3)
+    asker_pool = [Question(LABEL, f"o{b.id}", values=dict(b.values)) for b in demos[3].start.beliefs]
+    by_gain = AskingLearner(GoalLearner(library=library)).fit(demos[:2], task="T5")
+    pool = asker_pool + by_gain.feature_questions()
+    scored = by_gain.score(pool)
+    # The default: each question's value is its information gain over its cost, best first, and
+    # no wrong decisions are counted (none is claimed in what is shown).
+    assert scored and all(q.value == pytest.approx(q.gain / q.cost) for q in scored)
+    assert [q.value for q in scored] == sorted((q.value for q in scored), reverse=True)
+    assert all(q.error_drop is None for q in scored) and "wrong decisions" not in scored[0].describe
+    assert by_gain.next_question(pool).question.key() == scored[0].question.key()
+    # choose_by="error": the value is the expected drop of the wrong decisions, over the cost.
+    by_error = AskingLearner(GoalLearner(library=library), choose_by="error").fit(demos[:2], task="T5")
+    counted = by_error.score(pool)
+    assert all(q.error_drop is not None and q.error_drop >= 0.0 for q in counted)
+    assert all(q.value == pytest.approx(q.error_drop / q.cost) for q in counted)
+    assert "expected to correct" in counted[0].describe
+    with pytest.raises(ValueError, match="choose_by='x'"):
+        AskingLearner(GoalLearner(library=library), choose_by="x").fit(demos[:2], task="T5")
+
+
 def test_with_no_answers_the_goal_is_the_learners(library):
     demos = make_demonstrations("T4", seed=5)[:3]
     asker = AskingLearner(GoalLearner(library=library)).fit(demos, task="T4")
