@@ -6,7 +6,8 @@ does. Three kinds, after Cakmak & Thomaz ("Designing robot learners that ask goo
 questions", HRI 2012):
 
 - a **label query** on an object of the scene, "should this one be moved too?": yes when it
-  is in hC and not yet in hE;
+  is in hC and not yet in hE; "done" when it is one of the task's objects and already where
+  it must be (a person says "it is already there", and a plain "no" would blame a criterion);
 - a **placement query**, "would it be done if I put it here?": yes when the object's values
   there are in hE;
 - a **feature query**, "does the colour matter?" (a feature is one or more percepts: the
@@ -56,12 +57,19 @@ what to ask about: weak sampling):
   object an example of each criterion (log(1 - epsilon) for a candidate that holds it, log
   epsilon for one that does not) and its values a start value of each expectation (charged
   log epsilon when held); a "yes" placement is an example of each expectation; a "no"
-  feature answer says that each of its percepts is the general concept;
+  feature answer says that each of its percepts is the general concept; a "done" label makes
+  the object an example of each expectation and of each criterion on a percept the task does
+  not change (where it started is not where it is: a criterion on a percept that hE models
+  learns nothing from it);
 - a statement that some term fails ("no" label, "no" placement, "yes, it matters") is the
   joint's: P(answer | h) over joint hypotheses, kept exactly as bits of a state that each
   slot's candidates AND into (an answer's factor is a function of the state), summed or
   maximised slot by slot; beyond `MAX_COUPLED_BITS` bits they are folded into the slots'
   marginals.
+
+A "done" refines a "no": the information it brings is at least that of the yes/no answer
+(the binary answer is a function of it), so a question's gain is counted on yes against
+not-yes, a lower bound on what it is worth.
 
 The goal is the most probable joint hypothesis (the learner's own choice when no question
 was answered). A chosen concept is refined by the answered examples it holds, as by the
@@ -91,13 +99,13 @@ FloatArray = npt.NDArray[np.float64]
 
 LABEL, PLACEMENT, FEATURE = "label", "placement", "feature"
 QUESTION_KINDS = (LABEL, PLACEMENT, FEATURE)
-YES, NO, SKIP = "yes", "no", "skip"
+YES, NO, DONE, SKIP = "yes", "no", "done", "skip"
 # How the percepts' chances combine in a question's predicted answer: a feature's percepts
 # fully dependent ("features", what questions are chosen by), or all independent, as the
 # learner's model has them ("independent").
 FEATURES, INDEPENDENT = "features", "independent"
 DEPENDENCES = (FEATURES, INDEPENDENT)
-REPLIES = (YES, NO, SKIP)
+REPLIES = (YES, NO, DONE, SKIP)
 # What a question is chosen by: the information gain about the joint hypothesis, or the
 # expected drop in the goal's wrong decisions.
 ERROR, GAIN = "error", "gain"
@@ -255,7 +263,7 @@ class Exchange:
 
     Attributes:
         question: the question, with its gain and cost when it was asked.
-        reply: "yes", "no" or "skip".
+        reply: "yes", "no", "done" (a label's object is already where it must be) or "skip".
         by: who answered ("teacher", "terminal", "replay: FILE", ...).
         changes: the terms whose choice changed, and those whose chosen posterior moved by
             more than 0.05.
@@ -304,6 +312,8 @@ def read_replies(data: Any, *, where: str = "answers") -> list[dict[str, Any]]:
         reply = check_str(item["reply"], f"{at}.reply")
         if reply not in REPLIES:
             raise DataFormatError(f"{at}.reply", f"expected one of {REPLIES}, got {reply!r}")
+        if reply == DONE and kind != LABEL:
+            raise DataFormatError(f"{at}.reply", f"'done' answers a label query only, not a {kind} query")
         role = item.get("role", CRITERION)
         if role not in ROLES:
             raise DataFormatError(f"{at}.role", f"expected one of {ROLES}, got {role!r}")
@@ -492,9 +502,13 @@ class HypothesisSpace:
         """The posterior after `reply` to `question` ("skip" changes nothing)."""
         if reply not in REPLIES:
             raise ValueError(f"reply={reply!r} must be one of {REPLIES}")
+        if reply == DONE and question.kind != LABEL:
+            raise ValueError(f"reply={reply!r} answers a label query only, not a {question.kind} query")
         new = self._copy()
         if reply == SKIP:
             return new
+        if reply == DONE:
+            return new._done(question)
         yes = reply == YES
         eps = self.answer_noise
         hit, miss = math.log1p(-eps), math.log(eps)
@@ -610,6 +624,23 @@ class HypothesisSpace:
         return dist
 
     # --- What the posterior says.
+
+    @property
+    def changed_percepts(self) -> frozenset[str]:
+        """The percepts the task changes: those hE models."""
+        return frozenset(slot.percept for slot in self.slots if slot.role == EXPECTATION)
+
+    def _done(self, question: Question) -> "HypothesisSpace":
+        """Self updated by "done" to the label `question`: its object is an example of each
+        expectation and of each criterion on a percept no expectation models (a statement
+        about each term, like a "yes")."""
+        hit, miss = math.log1p(-self.answer_noise), math.log(self.answer_noise)
+        changed = self.changed_percepts
+        for s, slot in enumerate(self.slots):
+            if slot.percept not in question.values or (slot.role == CRITERION and slot.percept in changed):
+                continue
+            self._log_prior[s] = self._log_prior[s] + np.where(slot.holds(question.values[slot.percept]), hit, miss)
+        return self
 
     def marginals(self) -> list[FloatArray]:
         """P(slot s takes candidate c | demonstrations, answers), per slot."""
@@ -1035,7 +1066,7 @@ class AskingLearner:
         return scored[0]
 
     def tell(self, question: Question | ScoredQuestion, reply: str, *, by: str = "") -> Exchange:
-        """Learn from `reply` ("yes", "no" or "skip") to `question`.
+        """Learn from `reply` ("yes", "no", "done" or "skip") to `question`.
 
         Returns:
             The exchange, with what the answer changed (also appended to `exchanges_`).
@@ -1083,10 +1114,11 @@ class AskingLearner:
         self.selections_ = selections
 
     def _positives(self, slot: Slot) -> list[FloatArray]:
-        """The values a "yes" said are examples of this slot's role."""
+        """The values a "yes" or a "done" said are examples of this slot's role."""
         kind = LABEL if slot.role == CRITERION else PLACEMENT
+        done = slot.role == EXPECTATION or slot.percept not in self.space_.changed_percepts
         return [q.values[slot.percept] for q, r in self._answers
-                if r == YES and q.kind == kind and slot.percept in q.values]
+                if slot.percept in q.values and ((r == YES and q.kind == kind) or (r == DONE and done))]
 
     def _term(self, slot: Slot, c: int) -> GoalTerm:
         """The term of candidate c, refined by the answered examples it holds."""

@@ -53,7 +53,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--answer", choices=("teacher", "terminal", "replay"), default=None,
         help="who answers the questions: the simulated teacher, from the task's true predicate (default); a "
-        "person at the terminal (y / n / skip, the scene's image with the object marked written to DIR); or "
+        "person at the terminal (y / n / skip, or done when the object asked about is one of them and "
+        "already in place; the scene's image with the object marked written to DIR); or "
         "the answers of --answers-file, replayed",
     )
     parser.add_argument(

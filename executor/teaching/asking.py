@@ -44,6 +44,7 @@ from executor.world.tasks import (
     ShelfPose,
     in_task,
     polygon_signed_distance,
+    qualifies,
     satisfies,
     shelf_polygon,
     true_region,
@@ -53,6 +54,7 @@ from learning.goal import CRITERION, EXPECTATION
 from learning.learner import GoalLearner
 from learning.metrics import coverage
 from learning.questions import (
+    DONE,
     FEATURE,
     LABEL,
     NO,
@@ -220,7 +222,8 @@ def _spots(regions, scenario: Scenario, rng: np.random.Generator, count: int) ->
 
 
 class Answerer(Protocol):
-    """Answers a question asked in a scene: "yes", "no", "skip", or None to stop asking."""
+    """Answers a question asked in a scene: "yes", "no", "done" (a label query's object is
+    already in place), "skip", or None to stop asking."""
 
     name: str
 
@@ -230,7 +233,8 @@ class Answerer(Protocol):
 def true_answer(question: Question, scene: QuestionScene, scenario: Scenario, task: str) -> str:
     """The task's true predicate's answer.
 
-    Label: the object is in the task (it qualifies and lies at the source) and not done.
+    Label: yes when the object is in the task (it qualifies and lies at the source) and not
+    done; "done" when it qualifies and already rests in the target; no otherwise.
     Placement: the spot lies in the task's target region. Feature: the criteria's shape
     matters when the task names kinds, the colour when it names colours, where an object is
     always; of the expectations, only where it ends. An object perception saw but that is
@@ -242,8 +246,9 @@ def true_answer(question: Question, scene: QuestionScene, scenario: Scenario, ta
         obj = scene.truth(belief.truth if belief else None)
         if obj is None:
             return SKIP
-        work = in_task(obj, spec, scenario, scene.shelf) and not satisfies(obj, spec, scenario, scene.shelf)
-        return YES if work else NO
+        if satisfies(obj, spec, scenario, scene.shelf):
+            return DONE if qualifies(obj, spec) else NO
+        return YES if in_task(obj, spec, scenario, scene.shelf) else NO
     if question.kind == PLACEMENT:
         assert question.spot is not None
         return YES if bool(true_region(spec, scenario, scene.shelf).contains(np.asarray(question.spot))) else NO
@@ -258,8 +263,8 @@ def true_answer(question: Question, scene: QuestionScene, scenario: Scenario, ta
 
 @dataclasses.dataclass
 class SimulatedTeacher:
-    """Answers from the task's true predicate, wrongly (yes for no) with probability
-    `wrong_answer_rate`, drawn from `seed`."""
+    """Answers from the task's true predicate, wrongly (yes for no or done, no for yes) with
+    probability `wrong_answer_rate`, drawn from `seed`."""
 
     scenario: Scenario
     task: str
@@ -278,7 +283,7 @@ class SimulatedTeacher:
         # One draw per question, whatever the reply, so that the wrong ones are the same
         # whichever questions came before.
         wrong = self._rng.random() < self.wrong_answer_rate
-        if wrong and reply in (YES, NO):
+        if wrong and reply in (YES, NO, DONE):
             self.wrong += 1
             return NO if reply == YES else YES
         return reply
@@ -286,8 +291,9 @@ class SimulatedTeacher:
 
 class TerminalAnswerer:
     """A person at the terminal: each question printed with the image of its scene (the
-    object and spot marked) written next to it, answered y / n / skip. The end of input
-    stops the asking."""
+    object and spot marked) written next to it, answered y / n / skip, or "done" to "should
+    this one be moved too?" when it is one of them and already where it must be. The end of
+    input stops the asking."""
 
     name = "terminal"
 
@@ -309,21 +315,26 @@ class TerminalAnswerer:
             where = ""
         self.stdout.write(f"\nQ{self.asked}. {question.text}{where}\n")
         while True:
-            self.stdout.write("  answer [y/n/skip]: ")
+            self.stdout.write(f"  answer [{'y/n/done/skip' if question.kind == LABEL else 'y/n/skip'}]: ")
             self.stdout.flush()
             line = self.stdin.readline()
             if not line:
                 self.stdout.write("\n  (end of input: no more questions)\n")
                 return None
             reply = _parse_reply(line)
-            if reply is not None:
+            if reply == DONE and question.kind != LABEL:
+                self.stdout.write("  'done' answers 'should this one be moved too?': type y, n or skip\n")
+            elif reply is not None:
                 return reply
-            self.stdout.write(f"  {line.strip()!r} is not an answer: type y, n or skip\n")
+            else:
+                kinds = "y, n, done or skip" if question.kind == LABEL else "y, n or skip"
+                self.stdout.write(f"  {line.strip()!r} is not an answer: type {kinds}\n")
 
 
 def _parse_reply(text: str) -> str | None:
     word = text.strip().lower()
-    return {"y": YES, "yes": YES, "n": NO, "no": NO, "s": SKIP, "skip": SKIP, "": None}.get(word)
+    return {"y": YES, "yes": YES, "n": NO, "no": NO, "d": DONE, "done": DONE, "s": SKIP, "skip": SKIP,
+            "": None}.get(word)
 
 
 class AskingError(ValueError):

@@ -22,9 +22,9 @@ from executor.teaching.asking import (
 )
 from executor.teaching.teachers import load_teachers
 from executor.world.scenario import SCENARIOS_DIR, load_scenario
-from executor.world.tasks import ShelfPose
+from executor.world.tasks import ObjectTruth, ShelfPose
 from learning.goal import CRITERION, EXPECTATION, TaskGoal
-from learning.questions import FEATURE, LABEL, NO, SKIP, YES, Question
+from learning.questions import DONE, FEATURE, LABEL, NO, SKIP, YES, Question
 from perception.state import Belief, WorldState
 
 SMALL = SCENARIOS_DIR / "test_small.scenario.yaml"
@@ -41,7 +41,7 @@ def _scene(scenario) -> QuestionScene:
                          rgb=np.full((480, 640, 3), 90, dtype=np.uint8))
 
 
-def test_a_person_at_the_terminal_answers_y_n_or_skip_with_the_object_marked(scenario, tmp_path):
+def test_a_person_at_the_terminal_answers_y_n_done_or_skip_with_the_object_marked(scenario, tmp_path):
     out = io.StringIO()
     person = TerminalAnswerer(scenario, tmp_path, stdin=io.StringIO("maybe\ny\n  SKIP \nno\n"), stdout=out)
     label = Question(LABEL, "b1", values={"width": [0.07]}, label="b1 (teabag red)")
@@ -55,6 +55,13 @@ def test_a_person_at_the_terminal_answers_y_n_or_skip_with_the_object_marked(sce
     assert person.answer(colour, _scene(scenario)) == NO
     # The end of input stops the asking.
     assert person.answer(colour, _scene(scenario)) is None and "end of input" in out.getvalue()
+    # "done" (it is one of them, and already where it must be) answers a label query only.
+    out = io.StringIO()
+    person = TerminalAnswerer(scenario, tmp_path, stdin=io.StringIO("done\nd\nskip\n"), stdout=out)
+    assert person.answer(label, _scene(scenario)) == DONE
+    assert person.answer(colour, _scene(scenario)) == SKIP
+    assert "'done' answers 'should this one be moved too?'" in out.getvalue()
+    assert "answer [y/n/done/skip]" in out.getvalue() and "answer [y/n/skip]" in out.getvalue()
 
 
 def test_the_simulated_teacher_answers_from_the_true_predicate(scenario):
@@ -75,6 +82,28 @@ def test_the_simulated_teacher_answers_from_the_true_predicate(scenario):
     assert 60 <= replies.count(YES) <= 100 and liar.wrong == replies.count(YES)
     with pytest.raises(ValueError, match="wrong_answer_rate=0.5"):
         SimulatedTeacher(scenario, "T4", wrong_answer_rate=0.5)
+
+
+def test_asked_about_an_object_already_where_it_must_be_the_teacher_says_done(scenario):
+    # T4: tea bags of any colour from the table to its right side (y < 0 there).
+    def resting(name: str, kind: str, colour: str, x: float, y: float) -> ObjectTruth:
+        X_WO = np.eye(4)
+        X_WO[:3, 3] = [x, y, 0.75 + scenario.kinds[kind].size[2] / 2]
+        return ObjectTruth(name, kind, colour, X_WO)
+
+    truths = (resting("teabag_red", "teabag", "red", 0.34, -0.225), resting("teabag_green", "teabag", "green", 0.34, 0.225),
+              resting("marker_blue", "marker", "blue", 0.30, -0.225))
+    beliefs = tuple(Belief(f"b{i}", {"width": [0.07]}, centroid_px=(320.0, 240.0), truth=t.name)
+                    for i, t in enumerate(truths))
+    scene = QuestionScene(0, WorldState(beliefs), truths, ShelfPose.default(scenario))
+    replies = [true_answer(Question(LABEL, b.id, values={"width": [0.07]}), scene, scenario, "T4") for b in beliefs]
+    # Done already, still to move, and no tea bag at all (where it lies does not matter).
+    assert replies == [DONE, YES, NO]
+    # A wrong "done" is a "yes": the teacher thought it still had to be moved.
+    liar = SimulatedTeacher(scenario, "T4", wrong_answer_rate=0.4, seed=3)
+    done = Question(LABEL, "b0", values={"width": [0.07]})
+    answers = [liar.answer(done, scene) for _ in range(100)]
+    assert set(answers) == {DONE, YES} and liar.wrong == answers.count(YES)
 
 
 def test_replayed_answers_must_be_for_the_questions_asked(scenario, tmp_path):

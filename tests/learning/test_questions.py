@@ -13,6 +13,7 @@ from learning.goal import CRITERION, EXPECTATION
 from learning.learner import CandidateScore
 from learning.model import PerceptModel
 from learning.questions import (
+    DONE,
     FEATURE,
     INDEPENDENT,
     LABEL,
@@ -327,6 +328,34 @@ def test_placement_answers_are_examples_of_the_expectations():
     assert space.answered(spot, YES).most_probable() == [0]
     assert space.answered(spot, NO).most_probable() == [1]
     assert "here (x 0.35 m, y +0.15 m)" in spot.text
+
+
+def test_done_makes_the_object_an_example_of_hE_and_of_the_criteria_the_task_does_not_change():
+    width = _slot(CRITERION, "width", [("wide", CONCEPT, _box(0.05, 0.03), 0.7),
+                                       ("narrow", CONCEPT, _box(0.02, 0.005), 0.3)])
+    start = _slot(CRITERION, "location", [("left", CONCEPT, _box([0.1, 0.1], 0.05), 0.5),
+                                          ("right", CONCEPT, _box([0.1, -0.3], 0.05), 0.5)])
+    end = _slot(EXPECTATION, "location", [("target corner", CONCEPT, _box([0.5, 0.3], 0.05), 0.6),
+                                          ("target", CONCEPT, _box([0.3, 0.2], 0.3), 0.4)])
+    space = HypothesisSpace([width, start, end], answer_noise=EPS)
+    # The 6 cm object lies at (0.1, 0.1): "wide" and "left" hold it, so does hE's "target".
+    # A plain "no" (it need not be moved) blames hC's width or place, or credits hE's target:
+    after_no = space.answered(OBJECT, NO).marginals()
+    assert after_no[0][0] < 0.7 and after_no[1][0] < 0.5
+    done = space.answered(OBJECT, DONE).marginals()
+    # "It is one of them, already where it must be": an example of the width,
+    # 0.7 * 0.99 / (0.7 * 0.99 + 0.3 * 0.01) = 0.99569, and of hE, 0.4 * 0.99 / (0.4 * 0.99 +
+    # 0.6 * 0.01) = 0.98507; where it started is not where it is, so hC's place learns nothing.
+    assert done[0][0] == pytest.approx(0.99569, abs=1e-5)
+    assert done[1] == pytest.approx([0.5, 0.5])
+    assert done[2][1] == pytest.approx(0.98507, abs=1e-5)
+    # Only "should this one be moved too?" can be answered so.
+    spot = Question(PLACEMENT, "o", role=EXPECTATION, values={"location": [0.35, 0.15]}, spot=(0.35, 0.15))
+    with pytest.raises(ValueError, match="answers a label query only"):
+        space.answered(spot, DONE)
+    with pytest.raises(DataFormatError, match=r"answers\[0\].reply.*label query only"):
+        read_replies([{"kind": "placement", "subject": "b1", "role": "expectation", "spot": [0.3, 0.1],
+                       "reply": "done"}])
 
 
 def test_bad_parameters_and_files_are_refused_with_the_value():
