@@ -38,11 +38,12 @@ every placement spot whether hE would hold it there; R, the sum of the chances t
 decisions are wrong under the posterior, and value = [R - P(yes) R(yes) - P(no) R(no)] / cost.
 It counts objects, and the place decides most of them: a question about a place the
 posterior doubts by a few per cent outweighs one about a kind it doubts by half, where the
-held-out score weighs the few objects of the task's work; docs/learner.md, "Questions"). The
-learner's slots are independent; the percepts of one
-feature are not (the kind decides width, height, area and corners alike), and the product of
-their chances would say that "shape does not matter" or "a book counts too" is all but
-impossible after two markers, each percept having counted the same two objects. So the
+held-out score weighs the few objects of the task's work; docs/learner.md, "Questions").
+
+The learner's slots are independent; the percepts of one feature are not (the kind decides
+width, height, area and corners alike), and the product of their chances would say that
+"shape does not matter" or "a book counts too" is all but impossible after two markers, each
+percept having counted the same two objects. So the
 chance that all of a feature's terms hold is the least of theirs (the Frechet bound; features
 independent, each percept's chance its marginal); a frame group's (one place in several
 frames, at most one not "any") is exactly 1 - sum(1 - p). `DEFAULT_COSTS`: feature queries are
@@ -227,7 +228,6 @@ class ScoredQuestion:
         """Its kind and worth, for people."""
         drop = "" if self.error_drop is None else f"expected to correct {self.error_drop:.2f} wrong decisions, "
         return f"{self.question.kind} query, {drop}gain {self.gain:.2f} nats, P(yes) {self.p_yes:.2f}"
-
 
 
 @dataclasses.dataclass(frozen=True)
