@@ -314,8 +314,9 @@ class TerminalAnswerer:
         else:
             where = ""
         self.stdout.write(f"\nQ{self.asked}. {question.text}{where}\n")
+        words = ("y", "n", "done", "skip") if question.kind == LABEL else ("y", "n", "skip")
         while True:
-            self.stdout.write(f"  answer [{'y/n/done/skip' if question.kind == LABEL else 'y/n/skip'}]: ")
+            self.stdout.write(f"  answer [{'/'.join(words)}]: ")
             self.stdout.flush()
             line = self.stdin.readline()
             if not line:
@@ -327,8 +328,7 @@ class TerminalAnswerer:
             elif reply is not None:
                 return reply
             else:
-                kinds = "y, n, done or skip" if question.kind == LABEL else "y, n or skip"
-                self.stdout.write(f"  {line.strip()!r} is not an answer: type {kinds}\n")
+                self.stdout.write(f"  {line.strip()!r} is not an answer: type {', '.join(words[:-1])} or {words[-1]}\n")
 
 
 def _parse_reply(text: str) -> str | None:

@@ -91,7 +91,8 @@ def test_asked_about_an_object_already_where_it_must_be_the_teacher_says_done(sc
         X_WO[:3, 3] = [x, y, 0.75 + scenario.kinds[kind].size[2] / 2]
         return ObjectTruth(name, kind, colour, X_WO)
 
-    truths = (resting("teabag_red", "teabag", "red", 0.34, -0.225), resting("teabag_green", "teabag", "green", 0.34, 0.225),
+    truths = (resting("teabag_red", "teabag", "red", 0.34, -0.225),
+              resting("teabag_green", "teabag", "green", 0.34, 0.225),
               resting("marker_blue", "marker", "blue", 0.30, -0.225))
     beliefs = tuple(Belief(f"b{i}", {"width": [0.07]}, centroid_px=(320.0, 240.0), truth=t.name)
                     for i, t in enumerate(truths))
