@@ -507,29 +507,32 @@ class HypothesisSpace:
         new = self._copy()
         if reply == SKIP:
             return new
-        if reply == DONE:
-            return new._done(question)
-        yes = reply == YES
+        done = reply == DONE
+        yes = reply in (YES, DONE)
         eps = self.answer_noise
         hit, miss = math.log1p(-eps), math.log(eps)
         if yes != (question.kind == FEATURE):
             # A statement about each term: a "no" feature answer says that none of its
             # percepts matters, a "yes" label makes the object an example of each criterion
             # and a start value of each expectation, a "yes" placement an example of each
-            # expectation. Each term weighs its candidates by it, as by a demonstration's
-            # value, with the answer noise in place of the outlier share.
+            # expectation, a "done" label an example of each expectation and of each
+            # criterion on a percept the task does not change (where it started is not where
+            # it lies). Each term weighs its candidates by it, as by a demonstration's value,
+            # with the answer noise in place of the outlier share.
+            moved = self.changed_percepts if done else frozenset()
             for s, slot in enumerate(new.slots):
                 if question.kind == FEATURE:
                     if slot.role == question.role and slot.percept in question.percepts:
                         a = ~slot.universal  # "no": the general concept
                     else:
                         continue
-                elif slot.percept not in question.values or (question.kind == PLACEMENT and slot.role != EXPECTATION):
+                elif (slot.percept not in question.values or (question.kind == PLACEMENT and slot.role != EXPECTATION)
+                      or (slot.role == CRITERION and slot.percept in moved)):
                     continue
                 else:
                     held = slot.holds(question.values[slot.percept])
-                    # A label's object is not done yet: an expectation holding it is charged.
-                    a = ~held if (question.kind == LABEL and slot.role == EXPECTATION) else held
+                    # A "yes" label's object is not done yet: an expectation holding it is charged.
+                    a = ~held if (question.kind == LABEL and slot.role == EXPECTATION and not done) else held
                 new._log_prior[s] = new._log_prior[s] + np.where(a == yes, hit, miss)
             return new
         # A "no" to a label or placement query (some term rejects it), a "yes" to a feature
@@ -629,18 +632,6 @@ class HypothesisSpace:
     def changed_percepts(self) -> frozenset[str]:
         """The percepts the task changes: those hE models."""
         return frozenset(slot.percept for slot in self.slots if slot.role == EXPECTATION)
-
-    def _done(self, question: Question) -> "HypothesisSpace":
-        """Self updated by "done" to the label `question`: its object is an example of each
-        expectation and of each criterion on a percept no expectation models (a statement
-        about each term, like a "yes")."""
-        hit, miss = math.log1p(-self.answer_noise), math.log(self.answer_noise)
-        changed = self.changed_percepts
-        for s, slot in enumerate(self.slots):
-            if slot.percept not in question.values or (slot.role == CRITERION and slot.percept in changed):
-                continue
-            self._log_prior[s] = self._log_prior[s] + np.where(slot.holds(question.values[slot.percept]), hit, miss)
-        return self
 
     def marginals(self) -> list[FloatArray]:
         """P(slot s takes candidate c | demonstrations, answers), per slot."""
