@@ -23,7 +23,7 @@ import dataclasses
 import inspect
 import math
 import numbers
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
@@ -444,8 +444,16 @@ class GoalLearner:
             self._reference.update({(role, name): library.reference_for(role, name) for role in ROLES})
             self._informativeness.update({c.id: library.informativeness(c) for c in self._candidates[name]})
 
-    def _fit_table(self, table: DemonstrationTable) -> tuple[TaskGoal, list[Selection]]:
-        """The goal and selections for the usable demonstrations in `table`."""
+    def _fit_table(
+        self, table: DemonstrationTable, *, given: Mapping[tuple[str, str], npt.NDArray[np.float64]] | None = None,
+        answer_noise: float | None = None,
+    ) -> tuple[TaskGoal, list[Selection]]:
+        """The goal and selections for the usable demonstrations in `table`; `given`: per
+        (role, percept), values known to be examples besides the demonstrations' (a
+        person's answers, `AskingLearner`, in the order they came, each wrong with the
+        chance `answer_noise`), which the fitted candidates (extensions, the new model) and
+        the general concept are grown to hold (`_choose`)."""
+        grow = {"answer_noise": self.outlier_share if answer_noise is None else answer_noise}
         n = len(table)
         values = self._role_values(table)
         self._scored: dict[tuple[str, str], list[tuple[CandidateScore, PerceptModel]]] = {}
@@ -457,13 +465,15 @@ class GoalLearner:
                 chosen = {name: self._paper_term(name, role, self._canonical(X, None)[0], self._candidates.get(name, []))
                           for name, (X, _) in values[role].items()}
             else:
-                chosen = self._choose_role(role, values[role])
+                chosen = self._choose_role(role, values[role], given={
+                    p: v for (r, p), v in (given or {}).items() if r == role}, **grow)
             for name in values[role]:
                 term, sel = chosen[name]
                 terms[role].append(term)
                 selections.append(sel)
         if not (self.paper or self.library is None) and self.choice_sets:
-            terms[CRITERION], selections = self._choose_places(table, values[CRITERION], terms, selections)
+            terms[CRITERION], selections = self._choose_places(table, values[CRITERION], terms, selections,
+                                                               given=given, **grow)
         teachers = tuple(sorted({a.teacher for a in table.analyses if a.teacher}))
         goal = TaskGoal(self.task_, tuple(terms[CRITERION]), tuple(terms[EXPECTATION]), n_demonstrations=n,
                         teachers=teachers)
@@ -492,6 +502,9 @@ class GoalLearner:
         values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]],
         terms: dict[str, list[GoalTerm]],
         selections: list[Selection],
+        *,
+        given: Mapping[tuple[str, str], npt.NDArray[np.float64]] | None = None,
+        answer_noise: float | None = None,
     ) -> tuple[list[GoalTerm], list[Selection]]:
         """hC's place chosen again, each candidate sized by the objects the teachers chose
         among (`ChoiceSets`): in each demonstration, the objects of its start scene that
@@ -528,7 +541,9 @@ class GoalLearner:
         sets = {p: ChoiceSets.of(choices[p]) for p in place_values}
         self._frame_choices = [g for g in self._frame_choices
                                if not (g.role == CRITERION and set(g.percepts) <= places)]
-        again = self._choose_role(CRITERION, place_values, choice_sets=sets)
+        again = self._choose_role(CRITERION, place_values, choice_sets=sets,
+                                  given={p: v for (r, p), v in (given or {}).items() if r == CRITERION},
+                                  answer_noise=answer_noise)
         criteria = [again[t.percept][0] if t.percept in again else t for t in terms[CRITERION]]
         selections = [again[s.percept][1] if s.role == CRITERION and s.percept in again else s for s in selections]
         return criteria, selections
@@ -539,10 +554,12 @@ class GoalLearner:
         values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]],
         *,
         choice_sets: dict[str, ChoiceSets] | None = None,
+        given: Mapping[str, npt.NDArray[np.float64]] | None = None,
+        answer_noise: float | None = None,
     ) -> dict[str, tuple[GoalTerm, Selection]]:
         """Every percept's term and selection in one role, the percepts of a frame group
         chosen together (see `_one_frame`); a percept in `choice_sets` sized by them (in
-        the demonstrations' order)."""
+        the demonstrations' order); `given`: per percept, examples besides X (`_choose`)."""
         out: dict[str, tuple[GoalTerm, Selection]] = {}
         scored: dict[str, list[tuple[CandidateScore, PerceptModel]]] = {}
         fitted_on: dict[str, npt.NDArray[np.float64]] = {}
@@ -552,7 +569,8 @@ class GoalLearner:
                 sets = sets.take(canonical_order(np.asarray(X, dtype=np.float64)))
             fitted_on[name], before = self._canonical(X, before)
             scored[name] = self._choose(name, fitted_on[name], self._candidates.get(name, []), before=before,
-                                        reference=self._reference.get((role, name)), choice_sets=sets)
+                                        reference=self._reference.get((role, name)), choice_sets=sets,
+                                        given=(given or {}).get(name), answer_noise=answer_noise)
         for group in self._frame_groups():
             members = tuple(p for p in group if p in scored)
             if len(members) > 1 and all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members):
@@ -609,6 +627,8 @@ class GoalLearner:
         before: npt.NDArray[np.float64] | None = None,
         reference: npt.NDArray[np.float64] | None = None,
         choice_sets: ChoiceSets | None = None,
+        given: npt.NDArray[np.float64] | None = None,
+        answer_noise: float | None = None,
     ) -> list[tuple[CandidateScore, PerceptModel]]:
         """Every candidate for the values X, scored and ranked (best first), each with the
         model it would use; the sizes are shares of `reference` (the library's observed
@@ -620,7 +640,17 @@ class GoalLearner:
         moves an object that does not satisfy the task yet, so a region that held an
         object before it was moved is charged log(rho) for it, as an outlier, and
         log(1 - rho) for each that it did not hold (a region that holds everything, "any"
-        or "on the table", cannot be what the demonstrations changed)."""
+        or "on the table", cannot be what the demonstrations changed).
+
+        `given` holds values known to be examples besides X (a person's answers to the
+        robot's questions, in the order they came): a fitted candidate (an extension, the
+        new model) and the general concept are grown to hold them too. A fitted candidate
+        stands for a region that grows with its examples, and one that had to grow for an
+        answer had predicted the answer wrong, as a fixed region that does not hold it
+        has: each such answer costs it log(epsilon) - log(1 - epsilon) here (epsilon =
+        `answer_noise`, default rho). What the answers say of every candidate otherwise
+        (log(1 - epsilon) held, log(epsilon) not) is for the questions to weigh
+        (`HypothesisSpace.answered`), on the regions as grown."""
         eps = self.percepts[percept].eps
         rho = self.outlier_share
         Xs = canonical(np.asarray(X, dtype=np.float64))
@@ -631,6 +661,16 @@ class GoalLearner:
         seen = Universe.of(self._reference.get((CRITERION, percept)) if reference is None else reference, Xs)
         universe = seen if choice_sets is None else choice_sets
         before = None if before is None or len(before) == 0 else np.asarray(before, dtype=np.float64)
+        Y = None if given is None or len(given) == 0 else np.asarray(given, dtype=np.float64).reshape(len(given), -1)
+        examples = Xs if Y is None else np.vstack([Xs, Y])
+        eps_a = rho if answer_noise is None else answer_noise
+        surprise = math.log(eps_a) - math.log1p(-eps_a)
+
+        def grown_by(region: Callable[[npt.NDArray[np.float64]], PerceptModel]) -> float:
+            # Each answer predicted by the region grown to the demonstrations and the answers before it.
+            if Y is None:
+                return 0.0
+            return surprise * sum(not region(np.vstack([Xs, Y[:j]])).membership(Y[j:j + 1])[0] for j in range(len(Y)))
 
         def unmoved(model: PerceptModel) -> float:
             if before is None:
@@ -650,27 +690,28 @@ class GoalLearner:
             info = self._informativeness.get(concept.id)
             rows.append((CandidateScore(concept.id, concept.name, CONCEPT, score, 0.0, float(np.mean(inside)), size,
                                         informativeness=info), concept.model))
-            if not inside.all():
-                grown = concept.model.extended(Xs, pad=eps)
+            if not concept.model.membership(examples).all():
+                grown = concept.model.extended(examples, pad=eps)
                 rows.append((CandidateScore(
                     None, f"{concept.name}, extended", EXTENSION,
-                    extension_score(concept.model, Xs, universe, pad=eps, **opts) + unmoved(grown), 0.0, 1.0,
+                    extension_score(concept.model, Xs, universe, pad=eps, **opts) + unmoved(grown)
+                    + grown_by(lambda V, m=concept.model: m.extended(V, pad=eps)), 0.0, 1.0,
                     seen.model_log_share(grown), extends=concept.id,
                 ), grown))
         general = self._general.get(percept)
         if general is not None:
-            outside = ~general.model.membership(Xs).astype(bool)
-            model = general.model.extended(Xs[outside], pad=eps) if outside.any() else general.model
+            outside = ~general.model.membership(examples).astype(bool)
+            model = general.model.extended(examples[outside], pad=eps) if outside.any() else general.model
             rows.append((CandidateScore(general.id, general.name, GENERAL, fixed_score(model, Xs, universe, rho) + unmoved(model), 0.0,
                                         1.0, seen.model_log_share(model)), model))
         # A new concept is taken to be no more specific than the most specific concept of the
         # percept the library holds (docs/learner.md, "How specific a new concept can be").
         floor = np.min(shares, axis=0) if shares else -math.inf
-        new = self._new_model(percept, Xs)
+        new = self._new_model(percept, examples)
         rows.append((CandidateScore(
             None, "new model", NEW,
             new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, share_floor=floor, **opts)
-            + unmoved(new), 0.0,
+            + unmoved(new) + grown_by(lambda V: self._new_model(percept, V)), 0.0,
             float(np.mean(new.membership(Xs))), seen.model_log_share(new),
         ), new))
         # Best score first. A tie (no evidence either way, as with one value, which every

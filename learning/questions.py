@@ -772,7 +772,7 @@ class HypothesisSpace:
 
 def _merge_alike(
     scored: Sequence[tuple[CandidateScore, PerceptModel]], points: FloatArray, share: float, *,
-    into_first: bool = False,
+    into_first: bool = False, apart: FloatArray | None = None,
 ) -> list[tuple[CandidateScore, PerceptModel]]:
     """The ranked candidates with each one that decides at most `share` of the values seen
     (`points`) otherwise than a better-ranked one folded into that one: one hypothesis, the
@@ -783,12 +783,17 @@ def _merge_alike(
     sliver of the objects the robot meets. Kept apart, their near-even split is the largest
     uncertainty there seems to be, and questions go to the sliver (docs/learner.md,
     "Questions"). The best-ranked candidate only gains weight, so it stays first.
-    `into_first`: only into the first (the learner's choice), so that no other gains."""
+    `into_first`: only into the first (the learner's choice), so that no other gains.
+    `apart`: values (a person's examples) that two candidates must decide alike as well:
+    once an answer fell in the sliver, which of the two holds it is what the answer said."""
     inside = [model.membership(points).astype(bool) for _, model in scored]
+    held = [model.membership(apart).astype(bool) if apart is not None and len(apart) else np.zeros(0, dtype=bool)
+            for _, model in scored]
     kept: list[int] = []
     log_score: dict[int, float] = {}
     for k, (score, _) in enumerate(scored):
-        into = next((j for j in kept[:1 if into_first else None] if np.mean(inside[j] != inside[k]) <= share), None)
+        into = next((j for j in kept[:1 if into_first else None]
+                     if np.mean(inside[j] != inside[k]) <= share and np.array_equal(held[j], held[k])), None)
         if into is None:
             kept.append(k)
             log_score[k] = score.log_score
@@ -812,11 +817,15 @@ def pool_decisions(space: HypothesisSpace, pool: Sequence[Question]) -> list[tup
     return items
 
 
-def learner_slots(fitted: GoalLearner, *, same_share: float) -> tuple[list[Slot], list[tuple[list[int], float]]]:
+def learner_slots(
+    fitted: GoalLearner, *, same_share: float, given: Mapping[tuple[str, str], FloatArray] | None = None,
+) -> tuple[list[Slot], list[tuple[list[int], float]]]:
     """A fitted learner's candidates per selection, with the regions they were scored with,
     and its frame groups (slot indices, the score of "any" in all of them): a group's
     candidates weigh their own scores, its general concepts 0, and the group's factors
-    (`_frame_factors`) make the joint the learner's."""
+    (`_frame_factors`) make the joint the learner's. `given`: per (role, percept), the
+    examples the answers gave, on which candidates that decide them differently are not
+    one hypothesis (`_merge_alike`)."""
     table = fitted.table_
     own = {(g.role, p): (g, rows) for g in fitted._frame_choices for p, rows in g.own.items()}
     slots = []
@@ -834,7 +843,8 @@ def learner_slots(fitted: GoalLearner, *, same_share: float) -> tuple[list[Slot]
             # In a frame group only into the learner's choice: a fold elsewhere could move the
             # place into another frame than the learner's.
             universe = Universe.of(fitted._reference.get((sel.role, p)), X)
-            scored = _merge_alike(scored, universe.points, same_share, into_first=(sel.role, p) in own)
+            scored = _merge_alike(scored, universe.points, same_share, into_first=(sel.role, p) in own,
+                                  apart=(given or {}).get((sel.role, p)))
         slots.append(Slot(sel.role, p, tuple(s for s, _ in scored), tuple(m for _, m in scored), X,
                           fitted.percepts[p].eps))
     index = {(s.role, s.percept): i for i, s in enumerate(slots)}
@@ -975,12 +985,53 @@ class AskingLearner:
         # The objects of the demonstrations' scenes, as the label queries they could have
         # been: the goal's decisions on them count too, not only on the scene asked in
         # (whose few objects may leave a feature's answer nothing to decide).
-        seen = [Question(LABEL, f"seen:{k}", values=dict(b.values))
-                for k, b in enumerate(b for a in self.learner_.analyses_ if a.accepted and a.demonstration is not None
-                                      for state in (a.demonstration.start, a.demonstration.end) for b in state.beliefs)]
-        self._seen = pool_decisions(self.space_, seen)
+        self._seen_questions = [
+            Question(LABEL, f"seen:{k}", values=dict(b.values))
+            for k, b in enumerate(b for a in self.learner_.analyses_ if a.accepted and a.demonstration is not None
+                                  for state in (a.demonstration.start, a.demonstration.end) for b in state.beliefs)]
+        self._seen = pool_decisions(self.space_, self._seen_questions)
         self._refresh()
         return self
+
+    def _given(self) -> dict[tuple[str, str], FloatArray]:
+        """Per (role, percept), the values the answers so far said are examples of it."""
+        moved = self.space_.changed_percepts
+        out: dict[tuple[str, str], list[FloatArray]] = {}
+        for q, r in self._answers:
+            for slot in self.space_.slots:
+                kind = LABEL if slot.role == CRITERION else PLACEMENT
+                done = slot.role == EXPECTATION or slot.percept not in moved
+                if slot.percept in q.values and ((r == YES and q.kind == kind) or (r == DONE and q.kind == LABEL and done)):
+                    out.setdefault((slot.role, slot.percept), []).append(np.asarray(q.values[slot.percept], dtype=np.float64))
+        return {k: np.vstack([v.reshape(1, -1) for v in vs]) for k, vs in out.items()}
+
+    def _rebuilt(self) -> "HypothesisSpace":
+        """The hypothesis space given every answer so far, its fitted candidates grown with
+        the examples the answers gave.
+
+        A candidate fitted to the values (a concept's extension, the new model) stands for
+        a family: the region that grows to hold its examples. Fitted to the demonstrations
+        alone, no candidate could hold an object a person then said is one of the task's
+        (a blue book just beyond "left side of the table", answered "done"), and the answer
+        would count against every informative region however often it came. So the
+        learner's candidates are fitted again with the answers' examples given, a family
+        paying for each answer it had to grow for what a fixed region pays for one it does
+        not hold (`GoalLearner._choose`): one such answer leaves a concept and its grown
+        family even, a second that the grown one holds decides for it. The answers are then
+        weighed on that space, in the order they came."""
+        given = self._given()
+        fitted = self.learner_
+        if given:
+            fitted = self.learner_.clone()
+            fitted._prepare()
+            fitted.task_, fitted.table_ = self.learner_.task_, self.learner_.table_
+            fitted.goal_, fitted.selections_ = fitted._fit_table(fitted.table_, given=given, answer_noise=self._noise())
+        slots, groups = learner_slots(fitted, same_share=self.same_share, given=given)
+        space = HypothesisSpace(slots, answer_noise=self._noise(), features=self.features, frame_groups=groups)
+        for q, r in self._answers:
+            space = space.answered(q, r)
+        self._seen = pool_decisions(space, self._seen_questions)
+        return space
 
     def _noise(self) -> float:
         base = self.learner if self.learner is not None else GoalLearner()
@@ -1070,16 +1121,17 @@ class AskingLearner:
             gain = self.space_.gain(question, dependence=self.dependence)
             cost = float((DEFAULT_COSTS if self.costs is None else self.costs)[question.kind])
             question = ScoredQuestion(question, gain, p_yes, cost, gain / cost)
-        before_choice, before_post = self._choice_, self._marginals_
-        self.space_ = self.space_.answered(question.question, reply)
+        # Before: each term's choice by name and posterior (the candidates may be refitted).
+        before = [(slot.candidates[c].name, float(m[c]))
+                  for slot, c, m in zip(self.space_.slots, self._choice_, self._marginals_)]
         self._answers.append((question.question, reply))
+        self.space_ = self._rebuilt()
         self._refresh()
         changes = []
-        for s, slot in enumerate(self.space_.slots):
-            b, a = before_choice[s], self._choice_[s]
-            pb, pa = float(before_post[s][b]), float(self._marginals_[s][a])
-            if b != a or abs(pa - pb) > 0.05:
-                changes.append(Change(slot.role, slot.percept, slot.candidates[b].name, slot.candidates[a].name, pb, pa))
+        for slot, (name, pb), a, m in zip(self.space_.slots, before, self._choice_, self._marginals_):
+            pa = float(m[a])
+            if name != slot.candidates[a].name or abs(pa - pb) > 0.05:
+                changes.append(Change(slot.role, slot.percept, name, slot.candidates[a].name, pb, pa))
         exchange = Exchange(question, reply, by, tuple(changes))
         self.exchanges_.append(exchange)
         return exchange

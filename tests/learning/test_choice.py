@@ -191,6 +191,39 @@ def test_an_expectation_is_sized_by_the_start_states_a_criterion_by_everything_s
     assert far_score("criterion", None).log_share == pytest.approx(math.log(16 / 42))
 
 
+def test_examples_from_answers_grow_the_fitted_candidates_which_pay_for_each_answer_they_grew_for(library):
+    # Two tea bags demonstrated, then two answers: tea bags 8.6 and 8.5 cm wide, beyond the
+    # concept's 7.5 +- 0.8 cm (a kind the library knew narrower than this task's).
+    learner = GoalLearner(percepts=PERCEPTS, library=library)
+    learner._validate_params()
+    learner._prepare()
+    X = np.array([[0.075], [0.076]])
+    Y = np.array([[0.086], [0.085]])
+    plain = {s.name: (s, m) for s, m in learner._choose("width", X, library.candidates("width"))}
+    grown = {s.name: (s, m) for s, m in learner._choose("width", X, library.candidates("width"), given=Y)}
+    surprise = math.log(RHO) - math.log1p(-RHO)
+    # The concept is a fixed region: its score is the demonstrations', whatever was answered
+    # (that it misses both answers is for the questions to weigh).
+    assert grown["teabag"][0].log_score == pytest.approx(plain["teabag"][0].log_score)
+    assert not grown["teabag"][1].membership(Y).any()
+    # Its extension, which the demonstrations alone did not call for, now holds every example;
+    # it predicted the demonstrations as the concept did, and had to grow for the first
+    # answer (beyond 8.3 cm) but not for the second (inside the box grown to 8.6 + 0.8 cm).
+    assert "teabag, extended" not in plain
+    ext, region = grown["teabag, extended"]
+    assert region.membership(np.vstack([X, Y])).all()
+    assert ext.log_score == pytest.approx(plain["teabag"][0].log_score + surprise)
+    # The new model is refitted to the demonstrations and the answers, and pays for the one
+    # answer its box of the two demonstrations did not hold.
+    new, model = grown["new model"]
+    assert model.membership(np.vstack([X, Y])).all()
+    assert new.log_score == pytest.approx(plain["new model"][0].log_score + surprise)
+    # In the other order, the 8.5 cm answer is beyond the box of the demonstrations too, and
+    # the 8.6 cm one inside the box grown to it: the same one growth.
+    again = {s.name: s for s, _ in learner._choose("width", X, library.candidates("width"), given=Y[::-1])}
+    assert again["teabag, extended"].log_score == pytest.approx(ext.log_score)
+
+
 def test_values_of_one_grounded_kind_choose_its_concept(library):
     ranked = _choose(library, [0.075, 0.0752, 0.0749])
     assert (ranked[0][0].kind, ranked[0][0].name) == ("concept", "teabag")

@@ -358,6 +358,39 @@ def test_done_makes_the_object_an_example_of_hE_and_of_the_criteria_the_task_doe
                        "reply": "done"}])
 
 
+def test_answers_beyond_every_candidate_grow_the_fitted_ones_and_two_that_agree_decide(library):
+    demos = make_demonstrations("T3", seed=6)
+    asker = AskingLearner(GoalLearner(library=library)).fit(demos[:2], task="T3")
+    shelf = asker.goal_.term(EXPECTATION, "shelf_location")
+    concept, region = shelf.concept_id, shelf.model
+    assert concept is not None
+    # Two green tea bags that lie on the shelf just beyond the concept's edge (1.2 and 0.8 cm
+    # along its second axis), each answered "it is already there".
+    teabag = next(b for b in demos[0].end.beliefs if b.truth == "green_teabag")
+
+    def beyond(k: int, by: float) -> Question:
+        values = dict(teabag.values)
+        values["shelf_location"] = region.mean_ + (region.tau_[1] + by) * region.components_[1]
+        return Question(LABEL, f"far{k}", values=values)
+
+    spots = [beyond(0, 0.012), beyond(1, 0.008)]
+    assert not region.membership(np.array([q.values["shelf_location"] for q in spots])).any()
+    # One such answer: the concept, which does not hold it, and its extension grown to it
+    # paid alike (the one for missing it, the other for having to grow), even.
+    asker.tell(spots[0], DONE, by="test")
+    ranked = {c.name: c.posterior for c in next(s for s in asker.selections_
+                                                if s.role == EXPECTATION and s.percept == "shelf_location").candidates}
+    extension = next(name for name in ranked if name.endswith(", extended") and name.startswith(shelf.label or concept))
+    assert ranked[extension] == pytest.approx(0.5, abs=0.01) and ranked[shelf.label or concept] == pytest.approx(0.5, abs=0.01)
+    # A second, inside the grown box: the extension holds both, and the goal's hE with it.
+    exchange = asker.tell(spots[1], DONE, by="test")
+    after = asker.goal_.term(EXPECTATION, "shelf_location")
+    assert after.concept_id is None and after.model.membership(
+        np.array([q.values["shelf_location"] for q in spots])).all()
+    assert [(c.percept, c.after) for c in exchange.changes if c.role == EXPECTATION] == [("shelf_location", extension)]
+    assert exchange.changes[0].posterior_after > 0.95
+
+
 def test_bad_parameters_and_files_are_refused_with_the_value():
     with pytest.raises(ValueError, match="min_gain=-1"):
         AskingLearner(min_gain=-1).fit([])
@@ -394,5 +427,11 @@ def test_candidates_that_decide_alike_are_one_hypothesis_to_ask_about():
     # Kept apart (share 0), the three stay, and a question splitting the two names would look
     # as informative as one about "wide".
     assert len(_merge_alike(scored, points, 0.0)) == 3
+    # An example a person gave in the sliver where the two names differ (8.005 cm: inside "book
+    # or marker" only) keeps them apart: which one holds it is what the answer said.
+    apart = _merge_alike(scored, points, 0.02, apart=np.array([[0.08005]]))
+    assert [s.name for s, _ in apart] == ["marker or book", "wide", "book or marker"]
+    assert [s.name for s, _ in _merge_alike(scored, points, 0.02, apart=np.array([[0.05]]))] == [
+        "marker or book", "wide"]
     with pytest.raises(ValueError, match="same_share=1.5"):
         AskingLearner(GoalLearner(library=ConceptLibrary()), same_share=1.5)._validate_params()
