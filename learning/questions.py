@@ -817,6 +817,41 @@ def pool_decisions(space: HypothesisSpace, pool: Sequence[Question]) -> list[tup
     return items
 
 
+def answered_examples(answers: Sequence[tuple[Question, str]], slots: Sequence[Slot]) -> dict[tuple[str, str], FloatArray]:
+    """Per (role, percept), the values the answers said are examples of that term, in the
+    order given: a "yes" label's for the criteria, a "yes" placement's for the expectations,
+    a "done"'s for the expectations and for the criteria on percepts the task does not change
+    (those hE does not model: where the object started is not where it lies)."""
+    changed = {slot.percept for slot in slots if slot.role == EXPECTATION}
+    out: dict[tuple[str, str], list[FloatArray]] = {}
+    for q, r in answers:
+        for slot in slots:
+            kind = LABEL if slot.role == CRITERION else PLACEMENT
+            done = slot.role == EXPECTATION or slot.percept not in changed
+            if slot.percept in q.values and ((r == YES and q.kind == kind) or (r == DONE and q.kind == LABEL and done)):
+                out.setdefault((slot.role, slot.percept), []).append(np.asarray(q.values[slot.percept], dtype=np.float64))
+    return {k: np.vstack([v.reshape(1, -1) for v in vs]) for k, vs in out.items()}
+
+
+def refitted(fitted: GoalLearner, given: Mapping[tuple[str, str], FloatArray], *, answer_noise: float) -> GoalLearner:
+    """A copy of a fitted learner whose candidates are fitted again on its demonstrations
+    with the examples `given` (per (role, percept)), each wrong with `answer_noise`.
+
+    A candidate fitted to the values (a concept's extension, the new model) stands for a
+    family: the region that grows to hold its examples. Fitted to the demonstrations alone,
+    no candidate could hold an object a person then said is one of the task's (a blue book
+    just beyond "left side of the table", answered "done"), and the answer would count
+    against every informative region however often it came. Fitted again with the answers'
+    examples, a family pays for each answer it had to grow for what a fixed region pays for
+    one it does not hold (`GoalLearner._choose`): one such answer leaves a concept and its
+    grown extension even, a second that the grown one holds decides for it."""
+    again = fitted.clone()
+    again._prepare()
+    again.task_, again.table_, again.analyses_ = fitted.task_, fitted.table_, fitted.analyses_
+    again.goal_, again.selections_ = again._fit_table(again.table_, given=given, answer_noise=answer_noise)
+    return again
+
+
 def learner_slots(
     fitted: GoalLearner, *, same_share: float, given: Mapping[tuple[str, str], FloatArray] | None = None,
 ) -> tuple[list[Slot], list[tuple[list[int], float]]]:
@@ -993,39 +1028,11 @@ class AskingLearner:
         self._refresh()
         return self
 
-    def _given(self) -> dict[tuple[str, str], FloatArray]:
-        """Per (role, percept), the values the answers so far said are examples of it."""
-        moved = self.space_.changed_percepts
-        out: dict[tuple[str, str], list[FloatArray]] = {}
-        for q, r in self._answers:
-            for slot in self.space_.slots:
-                kind = LABEL if slot.role == CRITERION else PLACEMENT
-                done = slot.role == EXPECTATION or slot.percept not in moved
-                if slot.percept in q.values and ((r == YES and q.kind == kind) or (r == DONE and q.kind == LABEL and done)):
-                    out.setdefault((slot.role, slot.percept), []).append(np.asarray(q.values[slot.percept], dtype=np.float64))
-        return {k: np.vstack([v.reshape(1, -1) for v in vs]) for k, vs in out.items()}
-
     def _rebuilt(self) -> "HypothesisSpace":
-        """The hypothesis space given every answer so far, its fitted candidates grown with
-        the examples the answers gave.
-
-        A candidate fitted to the values (a concept's extension, the new model) stands for
-        a family: the region that grows to hold its examples. Fitted to the demonstrations
-        alone, no candidate could hold an object a person then said is one of the task's
-        (a blue book just beyond "left side of the table", answered "done"), and the answer
-        would count against every informative region however often it came. So the
-        learner's candidates are fitted again with the answers' examples given, a family
-        paying for each answer it had to grow for what a fixed region pays for one it does
-        not hold (`GoalLearner._choose`): one such answer leaves a concept and its grown
-        family even, a second that the grown one holds decides for it. The answers are then
-        weighed on that space, in the order they came."""
-        given = self._given()
-        fitted = self.learner_
-        if given:
-            fitted = self.learner_.clone()
-            fitted._prepare()
-            fitted.task_, fitted.table_ = self.learner_.task_, self.learner_.table_
-            fitted.goal_, fitted.selections_ = fitted._fit_table(fitted.table_, given=given, answer_noise=self._noise())
+        """The hypothesis space given every answer so far, in the order they came, its
+        fitted candidates grown with the examples the answers gave (`refitted`)."""
+        given = answered_examples(self._answers, self.space_.slots)
+        fitted = refitted(self.learner_, given, answer_noise=self._noise()) if given else self.learner_
         slots, groups = learner_slots(fitted, same_share=self.same_share, given=given)
         space = HypothesisSpace(slots, answer_noise=self._noise(), features=self.features, frame_groups=groups)
         for q, r in self._answers:
@@ -1156,25 +1163,17 @@ class AskingLearner:
                               teachers=base.teachers)
         self.selections_ = selections
 
-    def _positives(self, slot: Slot) -> list[FloatArray]:
-        """The values a "yes" or a "done" said are examples of this slot's role."""
-        kind = LABEL if slot.role == CRITERION else PLACEMENT
-        done = slot.role == EXPECTATION or slot.percept not in self.space_.changed_percepts
-        return [q.values[slot.percept] for q, r in self._answers
-                if slot.percept in q.values and ((r == YES and q.kind == kind) or (r == DONE and done))]
-
     def _term(self, slot: Slot, c: int) -> GoalTerm:
-        """The term of candidate c, refined by the answered examples it holds."""
+        """The term of candidate c: a concept refined by the answered examples it holds (a
+        fitted candidate was fitted to hold them all: `refitted`)."""
         score, model = slot.candidates[c], slot.models[c]
-        held = [y for y in self._positives(slot) if model.membership(y.reshape(1, -1))[0]]
-        X = np.vstack([slot.values, *[y.reshape(1, -1) for y in held]]) if held else slot.values
         if score.kind == CONCEPT:
-            return GoalTerm(slot.percept, slot.role, model.pooled(X), score.concept_id, score.name)
+            examples = answered_examples(self._answers, self.space_.slots).get((slot.role, slot.percept))
+            held = examples[model.membership(examples).astype(bool)] if examples is not None else slot.values[:0]
+            return GoalTerm(slot.percept, slot.role, model.pooled(np.vstack([slot.values, held])), score.concept_id,
+                            score.name)
         if score.kind == GENERAL:
             return GoalTerm(slot.percept, slot.role, model, score.concept_id, score.name)
-        if score.kind == NEW and held:
-            return GoalTerm(slot.percept, slot.role, self.learner_._new_model(slot.percept, X))
-        assert score.kind in (NEW, EXTENSION)
         return GoalTerm(slot.percept, slot.role, model)
 
     def provenance(self) -> list[dict[str, Any]]:
