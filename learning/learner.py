@@ -453,7 +453,6 @@ class GoalLearner:
         person's answers, `AskingLearner`, in the order they came, each wrong with the
         chance `answer_noise`), which the fitted candidates (extensions, the new model) and
         the general concept are grown to hold (`_choose`)."""
-        grow = {"answer_noise": self.outlier_share if answer_noise is None else answer_noise}
         n = len(table)
         values = self._role_values(table)
         self._scored: dict[tuple[str, str], list[tuple[CandidateScore, PerceptModel]]] = {}
@@ -466,14 +465,14 @@ class GoalLearner:
                           for name, (X, _) in values[role].items()}
             else:
                 chosen = self._choose_role(role, values[role], given={
-                    p: v for (r, p), v in (given or {}).items() if r == role}, **grow)
+                    p: v for (r, p), v in (given or {}).items() if r == role}, answer_noise=answer_noise)
             for name in values[role]:
                 term, sel = chosen[name]
                 terms[role].append(term)
                 selections.append(sel)
         if not (self.paper or self.library is None) and self.choice_sets:
             terms[CRITERION], selections = self._choose_places(table, values[CRITERION], terms, selections,
-                                                               given=given, **grow)
+                                                               given=given, answer_noise=answer_noise)
         teachers = tuple(sorted({a.teacher for a in table.analyses if a.teacher}))
         goal = TaskGoal(self.task_, tuple(terms[CRITERION]), tuple(terms[EXPECTATION]), n_demonstrations=n,
                         teachers=teachers)

@@ -1025,20 +1025,21 @@ class AskingLearner:
             for k, b in enumerate(b for a in self.learner_.analyses_ if a.accepted and a.demonstration is not None
                                   for state in (a.demonstration.start, a.demonstration.end) for b in state.beliefs)]
         self._seen = pool_decisions(self.space_, self._seen_questions)
+        self._examples: dict[tuple[str, str], FloatArray] = {}
         self._refresh()
         return self
 
-    def _rebuilt(self) -> "HypothesisSpace":
+    def _rebuild(self) -> None:
         """The hypothesis space given every answer so far, in the order they came, its
         fitted candidates grown with the examples the answers gave (`refitted`)."""
-        given = answered_examples(self._answers, self.space_.slots)
-        fitted = refitted(self.learner_, given, answer_noise=self._noise()) if given else self.learner_
-        slots, groups = learner_slots(fitted, same_share=self.same_share, given=given)
+        self._examples = answered_examples(self._answers, self.space_.slots)
+        fitted = refitted(self.learner_, self._examples, answer_noise=self._noise()) if self._examples else self.learner_
+        slots, groups = learner_slots(fitted, same_share=self.same_share, given=self._examples)
         space = HypothesisSpace(slots, answer_noise=self._noise(), features=self.features, frame_groups=groups)
         for q, r in self._answers:
             space = space.answered(q, r)
+        self.space_ = space
         self._seen = pool_decisions(space, self._seen_questions)
-        return space
 
     def _noise(self) -> float:
         base = self.learner if self.learner is not None else GoalLearner()
@@ -1132,7 +1133,7 @@ class AskingLearner:
         before = [(slot.candidates[c].name, float(m[c]))
                   for slot, c, m in zip(self.space_.slots, self._choice_, self._marginals_)]
         self._answers.append((question.question, reply))
-        self.space_ = self._rebuilt()
+        self._rebuild()
         self._refresh()
         changes = []
         for slot, (name, pb), a, m in zip(self.space_.slots, before, self._choice_, self._marginals_):
@@ -1168,7 +1169,7 @@ class AskingLearner:
         fitted candidate was fitted to hold them all: `refitted`)."""
         score, model = slot.candidates[c], slot.models[c]
         if score.kind == CONCEPT:
-            examples = answered_examples(self._answers, self.space_.slots).get((slot.role, slot.percept))
+            examples = self._examples.get((slot.role, slot.percept))
             held = examples[model.membership(examples).astype(bool)] if examples is not None else slot.values[:0]
             return GoalTerm(slot.percept, slot.role, model.pooled(np.vstack([slot.values, held])), score.concept_id,
                             score.name)
