@@ -66,7 +66,12 @@ what to ask about: weak sampling):
   joint's: P(answer | h) over joint hypotheses, kept exactly as bits of a state that each
   slot's candidates AND into (an answer's factor is a function of the state), summed or
   maximised slot by slot; beyond `MAX_COUPLED_BITS` bits they are folded into the slots'
-  marginals.
+  marginals;
+- the candidates fitted to the values (a concept's extension, the new model) are fitted
+  again after each answer with the examples the answers gave, and every answer weighed
+  again on them (`refitted`): a family that had to grow for an answer pays for it what a
+  fixed region pays for missing it, so two answers beyond a concept that agree decide for
+  its extension.
 
 A "done" refines a "no": the information it brings is at least that of the yes/no answer
 (the binary answer is a function of it), so a question's gain is counted on yes against
@@ -74,8 +79,8 @@ not-yes, a lower bound on what it is worth.
 
 The goal is the most probable joint hypothesis (the learner's own choice when no question
 was answered). A chosen concept is refined by the answered examples it holds, as by the
-demonstrations' values, and a new model refitted to them; an example the chosen region
-does not hold is, by that choice, one of the wrong answers the noise allows.
+demonstrations' values; an extension or a new model holds them all; an example a chosen
+concept does not hold is, by that choice, one of the wrong answers the noise allows.
 """
 
 import dataclasses
