@@ -455,6 +455,7 @@ class GoalLearner:
         the general concept are grown to hold (`_choose`)."""
         n = len(table)
         values = self._role_values(table)
+        examples = {role: {p: v for (r, p), v in (given or {}).items() if r == role} for role in ROLES}
         self._scored: dict[tuple[str, str], list[tuple[CandidateScore, PerceptModel]]] = {}
         self._frame_choices: list[FrameChoice] = []
         terms: dict[str, list[GoalTerm]] = {CRITERION: [], EXPECTATION: []}
@@ -464,15 +465,14 @@ class GoalLearner:
                 chosen = {name: self._paper_term(name, role, self._canonical(X, None)[0], self._candidates.get(name, []))
                           for name, (X, _) in values[role].items()}
             else:
-                chosen = self._choose_role(role, values[role], given={
-                    p: v for (r, p), v in (given or {}).items() if r == role}, answer_noise=answer_noise)
+                chosen = self._choose_role(role, values[role], given=examples[role], answer_noise=answer_noise)
             for name in values[role]:
                 term, sel = chosen[name]
                 terms[role].append(term)
                 selections.append(sel)
         if not (self.paper or self.library is None) and self.choice_sets:
             terms[CRITERION], selections = self._choose_places(table, values[CRITERION], terms, selections,
-                                                               given=given, answer_noise=answer_noise)
+                                                               given=examples[CRITERION], answer_noise=answer_noise)
         teachers = tuple(sorted({a.teacher for a in table.analyses if a.teacher}))
         goal = TaskGoal(self.task_, tuple(terms[CRITERION]), tuple(terms[EXPECTATION]), n_demonstrations=n,
                         teachers=teachers)
@@ -502,7 +502,7 @@ class GoalLearner:
         terms: dict[str, list[GoalTerm]],
         selections: list[Selection],
         *,
-        given: Mapping[tuple[str, str], npt.NDArray[np.float64]] | None = None,
+        given: Mapping[str, npt.NDArray[np.float64]] | None = None,
         answer_noise: float | None = None,
     ) -> tuple[list[GoalTerm], list[Selection]]:
         """hC's place chosen again, each candidate sized by the objects the teachers chose
@@ -540,9 +540,7 @@ class GoalLearner:
         sets = {p: ChoiceSets.of(choices[p]) for p in place_values}
         self._frame_choices = [g for g in self._frame_choices
                                if not (g.role == CRITERION and set(g.percepts) <= places)]
-        again = self._choose_role(CRITERION, place_values, choice_sets=sets,
-                                  given={p: v for (r, p), v in (given or {}).items() if r == CRITERION},
-                                  answer_noise=answer_noise)
+        again = self._choose_role(CRITERION, place_values, choice_sets=sets, given=given, answer_noise=answer_noise)
         criteria = [again[t.percept][0] if t.percept in again else t for t in terms[CRITERION]]
         selections = [again[s.percept][1] if s.role == CRITERION and s.percept in again else s for s in selections]
         return criteria, selections
