@@ -626,12 +626,14 @@ class GoalLearner:
         choice_sets: ChoiceSets | None = None,
         given: npt.NDArray[np.float64] | None = None,
         answer_noise: float | None = None,
+        general: Concept | None = None,
     ) -> list[tuple[CandidateScore, PerceptModel]]:
         """Every candidate for the values X, scored and ranked (best first), each with the
         model it would use; the sizes are shares of `reference` (the library's observed
         values for the role, an expectation's of the start states alone; default: all of them)
         and X, or, given `choice_sets` (one per value of X, in its order), each value's
-        share of its demonstration's choices.
+        share of its demonstration's choices. `general` is the percept's general concept
+        (default: the learner's library's).
 
         For an expectation, `before` holds the changed objects' start values: a teacher
         moves an object that does not satisfy the task yet, so a region that held an
@@ -695,7 +697,7 @@ class GoalLearner:
                     + grown_by(lambda V, m=concept.model: m.extended(V, pad=eps)), 0.0, 1.0,
                     seen.model_log_share(grown), extends=concept.id,
                 ), grown))
-        general = self._general.get(percept)
+        general = general if general is not None else self._general.get(percept)
         if general is not None:
             outside = ~general.model.membership(examples).astype(bool)
             model = general.model.extended(examples[outside], pad=eps) if outside.any() else general.model
@@ -800,7 +802,7 @@ class GoalLearner:
         # seen, this task's scenes included.
         shown = [a.demonstration for a in self.analyses_ if a.demonstration is not None]
         library.observe([d.start for d in shown], [d.end for d in shown])
-        elsewhere = set() if self.paper else self._other_frames(library)
+        elsewhere = set() if self.paper else self._other_frames(library) | self._explained_by_any(library)
 
         def grounded(term: GoalTerm) -> GoalTerm:
             if (term.role, term.percept) in elsewhere:
@@ -856,6 +858,31 @@ class GoalLearner:
                     score[p] = next(s.log_score for s, _ in rows if s.kind == NEW)
                 best = max(members, key=lambda p: (round(score[p], 9), -members.index(p)))
                 out |= {(role, p) for p in members if p != best}
+        return out
+
+    def _explained_by_any(self, library: ConceptLibrary) -> set[tuple[str, str]]:
+        """(role, percept) of the continuous terms that are not grounded because the
+        percept's general concept explains their values at least as well as their new model
+        does (the learner's score, sizes measured on what the library has seen).
+
+        A task learned without a library models every percept, those that did not matter to
+        it too: T1's markers come in three colours, and a region of their hues, grounded,
+        is a concept that holds nine in ten of the objects seen, which a later task's values
+        fall inside by chance and which rejects only the colours T1 did not show
+        (docs/learner.md, "What a first task grounds"). The goal keeps the term as learned;
+        it only does not become a concept. A task learned with a library chose among the
+        general concept and a new model already."""
+        values = self._role_values(self.table_)
+        out: set[tuple[str, str]] = set()
+        for t in (*self.goal_.criteria, *self.goal_.expectations):
+            general = library.general(t.percept)
+            if t.concept_id is not None or t.percept not in values[t.role] or general is None:
+                continue
+            X, before = self._canonical(*values[t.role][t.percept])
+            rows = self._choose(t.percept, X, [], before=before, reference=library.reference_for(t.role, t.percept),
+                                general=general)
+            if rows[0][0].kind == GENERAL:
+                out.add((t.role, t.percept))
         return out
 
     def summary(self) -> str:

@@ -110,9 +110,12 @@ def test_a_good_teach_writes_goal_summary_and_library(tmp_path, dataset_file, ca
                  "--out", str(tmp_path / "out"), "--no-transfer"])
     assert code == 0
     goal = json.loads((tmp_path / "out" / "goal_T1.json").read_text())
-    # Every term is grounded but, in each role, the place in the frame it is not grounded in.
+    # Every term is grounded but the place in the frame it is not grounded in (hE's) and what
+    # "any" explains as well: T1's markers come in every colour and start anywhere.
     terms = goal["criteria"] + goal["expectations"]
-    assert len(ConceptLibrary.load(library)) == sum(t["concept_id"] is not None for t in terms) == len(terms) - 2
+    assert len(ConceptLibrary.load(library)) == sum(t["concept_id"] is not None for t in terms)
+    assert {(t["role"], t["percept"]) for t in terms if t["concept_id"] is None} == {
+        ("criterion", "hue"), ("criterion", "location"), ("criterion", "shelf_location"), ("expectation", "location")}
     assert goal["format"] == "grounded-goals.goal" and goal["n_demonstrations"] == 4
     assert GoalLearner().clone() is not None
 

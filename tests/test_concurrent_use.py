@@ -146,10 +146,11 @@ def test_four_teach_processes_into_one_library_keep_every_tasks_concepts(tmp_pat
         assert sorted(named) == sorted(grouped[task])
         goal = json.loads(goal_path.read_text())
         terms = goal["criteria"] + goal["expectations"]
-        # A place is grounded in one frame per role (docs/learner.md, "One place, one frame").
-        ungrounded = [(t["role"], t["percept"]) for t in terms if t["concept_id"] is None]
-        assert sorted(r for r, _ in ungrounded) == ["criterion", "expectation"], ungrounded
-        assert {p for _, p in ungrounded} <= {"location", "shelf_location"}
+        # A place is grounded in at most one frame per role (docs/learner.md, "One place, one
+        # frame"; none where "any" explains it as well, "What a first task grounds").
+        places = [(t["role"], t["percept"]) for t in terms
+                  if t["concept_id"] is not None and t["percept"] in ("location", "shelf_location")]
+        assert len(places) == len({r for r, _ in places}), places
         for term in (t for t in terms if t["concept_id"] is not None):
             concept = lib[term["concept_id"]]
             assert concept.task == task and concept.base_percept == term["percept"]

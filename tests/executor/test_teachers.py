@@ -122,12 +122,13 @@ def test_teaching_grounds_labelled_concepts(scenario, recorder, tmp_path):
     result = teach_task("T1", scenario=scenario, seed=1, library=library, transfer=False, teacher_names=["ann"],
                         per_teacher=3, recorder=recorder, cache_dir=None)
     assert result.goal.n_demonstrations >= 2
-    # Every term becomes a concept but, in each role, the place in the frame it is not
-    # grounded in (docs/learner.md, "One place, one frame").
+    # Every term becomes a concept but hE's place in the frame it is not grounded in
+    # (docs/learner.md, "One place, one frame") and where the markers start, anywhere on the
+    # table, which "any" explains as well in both frames ("What a first task grounds").
     kept = [(t.role, t.percept) for t in (*result.goal.criteria, *result.goal.expectations) if t.concept_id is None]
-    assert sorted(r for r, _ in kept) == ["criterion", "expectation"]
-    assert {p for _, p in kept} <= {"location", "shelf_location"}
-    assert len(result.new_concepts) == len(result.goal.criteria) + len(result.goal.expectations) - 2
+    assert sorted(kept)[:2] == [("criterion", "location"), ("criterion", "shelf_location")]
+    assert len(kept) == 3 and kept[2][0] == "expectation" and kept[2][1] in ("location", "shelf_location")
+    assert len(result.new_concepts) == len(result.goal.criteria) + len(result.goal.expectations) - 3
     labels = {(c.base_percept, c.role): c.auto_label for c in result.new_concepts}
     assert labels[("width", "criterion")] == "marker"
     place = next(p for p in ("location", "shelf_location") if (p, "expectation") in labels)

@@ -66,7 +66,10 @@ def library() -> ConceptLibrary:
 
 
 def test_grounding_makes_one_concept_per_continuous_model(library):
-    assert len(library) == 6  # per task: colour and location criteria, location expectation
+    # Per task the colour criterion and the location expectation; where the objects start
+    # (anywhere in one band) is explained as well by "anywhere", and is not grounded.
+    assert len(library) == 4
+    assert {(c.role, c.base_percept) for c in library} == {("criterion", "colour"), ("expectation", "location")}
     by = {(c.task, c.role, c.base_percept): c for c in library}
     assert by[("A", "expectation", "location")].model.mean_ == pytest.approx([0.55, 0.25], abs=0.02)
     assert by[("B", "criterion", "colour")].model.mean_ == pytest.approx(COLOURS["blue"], abs=0.01)
@@ -124,10 +127,14 @@ def test_fallback_when_no_concept_explains_the_data(library):
     assert not sel["expectation", "location"].fallback
     before = len(library)
     new = learner.ground(library)
-    assert [(c.base_percept, c.role) for c in new] == [("colour", "criterion")] and len(library) == before + 1
+    # The paper's rule grounds every continuous term: the colour, and where the objects
+    # start, which no concept of the library models.
+    assert [(c.base_percept, c.role) for c in new] == [("colour", "criterion"), ("location", "criterion")]
+    assert len(library) == before + 2
     assert learner.goal_.term("criterion", "colour").concept_id == new[0].id
     assert "G" in library[learner.goal_.term("expectation", "location").concept_id].used_by
-    library.remove(new[0].id)
+    for concept in new:
+        library.remove(concept.id)
 
 
 def test_general_concept_serves_when_the_values_span_several_concepts(library):
@@ -420,6 +427,32 @@ def test_a_first_task_grounds_each_place_in_one_frame_and_keeps_its_goal():
     chosen = {s.percept: s for s in ours_t4.selections_ if s.role == "expectation"}
     right = next(c for c in ours if (c.role, c.base_percept) == ("expectation", "location"))
     assert chosen["location"].chosen == right.id and chosen["shelf_location"].kind == GENERAL
+
+
+def test_a_first_task_grounds_no_concept_of_what_its_values_do_not_tell_from_any():
+    from learning.synthetic import make_demonstrations as synthetic
+
+    library, papers = ConceptLibrary(), ConceptLibrary()
+    learner = GoalLearner().fit(synthetic("T1", seed=1))
+    goal_before = learner.goal_.to_json()
+    grounded = {(c.role, c.base_percept) for c in learner.ground(library)}
+    # T1's markers come in every colour and start anywhere on the table: the general concept
+    # explains their hues and start places better than a model of them, so neither becomes a
+    # concept; the kind and the shelf do.
+    assert ("criterion", "hue") not in grounded
+    assert not grounded & {("criterion", "location"), ("criterion", "shelf_location")}
+    assert {("criterion", p) for p in ("width", "height", "corners", "area")} | {("expectation", "shelf_location")} \
+        == grounded
+    # The goal is the one learned: every term and model as before, the hue a continuous model.
+    after = learner.goal_.to_json()
+    for role in ("criteria", "expectations"):
+        assert [t["model"] for t in after[role]] == [t["model"] for t in goal_before[role]]
+    assert next(t for t in learner.goal_.criteria if t.percept == "hue").concept_id is None
+    # The paper's rule grounds every term; T2's green tea bags ground "green".
+    GoalLearner(paper=True).fit(synthetic("T1", seed=1)).ground(papers)
+    assert ("criterion", "hue") in {(c.role, c.base_percept) for c in papers}
+    t2 = GoalLearner().fit(synthetic("T2", seed=2))
+    assert ("criterion", "hue") in {(c.role, c.base_percept) for c in t2.ground(library)}
 
 
 def test_a_place_that_set_the_moved_objects_apart_from_none_of_the_others_is_not_learned():

@@ -270,7 +270,10 @@ def _asked_about_t3(library, *, answer_noise, wrong_every):
         if q.kind == LABEL:
             truth = q.label == "green_teabag" and _synthetic_t3_truth(q.values)
         else:
-            truth = q.subject == "location" or (q.role == CRITERION and q.subject in ("colour", "shape"))
+            # Where a green tea bag starts does not decide whether it is moved (from the table
+            # to the shelf, what is not on the shelf is on the table); where it ends does.
+            truth = (q.role == EXPECTATION and q.subject == "location") or (
+                q.role == CRITERION and q.subject in ("colour", "shape"))
         reply = YES if truth else NO
         if wrong_every and k % wrong_every == 4:
             reply, wrong = (NO if reply == YES else YES), wrong + 1
@@ -286,10 +289,10 @@ def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library)
              for s in AskingLearner(GoalLearner(library=library)).fit(make_demonstrations("T3", seed=6)[:2],
                                                                       task="T3").selections_}
     _, _, right, right_kinds = _asked_about_t3(library, answer_noise=0.1, wrong_every=0)
-    # Every term a grounded concept, but where the objects are: in each role one frame
-    # models the place ("on the table" where they start, "on the shelf" where they end),
-    # the other is "any".
-    place = {(CRITERION, "location"): CONCEPT, (CRITERION, "shelf_location"): GENERAL,
+    # Every term a grounded concept, but where the objects are: they start anywhere (T1's
+    # start places were not told from "anywhere", so no concept was made of them), and one
+    # frame models where they end ("on the shelf"), the other is "any".
+    place = {(CRITERION, "location"): GENERAL, (CRITERION, "shelf_location"): GENERAL,
              (EXPECTATION, "location"): GENERAL, (EXPECTATION, "shelf_location"): CONCEPT}
     assert right_kinds == {**{key: CONCEPT for key in right_kinds}, **place}
     # One answer in ten wrong, three in all, one of them a "yes" about an object that is no
