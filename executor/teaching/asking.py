@@ -38,7 +38,7 @@ from executor.teaching.teachers import TeacherSet
 from executor.teaching.teaching import TeachResult, _relabel
 from executor.world.camera import make_perceiver
 from executor.world.layout import LayoutError, sample_layout
-from executor.world.scenario import Scenario
+from executor.world.scenario import Scenario, TaskSpec
 from executor.world.tasks import (
     ObjectTruth,
     ShelfPose,
@@ -237,8 +237,9 @@ def true_answer(question: Question, scene: QuestionScene, scenario: Scenario, ta
     done; "done" when it qualifies and already rests in the target; no otherwise.
     Placement: the spot lies in the task's target region. Feature: the criteria's shape
     matters when the task names kinds, the colour when it names colours, where an object is
-    always; of the expectations, only where it ends. An object perception saw but that is
-    no one object (no truth) gets "skip".
+    unless every object not yet in the target lies at the source (`_source_matters`); of
+    the expectations, only where it ends. An object perception saw but that is no one object
+    (no truth) gets "skip".
     """
     spec = scenario.tasks[task]
     if question.kind == LABEL:
@@ -255,10 +256,18 @@ def true_answer(question: Question, scene: QuestionScene, scenario: Scenario, ta
     percepts = set(question.percepts)
     if question.role == CRITERION:
         matters = (bool(spec.kinds) and bool(percepts & set(_KIND_PERCEPTS))) or (
-            bool(spec.colours) and bool(percepts & set(_COLOUR_PERCEPTS))) or bool(percepts & set(_PLACE_PERCEPTS))
+            bool(spec.colours) and bool(percepts & set(_COLOUR_PERCEPTS))) or (
+            _source_matters(spec) and bool(percepts & set(_PLACE_PERCEPTS)))
     else:
         matters = bool(percepts & set(_PLACE_PERCEPTS))
     return YES if matters else NO
+
+
+def _source_matters(spec: TaskSpec) -> bool:
+    """Whether where an object starts decides if it is to be moved: not when every object
+    not yet in the target lies at the source (from the table to the shelf: what is not on
+    the shelf is on the table, and what is on it is done)."""
+    return not (spec.source == "table" and spec.target == "shelf_top")
 
 
 @dataclasses.dataclass

@@ -73,6 +73,11 @@ def test_the_simulated_teacher_answers_from_the_true_predicate(scenario):
     # T4, tea bags of any colour from the table to its right side.
     assert features == {(CRITERION, "colour"): NO, (CRITERION, "shape"): YES, (CRITERION, "location"): YES,
                         (EXPECTATION, "colour"): NO, (EXPECTATION, "shape"): NO, (EXPECTATION, "location"): YES}
+    # Where an object starts matters to T4 (a tea bag on the shelf is not to be moved) and to
+    # T5 (from the shelf), not to T3: from the table to the shelf, every green tea bag not yet
+    # on the shelf is on the table.
+    place = Question(FEATURE, "location", percepts=("location", "shelf_location"))
+    assert [true_answer(place, scene, scenario, t) for t in ("T3", "T4", "T5")] == [NO, YES, YES]
     # An object perception saw but that is no one object is skipped.
     assert true_answer(Question(LABEL, "b9", values={"width": [0.07]}), scene, scenario, "T4") == SKIP
     # Wrong at the rate set, from its seed: one draw per question.
