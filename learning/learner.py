@@ -783,9 +783,12 @@ class GoalLearner:
     def ground(self, library: ConceptLibrary | None = None) -> list[Concept]:
         """Ground the goal's continuous models into `library` (default: the learner's).
 
-        Every term that fell back to a continuous model becomes a new concept; concepts the
-        goal used record this task in `used_by`; the beliefs of every demonstration join
-        the library's observed values. `goal_` is updated to refer to the new concepts.
+        Every term that fell back to a continuous model becomes a new concept (of a task
+        learned without a library, but for each role's place in the frames it is not grounded
+        in and the terms the general concept explains as well: `_other_frames`,
+        `_explained_by_any`); concepts the goal used record this task in `used_by`; the
+        beliefs of every demonstration join the library's observed values. `goal_` is
+        updated to refer to the new concepts.
 
         Returns:
             The new concepts.
@@ -802,7 +805,10 @@ class GoalLearner:
         # seen, this task's scenes included.
         shown = [a.demonstration for a in self.analyses_ if a.demonstration is not None]
         library.observe([d.start for d in shown], [d.end for d in shown])
-        elsewhere = set() if self.paper else self._other_frames(library) | self._explained_by_any(library)
+        elsewhere = set()
+        if not self.paper:
+            # A task learned with a library weighed the general concept in its choice already.
+            elsewhere = self._other_frames(library) | (self._explained_by_any(library) if self.library is None else set())
 
         def grounded(term: GoalTerm) -> GoalTerm:
             if (term.role, term.percept) in elsewhere:
@@ -870,8 +876,7 @@ class GoalLearner:
         is a concept that holds nine in ten of the objects seen, which a later task's values
         fall inside by chance and which rejects only the colours T1 did not show
         (docs/learner.md, "What a first task grounds"). The goal keeps the term as learned;
-        it only does not become a concept. A task learned with a library chose among the
-        general concept and a new model already."""
+        it only does not become a concept."""
         values = self._role_values(self.table_)
         out: set[tuple[str, str]] = set()
         for t in (*self.goal_.criteria, *self.goal_.expectations):
