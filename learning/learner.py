@@ -805,10 +805,12 @@ class GoalLearner:
         # seen, this task's scenes included.
         shown = [a.demonstration for a in self.analyses_ if a.demonstration is not None]
         library.observe([d.start for d in shown], [d.end for d in shown])
-        elsewhere = set()
-        if not self.paper:
-            # A task learned with a library weighed the general concept in its choice already.
-            elsewhere = self._other_frames(library) | (self._explained_by_any(library) if self.library is None else set())
+        elsewhere: set[tuple[str, str]] = set()
+        if not self.paper and self.library is None:
+            # A task learned with a library models a place in one frame, and weighed the
+            # general concept in its choice already.
+            scores = self._first_task_scores(library)
+            elsewhere = self._other_frames(scores) | self._explained_by_any(scores)
 
         def grounded(term: GoalTerm) -> GoalTerm:
             if (term.role, term.percept) in elsewhere:
@@ -836,9 +838,24 @@ class GoalLearner:
         self.goal_ = dataclasses.replace(self.goal_, criteria=criteria, expectations=expectations)
         return new
 
-    def _other_frames(self, library: ConceptLibrary) -> set[tuple[str, str]]:
+    def _first_task_scores(self, library: ConceptLibrary) -> dict[tuple[str, str], list[CandidateScore]]:
+        """Per (role, percept) of a continuous term, its new model and the percept's general
+        concept scored on the term's values, best first (the learner's score, sizes measured
+        on what the library has seen, this task's scenes included): what decides which of a
+        task's terms become concepts when it was learned without a library."""
+        values = self._role_values(self.table_)
+        out: dict[tuple[str, str], list[CandidateScore]] = {}
+        for t in (*self.goal_.criteria, *self.goal_.expectations):
+            if t.concept_id is None and t.percept in values[t.role]:
+                X, before = self._canonical(*values[t.role][t.percept])
+                rows = self._choose(t.percept, X, [], before=before, reference=library.reference_for(t.role, t.percept),
+                                    general=library.general(t.percept))
+                out[t.role, t.percept] = [score for score, _ in rows]
+        return out
+
+    def _other_frames(self, scores: Mapping[tuple[str, str], list[CandidateScore]]) -> set[tuple[str, str]]:
         """(role, percept) of the continuous terms that are not grounded because their place
-        is grounded in another frame.
+        is grounded in another frame (`scores`: `_first_task_scores`).
 
         A task learned without a library (the first tasks) models where an object is in
         every frame, each a continuous model of the same places. Grounded in every frame,
@@ -847,29 +864,23 @@ class GoalLearner:
         source task's spots as the shelf happened to stand, and take the smaller
         (docs/learner.md, "One place, one frame"). So, as a task learned with a library
         does, the place is grounded in one frame per role: the one whose new model predicts
-        the values best (the learner's score, sizes measured on what the library has seen);
-        the goal keeps its other terms as they were learned."""
-        values = self._role_values(self.table_)
-        terms = {(t.role, t.percept) for t in (*self.goal_.criteria, *self.goal_.expectations) if t.concept_id is None}
+        the values best; the goal keeps its other terms as they were learned."""
         out: set[tuple[str, str]] = set()
         for role in ROLES:
             for group in self._frame_groups():
-                members = [p for p in group if (role, p) in terms and p in values[role]]
+                members = [p for p in group if (role, p) in scores]
                 if len(members) < 2:
                     continue
-                score = {}
-                for p in members:
-                    X, before = self._canonical(*values[role][p])
-                    rows = self._choose(p, X, [], before=before, reference=library.reference_for(role, p))
-                    score[p] = next(s.log_score for s, _ in rows if s.kind == NEW)
-                best = max(members, key=lambda p: (round(score[p], 9), -members.index(p)))
+                new = {p: next(s.log_score for s in scores[role, p] if s.kind == NEW) for p in members}
+                best = max(members, key=lambda p: (round(new[p], 9), -members.index(p)))
                 out |= {(role, p) for p in members if p != best}
         return out
 
-    def _explained_by_any(self, library: ConceptLibrary) -> set[tuple[str, str]]:
+    @staticmethod
+    def _explained_by_any(scores: Mapping[tuple[str, str], list[CandidateScore]]) -> set[tuple[str, str]]:
         """(role, percept) of the continuous terms that are not grounded because the
         percept's general concept explains their values at least as well as their new model
-        does (the learner's score, sizes measured on what the library has seen).
+        does (`scores`: `_first_task_scores`).
 
         A task learned without a library models every percept, those that did not matter to
         it too: T1's markers come in three colours, and a region of their hues, grounded,
@@ -877,18 +888,7 @@ class GoalLearner:
         fall inside by chance and which rejects only the colours T1 did not show
         (docs/learner.md, "What a first task grounds"). The goal keeps the term as learned;
         it only does not become a concept."""
-        values = self._role_values(self.table_)
-        out: set[tuple[str, str]] = set()
-        for t in (*self.goal_.criteria, *self.goal_.expectations):
-            general = library.general(t.percept)
-            if t.concept_id is not None or t.percept not in values[t.role] or general is None:
-                continue
-            X, before = self._canonical(*values[t.role][t.percept])
-            rows = self._choose(t.percept, X, [], before=before, reference=library.reference_for(t.role, t.percept),
-                                general=general)
-            if rows[0][0].kind == GENERAL:
-                out.add((t.role, t.percept))
-        return out
+        return {key for key, ranked in scores.items() if ranked[0].kind == GENERAL}
 
     def summary(self) -> str:
         """The learned goal, each term with the concept chosen, its posterior and the
