@@ -303,6 +303,9 @@ class GoalLearner:
         selections_: how each percept of C and E was modelled, with ranked candidates.
         table_: the usable demonstrations stacked per percept.
         task_: the task's name.
+
+    Attributes (after `ground`):
+        held_back_: (role, percept) -> why that continuous term did not become a concept.
     """
 
     def __init__(
@@ -788,7 +791,8 @@ class GoalLearner:
         in and the terms the general concept explains as well: `_other_frames`,
         `_explained_by_any`); concepts the goal used record this task in `used_by`; the
         beliefs of every demonstration join the library's observed values. `goal_` is
-        updated to refer to the new concepts.
+        updated to refer to the new concepts; `held_back_` says, per (role, percept) of a
+        continuous term that did not become a concept, why.
 
         Returns:
             The new concepts.
@@ -805,12 +809,15 @@ class GoalLearner:
         # seen, this task's scenes included.
         shown = [a.demonstration for a in self.analyses_ if a.demonstration is not None]
         library.observe([d.start for d in shown], [d.end for d in shown])
-        elsewhere: set[tuple[str, str]] = set()
+        self.held_back_: dict[tuple[str, str], str] = {}
         if not self.paper and self.library is None:
             # A task learned with a library models a place in one frame, and weighed the
             # general concept in its choice already.
             scores = self._first_task_scores(library)
-            elsewhere = self._other_frames(scores) | self._explained_by_any(scores)
+            self.held_back_ = {key: "its place is grounded in another frame" for key in self._other_frames(scores)}
+            self.held_back_.update({key: f"{scores[key][0].name!r} explains its values as well"
+                                    for key in self._explained_by_any(scores)})
+        elsewhere = set(self.held_back_)
 
         def grounded(term: GoalTerm) -> GoalTerm:
             if (term.role, term.percept) in elsewhere:

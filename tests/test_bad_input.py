@@ -116,6 +116,9 @@ def test_a_good_teach_writes_goal_summary_and_library(tmp_path, dataset_file, ca
     assert len(ConceptLibrary.load(library)) == sum(t["concept_id"] is not None for t in terms)
     assert {(t["role"], t["percept"]) for t in terms if t["concept_id"] is None} == {
         ("criterion", "hue"), ("criterion", "location"), ("criterion", "shelf_location"), ("expectation", "location")}
+    summary = (tmp_path / "out" / "summary_T1.txt").read_text()
+    assert "not grounded: hue (criterion: 'any colour' explains its values as well)" in summary
+    assert "location (expectation: its place is grounded in another frame)" in summary
     assert goal["format"] == "grounded-goals.goal" and goal["n_demonstrations"] == 4
     assert GoalLearner().clone() is not None
 

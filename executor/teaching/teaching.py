@@ -169,6 +169,10 @@ def write_teaching(result: TeachResult, out: str | os.PathLike) -> dict[str, Pat
         lines += [f"    - {d.id}: {d.reason}" for d in result.dataset.dropped]
     if result.new_concepts:
         lines.append("  new concepts: " + ", ".join(f"{c.id} {c.name!r} ({c.base_percept})" for c in result.new_concepts))
+    held_back = getattr(result.learner, "held_back_", {})  # set when the task was grounded
+    if held_back:
+        lines.append("  not grounded: " + ", ".join(f"{percept} ({role}: {why})"
+                                                    for (role, percept), why in sorted(held_back.items())))
     summary_path = write_text_atomic(out / f"summary_{result.task}.txt", "\n".join(lines) + "\n")
     return {"goal": goal_path, "summary": summary_path}
 

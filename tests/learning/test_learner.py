@@ -443,6 +443,10 @@ def test_a_first_task_grounds_no_concept_of_what_its_values_do_not_tell_from_any
     assert not grounded & {("criterion", "location"), ("criterion", "shelf_location")}
     assert {("criterion", p) for p in ("width", "height", "corners", "area")} | {("expectation", "shelf_location")} \
         == grounded
+    # Each term held back says why: "any" explains it, or its place is in the other frame.
+    assert learner.held_back_[("criterion", "hue")] == "'any colour' explains its values as well"
+    assert "explains its values as well" in learner.held_back_[("criterion", "location")]
+    assert learner.held_back_[("expectation", "location")] == "its place is grounded in another frame"
     # The goal is the one learned: every term and model as before, the hue a continuous model.
     after = learner.goal_.to_json()
     for role in ("criteria", "expectations"):
