@@ -607,9 +607,9 @@ class GoalLearner:
                  X: npt.NDArray[np.float64]) -> GoalTerm:
         """The term of a chosen candidate."""
         if best.kind == CONCEPT:
-            # The values refine the concept's estimate (see `PerceptModel.pooled`): the
-            # term still names the concept.
-            return GoalTerm(percept, role, model.pooled(X), best.concept_id, best.name)
+            # The values it holds refine the concept's estimate (`PerceptModel.refined`):
+            # the term still names the concept.
+            return GoalTerm(percept, role, model.refined(X), best.concept_id, best.name)
         if best.kind == GENERAL:
             return GoalTerm(percept, role, model, best.concept_id, best.name)
         return GoalTerm(percept, role, model)

@@ -235,6 +235,17 @@ class PerceptModel:
         model.n_features_in_ = m
         return model
 
+    def refined(self, X: npt.ArrayLike) -> "PerceptModel":
+        """`pooled` with the values of X this model holds; itself when it holds none.
+
+        A concept chosen for values it does not all hold was chosen with those values as
+        outliers (the outlier share of docs/learner.md): pooled with them, its extent would
+        grow to hold what the choice said it does not, and a later task's "right side of the
+        table" pooled with spots all over the table would become "anywhere"."""
+        Q, _ = self._as_queries(X)
+        held = Q[self.membership(Q).astype(bool)]
+        return self.pooled(held) if len(held) else self
+
     def log_volume(self) -> float:
         """log of prod_i (2 tau_i): the model region's volume (a box in PCA space)."""
         self._check_fitted()

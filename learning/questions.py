@@ -1170,14 +1170,13 @@ class AskingLearner:
         self.selections_ = selections
 
     def _term(self, slot: Slot, c: int) -> GoalTerm:
-        """The term of candidate c: a concept refined by the answered examples it holds (a
-        fitted candidate was fitted to hold them all: `refitted`)."""
+        """The term of candidate c: a concept refined by the values and answered examples it
+        holds (a fitted candidate was fitted to hold them all: `refitted`)."""
         score, model = slot.candidates[c], slot.models[c]
         if score.kind == CONCEPT:
             examples = self._examples.get((slot.role, slot.percept))
-            held = examples[model.membership(examples).astype(bool)] if examples is not None else slot.values[:0]
-            return GoalTerm(slot.percept, slot.role, model.pooled(np.vstack([slot.values, held])), score.concept_id,
-                            score.name)
+            values = slot.values if examples is None else np.vstack([slot.values, examples])
+            return GoalTerm(slot.percept, slot.role, model.refined(values), score.concept_id, score.name)
         if score.kind == GENERAL:
             return GoalTerm(slot.percept, slot.role, model, score.concept_id, score.name)
         return GoalTerm(slot.percept, slot.role, model)

@@ -347,6 +347,11 @@ def test_a_far_end_spot_is_an_outlier_and_grows_nothing(library):
     assert sel.chosen == z1.id
     grown = next(c for c in sel.candidates if c.extends == z1.id)
     assert grown.log_score < sel.candidates[0].log_score
+    # Nor does it refine the concept: the term pools the two spots Z1 holds, not the third.
+    term = learner.goal_.term("expectation", "location")
+    assert term.model.n_samples_ == 42
+    assert term.model.mean_ == pytest.approx((40 * z1.model.mean_ + 2 * z1.model.mean_) / 42)
+    assert term.model.membership(np.array([0.10, -0.40])) == 0
 
 
 def test_one_place_in_two_frames_is_modelled_in_one_of_them_hand_computed():

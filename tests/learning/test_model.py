@@ -247,3 +247,17 @@ def test_values_bunched_in_one_part_of_a_model_do_not_narrow_it_when_pooled():
     # Values that widen it still do.
     wide = model.pooled(model.mean_ + np.array([[1.0], [-1.0]]) * 1.5 * model.tau_ @ model.components_)
     assert np.all(wide.tau_ > model.tau_)
+
+
+def test_a_model_is_refined_by_the_values_it_holds_only():
+    rng = np.random.default_rng(4)
+    model = PerceptModel(sigma_floor=0.004).fit(rng.uniform([0.2, -0.4], [0.5, -0.1], size=(40, 2)))
+    inside = model.mean_ + np.array([[0.5], [-0.5]]) * model.tau_ @ model.components_
+    outside = model.mean_ + 3.0 * model.tau_ @ model.components_
+    refined = model.refined(np.vstack([inside, outside]))
+    # Pooled with the two values it holds; the third, an outlier of the choice, is left out.
+    assert refined.n_samples_ == 42
+    assert refined.mean_ == pytest.approx(model.pooled(inside).mean_)
+    assert refined.membership(outside) == 0
+    # Holding none of them, it is itself.
+    assert model.refined(outside[None, :]) is model
