@@ -209,6 +209,7 @@ def run_questions_command(args: argparse.Namespace) -> int:
     from executor.commands.usage import UserError
     from executor.experiments.questions_experiment import QuestionsConfig, run_questions
     from executor.teaching.recording import DEFAULT_CACHE
+    from executor.world.layout import LayoutError
     from executor.commands.run_folder import claim_out
     from executor.world.scenario import SCENARIOS_DIR, load_scenario
     from executor.teaching.teachers import load_teachers
@@ -251,6 +252,8 @@ def run_questions_command(args: argparse.Namespace) -> int:
                                  ray_address=args.ray, progress=print)
     except ValueError as err:
         raise UserError(str(err)) from None
+    except LayoutError as err:
+        raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     print()
     print(questions_table(document))
     print(f"\nwrote {args.out}/questions.json and questions.png in {time.perf_counter() - start:.0f} s")
@@ -284,6 +287,7 @@ def run(args: argparse.Namespace) -> int:
     from executor.experiments.experiment import ExperimentConfig, run_experiment
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.commands.run_folder import claim_out
+    from executor.world.layout import LayoutError
     from executor.world.scenario import load_scenario
     from executor.teaching.teachers import load_teachers
 
@@ -315,6 +319,8 @@ def run(args: argparse.Namespace) -> int:
     except RuntimeError as err:
         if "--ray needs Ray" in str(err):
             raise UserError(str(err)) from None
+        if isinstance(err, LayoutError):
+            raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
         raise
     out = Path(args.out)
     print((out / "table1.md").read_text())
@@ -405,6 +411,7 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     from executor.commands.usage import UserError
     from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
     from executor.teaching.recording import DEFAULT_CACHE
+    from executor.world.layout import LayoutError
     from executor.world.scenario import SCENARIOS_DIR, load_scenario
     from executor.teaching.teachers import load_teachers
 
@@ -432,10 +439,13 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
 
     claim_out(args)
     start = time.perf_counter()
-    document = run_generalisation(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config,
-                                  learner=options.learner_of(args),
-                                  cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
-                                  ray_address=args.ray, progress=print)
+    try:
+        document = run_generalisation(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config,
+                                      learner=options.learner_of(args),
+                                      cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
+                                      ray_address=args.ray, progress=print)
+    except LayoutError as err:
+        raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     print()
     print(generalisation_table(document))
     print(f"\nwrote {args.out}/generalisation.json and generalisation.png in {time.perf_counter() - start:.0f} s")
@@ -449,7 +459,11 @@ def generalisation_table(document: dict) -> str:
     for task, by_set in document["tasks"].items():
         for name, row in by_set.items():
             for mode in ("grounded", "continuous"):
-                cells = " / ".join(f"{v:.2f}" for v in row[mode])
-                ns = ", ".join(str(n) for n in row["n"])
-                lines.append(f"| {task} | {name} | {mode} | {cells} (n = {ns}) | {row['demonstrations']} / {row['dropped']} |")
+                if row["n"]:
+                    cells = " / ".join(f"{v:.2f}" for v in row[mode])
+                    cells += f" (n = {', '.join(str(n) for n in row['n'])})"
+                else:
+                    reason = next(iter(row.get("dropped_reasons") or {}), "none was recorded")
+                    cells = f"no usable demonstration (most often: {reason})"
+                lines.append(f"| {task} | {name} | {mode} | {cells} | {row['demonstrations']} / {row['dropped']} |")
     return "\n".join(lines)

@@ -374,6 +374,11 @@ def observe_heldout(
             done_seen.append(done)
         if progress is not None:
             progress(k + 1, scenes, f"{task} scene {k + 1}")
+    if scenes and len(skipped) == scenes:
+        # Scored on no object, every goal would score 0: a figure of the layout rules.
+        raise LayoutError(f"none of task {task}'s {scenes} held-out scenes could be drawn ({skipped[0]}); its "
+                          "figures would measure nothing. Place fewer objects in the scenario or loosen its "
+                          "layout margins")
     dims = {p: BASE_PERCEPTS[p].dim for p in percepts}
     return HeldoutObjects(
         {p: np.array(v, dtype=np.float64).reshape(-1, dims[p]) for p, v in values.items()},

@@ -10,6 +10,7 @@ task's true predicate (`heldout_score`); the four figures and the share of objec
 right are kept beside it.
 """
 
+import collections
 import dataclasses
 import hashlib
 import os
@@ -151,6 +152,9 @@ def run_generalisation(
             row = measure_task(task, list(dataset.demonstrations), library, observed[task], config=config,
                                learner=base, salt=set_name)
             row["dropped"] = len(dataset.dropped)
+            # Why, most common first: a task its teachers cannot demonstrate says so.
+            reasons = collections.Counter(d.reason for d in dataset.dropped)
+            row["dropped_reasons"] = dict(reasons.most_common(3))
             results[task][set_name] = row
             grounded, continuous = row["grounded"], row["continuous"]
             say(f"{task} {set_name}: n={row['n']} grounded {_fmt(grounded)} continuous {_fmt(continuous)}")

@@ -1,13 +1,17 @@
 """Held-out scores that count what perception missed, and a small generalisation run."""
 
+import dataclasses
 import json
+import types
 
 import numpy as np
 import pytest
 
-from executor.experiments.experiment import HeldoutObjects, heldout_score, score_heldout
+from executor.commands.experiment import generalisation_table
+from executor.experiments.experiment import HeldoutObjects, heldout_score, observe_heldout, score_heldout
 from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
 from executor.teaching.teachers import TeacherSet, load_teachers
+from executor.world.layout import LayoutError
 from executor.world.scenario import SCENARIOS_DIR, load_scenario
 from learning.goal import CRITERION, EXPECTATION, GoalTerm, TaskGoal
 from learning.model import PerceptModel
@@ -125,3 +129,23 @@ def test_the_command_names_an_unknown_task(tmp_path, capsys):
     with pytest.raises(SystemExit) as exited:
         main(["experiment", "paper", "--out", str(tmp_path), "--tasks", "T6"])
     assert exited.value.code == 2 and "unrecognized arguments: --tasks" in capsys.readouterr().err
+
+
+def test_a_task_whose_heldout_scenes_cannot_be_drawn_is_an_error_not_a_score_of_zero():
+    scenario = load_scenario(SCENARIOS_DIR / "test_small.scenario.yaml")
+    # 1 m between any two objects: no layout of the table can be drawn.
+    crowded = dataclasses.replace(scenario, layout=dataclasses.replace(
+        scenario.layout, object_clearance=1.0, attempts_per_object=2, restarts=1))
+    # The layout is drawn before the world is touched: a recorder that holds the scenario alone.
+    recorder = types.SimpleNamespace(world=types.SimpleNamespace(scenario=crowded))
+    with pytest.raises(LayoutError, match=r"none of task T3's 2 held-out scenes could be drawn .*Place fewer objects"):
+        observe_heldout(recorder, "T3", scenes=2, seed=0)
+
+
+def test_the_table_says_why_a_task_has_no_usable_demonstration():
+    empty = {"n": [], "grounded": [], "continuous": [], "demonstrations": 0, "dropped": 8,
+             "dropped_reasons": {"the layout could not be drawn: no layout of 13 objects found": 6,
+                                 "ann found no free spot for book_red in shelf_top": 2}}
+    table = generalisation_table({"tasks": {"H4": {"default": empty}}})
+    assert ("| H4 | default | grounded | no usable demonstration (most often: the layout could not be drawn: "
+            "no layout of 13 objects found) | 0 / 8 |") in table
