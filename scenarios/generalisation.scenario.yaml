@@ -1,8 +1,9 @@
 # The generalisation suite: the default world (the paper's humanoid, table, shelf and camera)
 # with one more object (a blue pill bottle, so that blue comes in four kinds and pill bottles in two colours), the paper's
-# T1-T5, and six new tasks over the same concepts that no rule of the learner was tuned on
-# (`grounded experiment generalisation`). T1 and T2 ground the library; every other task
-# is learned with it. Units: m, rad (degrees
+# T1-T5, and six new tasks over the same concepts (`grounded experiment generalisation`): the
+# suite the learner's choice was chosen on, and every change to it measured on since
+# (scenarios/heldout.scenario.yaml is one no rule was chosen on). T1 and T2 ground the
+# library; every other task is learned with it. Units: m, rad (degrees
 # where a key says so); poses in the robot frame W (x forward, y left, z up).
 name: generalisation
 description: >-

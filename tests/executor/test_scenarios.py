@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from executor.world.diagram import build_world
+from executor.world.layout import LayoutError, sample_layout
 from executor.world.scenario import DEFAULT_SCENARIO, SCENARIOS_DIR, load_scenario, validate
 from executor.world.typed_yaml import ScenarioError
 
@@ -21,10 +22,26 @@ def test_every_scenario_file_loads_and_builds(path):
     world = build_world(scenario)
     context = world.create_context()
     assert len(world.object_names) == len(scenario.objects) >= 1
-    assert {"T1", "T2", "T3", "T4", "T5"} <= set(scenario.tasks)  # the paper's, and maybe more
+    # The paper's T1 and T2, which ground every suite's library, and maybe more.
+    assert {"T1", "T2"} <= set(scenario.tasks)
     rgb, depth = world.render(context)
     assert rgb.shape == (scenario.camera.height, scenario.camera.width, 3)
     assert np.isfinite(depth).mean() > 0.5
+
+
+@pytest.mark.parametrize("path", SCENARIO_FILES, ids=lambda p: p.name)
+def test_every_task_of_every_scenario_file_has_layouts_to_draw(path):
+    # An over-full scenario fails here, not as demonstrations and held-out scenes dropped.
+    scenario = load_scenario(path)
+    for task in scenario.tasks:
+        drawn = 0
+        for seed in range(5):
+            try:
+                sample_layout(scenario, np.random.default_rng([seed, 7]), task=task, satisfied_share=0.5)
+                drawn += 1
+            except LayoutError:
+                pass
+        assert drawn >= 4, f"{path.name}: only {drawn} of 5 layouts of {task} could be drawn"
 
 
 def test_default_scenario_matches_the_paper():
