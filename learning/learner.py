@@ -238,17 +238,29 @@ def _one_frame(
 
 
 class NoUsableDemonstrationsError(ValueError):
-    """Every demonstration was rejected (the reasons are in `rejected`)."""
+    """Every demonstration was rejected (the reasons are in `rejected`), or none was there to
+    learn from (`dropped`: why the recordings that were made could not be kept)."""
 
-    def __init__(self, task: str, rejected: Sequence[DemonstrationAnalysis]) -> None:
+    def __init__(self, task: str, rejected: Sequence[DemonstrationAnalysis], dropped: Sequence[str] = ()) -> None:
         self.rejected = list(rejected)
-        counts: dict[str, int] = {}
-        for a in rejected:
-            counts[a.reason] = counts.get(a.reason, 0) + 1
-        reasons = "; ".join(f"{n} x {r}" for r, n in sorted(counts.items(), key=lambda x: -x[1])[:3])
-        total = len(rejected)
+        self.dropped = list(dropped)
+
+        def most_often(reasons: Sequence[str]) -> str:
+            counts: dict[str, int] = {}
+            for r in reasons:
+                counts[r] = counts.get(r, 0) + 1
+            return "; ".join(f"{n} x {r}" for r, n in sorted(counts.items(), key=lambda x: -x[1])[:3])
+
+        if self.dropped and not self.rejected:
+            super().__init__(
+                f"task {task!r}: no demonstration to learn from: all {len(self.dropped)} recordings were dropped "
+                f"({most_often(self.dropped)}); change what stops them (for a layout that cannot be drawn: "
+                "fewer objects in the scenario, or looser layout margins)"
+            )
+            return
+        reasons = most_often([a.reason for a in self.rejected])
         super().__init__(
-            f"task {task!r}: none of the {total} demonstrations is usable"
+            f"task {task!r}: none of the {len(self.rejected)} demonstrations is usable"
             + (f" ({reasons})" if reasons else " (there were none)")
             + "; record demonstrations in which exactly one object visibly moves"
         )

@@ -206,10 +206,9 @@ def run_questions_command(args: argparse.Namespace) -> int:
     import time
 
     from executor.commands import options
-    from executor.commands.usage import UserError
+    from executor.commands.usage import UserError, layouts_of
     from executor.experiments.questions_experiment import QuestionsConfig, run_questions
     from executor.teaching.recording import DEFAULT_CACHE
-    from executor.world.layout import LayoutError
     from executor.commands.run_folder import claim_out
     from executor.world.scenario import SCENARIOS_DIR, load_scenario
     from executor.teaching.teachers import load_teachers
@@ -246,14 +245,13 @@ def run_questions_command(args: argparse.Namespace) -> int:
     claim_out(args)
     start = time.perf_counter()
     try:
-        document = run_questions(scenario, args.out, tasks=tasks, config=config, teachers=teachers,
-                                 learner=options.learner_of(args),
-                                 cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
-                                 ray_address=args.ray, progress=print)
+        with layouts_of(scenario):
+            document = run_questions(scenario, args.out, tasks=tasks, config=config, teachers=teachers,
+                                     learner=options.learner_of(args),
+                                     cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
+                                     ray_address=args.ray, progress=print)
     except ValueError as err:
         raise UserError(str(err)) from None
-    except LayoutError as err:
-        raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     print()
     print(questions_table(document))
     print(f"\nwrote {args.out}/questions.json and questions.png in {time.perf_counter() - start:.0f} s")
@@ -283,11 +281,10 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from executor.commands.usage import UserError
+    from executor.commands.usage import UserError, layouts_of
     from executor.experiments.experiment import ExperimentConfig, run_experiment
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.commands.run_folder import claim_out
-    from executor.world.layout import LayoutError
     from executor.world.scenario import load_scenario
     from executor.teaching.teachers import load_teachers
 
@@ -313,14 +310,13 @@ def run(args: argparse.Namespace) -> int:
     claim_out(args)
     start = time.perf_counter()
     try:
-        results = run_experiment(scenario, args.out, config=config, teachers=teachers,
-                                 cache_dir=None if args.no_cache else DEFAULT_CACHE,
-                                 workers=args.workers, ray_address=args.ray)
+        with layouts_of(scenario):
+            results = run_experiment(scenario, args.out, config=config, teachers=teachers,
+                                     cache_dir=None if args.no_cache else DEFAULT_CACHE,
+                                     workers=args.workers, ray_address=args.ray)
     except RuntimeError as err:
         if "--ray needs Ray" in str(err):
             raise UserError(str(err)) from None
-        if isinstance(err, LayoutError):
-            raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
         raise
     out = Path(args.out)
     print((out / "table1.md").read_text())
@@ -408,10 +404,10 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executor.commands import options
-    from executor.commands.usage import UserError
+    from executor.commands.usage import UserError, layouts_of
     from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
+    from learning.learner import NoUsableDemonstrationsError
     from executor.teaching.recording import DEFAULT_CACHE
-    from executor.world.layout import LayoutError
     from executor.world.scenario import SCENARIOS_DIR, load_scenario
     from executor.teaching.teachers import load_teachers
 
@@ -440,11 +436,13 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     claim_out(args)
     start = time.perf_counter()
     try:
-        document = run_generalisation(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config,
-                                      learner=options.learner_of(args),
-                                      cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
-                                      ray_address=args.ray, progress=print)
-    except LayoutError as err:
+        with layouts_of(scenario):
+            document = run_generalisation(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config,
+                                          learner=options.learner_of(args),
+                                          cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
+                                          ray_address=args.ray, progress=print)
+    except NoUsableDemonstrationsError as err:
+        # A source task its teachers could not demonstrate grounds no library.
         raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     print()
     print(generalisation_table(document))

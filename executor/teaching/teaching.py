@@ -18,7 +18,7 @@ from executor.teaching.teachers import TeacherSet
 from executor.world.scenario import Scenario
 from learning.concepts import Concept, ConceptLibrary, MergeResult
 from learning.goal import GoalTerm, TaskGoal
-from learning.learner import GoalLearner
+from learning.learner import GoalLearner, NoUsableDemonstrationsError
 from learning.metrics import coverage
 from perception.files import DataFormatError
 from perception.state import Dataset
@@ -105,6 +105,8 @@ def teach_task(
         if max_demonstrations < 1:
             raise ValueError(f"max_demonstrations={max_demonstrations!r} must be >= 1")
         demos = demos[:max_demonstrations]
+    if not demos and dataset.dropped:
+        raise NoUsableDemonstrationsError(task, [], dropped=[d.reason for d in dataset.dropped])
     base = learner or GoalLearner(percepts=dataset.percepts)
     fitted = base.clone(percepts=dataset.percepts, library=library if transfer else None).fit(demos, task=task)
     fit_coverage = coverage(fitted.goal_, fitted.analyses_, learner=fitted)

@@ -149,3 +149,17 @@ def test_the_table_says_why_a_task_has_no_usable_demonstration():
     table = generalisation_table({"tasks": {"H4": {"default": empty}}})
     assert ("| H4 | default | grounded | no usable demonstration (most often: the layout could not be drawn: "
             "no layout of 13 objects found) | 0 / 8 |") in table
+
+
+def test_a_scenario_whose_source_tasks_cannot_be_demonstrated_is_a_clear_error(tmp_path, capsys):
+    from executor.cli import main
+
+    crowded = tmp_path / "crowded.scenario.yaml"
+    crowded.write_text(f"base: {SCENARIOS_DIR / 'test_small.scenario.yaml'}\n"
+                       "layout: {object_clearance: 0.19, attempts_per_object: 2, restarts: 1}\n")
+    code = main(["experiment", "generalisation", "--scenario", str(crowded), "--tasks", "T3", "--orderings", "1",
+                 "--heldout-scenes", "1", "--demos", "2", "--no-cache", "--out", str(tmp_path / "out")])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "task 'T1': no demonstration to learn from: all 10 recordings were dropped" in err
+    assert "the layout could not be drawn" in err and "fewer objects in the scenario" in err
