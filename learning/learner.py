@@ -881,17 +881,23 @@ class GoalLearner:
         one region would become a concept in each, and a later task would find two
         versions of "right side of the table", the one in the shelf's frame made of the
         source task's spots as the shelf happened to stand, and take the smaller
-        (docs/learner.md, "One place, one frame"). So, as a task learned with a library
-        does, the place is grounded in one frame per role: the one whose new model predicts
-        the values best; the goal keeps its other terms as they were learned."""
+        (docs/learner.md, "One place, one frame"). So the place is grounded in one frame per
+        role: the one its values are tightest in, by the volume of its new model (the
+        frames of a group measure one quantity in the same units). A place is where it is
+        in the frame it is defined in; in another, the values also move as that frame moves
+        from scene to scene (the shelf, by a few centimetres and up to 20 degrees), and
+        spread wider. Sized by the share of what was seen, both regions hold the same
+        objects and the scores tie to within what one value decides. The goal keeps its
+        other terms as they were learned."""
         out: set[tuple[str, str]] = set()
+        terms = {(t.role, t.percept): t for t in (*self.goal_.criteria, *self.goal_.expectations)}
         for role in ROLES:
             for group in self._frame_groups():
                 members = [p for p in group if (role, p) in scores]
                 if len(members) < 2:
                     continue
-                new = {p: next(s.log_score for s in scores[role, p] if s.kind == NEW) for p in members}
-                best = max(members, key=lambda p: (round(new[p], 9), -members.index(p)))
+                volume = {p: terms[role, p].model.log_volume() for p in members}
+                best = min(members, key=lambda p: (round(volume[p], 9), members.index(p)))
                 out |= {(role, p) for p in members if p != best}
         return out
 

@@ -420,6 +420,16 @@ def test_a_first_task_grounds_each_place_in_one_frame_and_keeps_its_goal():
     # frame holds them tighter, so that is where "right side of the table" is grounded.
     assert ("expectation", "location") in places(ours) and ("expectation", "shelf_location") not in places(ours)
     assert [r for r, _ in places(ours)].count("criterion") == 1
+    # Each role's place in the frame its values are tightest in (the smaller volume of its two
+    # models), for T2 and for T1, whose objects end on the shelf, wherever it stands.
+    t1 = GoalLearner().fit(synthetic("T1", seed=1))
+    t1_library = ConceptLibrary()
+    t1.ground(t1_library)
+    assert places(t1_library) == [("expectation", "shelf_location")]
+    for fitted, library in ((learner, ours), (t1, t1_library)):
+        for role, percept in places(library):
+            volume = {p: fitted.goal_.term(role, p).model.log_volume() for p in ("location", "shelf_location")}
+            assert percept == min(volume, key=volume.get), (fitted.task_, role, volume)
     # The paper grounded every term; and the goal itself is the one learned, terms and models.
     assert places(papers) == sorted((r, p) for r in ("criterion", "expectation") for p in ("location", "shelf_location"))
     after = learner.goal_.to_json()

@@ -308,16 +308,28 @@ def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library)
     _, _, trusting, trusting_kinds = _asked_about_t3(library, answer_noise=1e-9, wrong_every=10)
     assert {trusting_kinds[CRITERION, p] for p in ("width", "height", "area")} == {GENERAL}
     # At the default noise (the learner's outlier share, 0.01) no term falls back to a new
-    # model or an extension; the colour, the kind's corners and hE are still the concepts
-    # the demonstrations chose (a wrong yes on a marker makes "any width" as likely as "tea
-    # bag"; a wrong "the location does not matter" is taken at its word, as no label answer
-    # can contradict it here).
+    # model; the colour, the kind's corners and hE are still the concepts the demonstrations
+    # chose (a wrong yes on a marker makes "any width" as likely as "tea bag"). Where the
+    # objects start is "anywhere", or T2's start place (left of the table) grown over the
+    # table to hold every green tea bag answered "yes": the "no"s about objects on the shelf
+    # are as well explained by it, and a wrong "the location does not matter" weighs
+    # against it no more than one answer does.
     default, _, _, default_kinds = _asked_about_t3(library, answer_noise=None, wrong_every=10)
-    assert set(default_kinds.values()) <= {CONCEPT, GENERAL}, default_kinds
+    assert NEW not in set(default_kinds.values()), default_kinds
     for key in ((CRITERION, "hue"), (CRITERION, "corners")):
         assert default_kinds[key] == alone[key] == CONCEPT, key
     for key, kind in place.items():
-        assert default_kinds[key] == alone[key] == kind, key
+        if key == (CRITERION, "location"):
+            assert alone[key] == kind and default_kinds[key] in (GENERAL, EXTENSION), key
+            start = default.goal_.term(*key)
+            t2_start = next(c for c in library if (c.task, c.role, c.base_percept) == ("T2", CRITERION, "location"))
+            chosen = next(sel for sel in default.selections_ if (sel.role, sel.percept) == key)
+            assert chosen.chosen == "any:location" or chosen.extended == t2_start.id, chosen
+            held = [b.values["location"] for d in make_demonstrations("T3", seed=6)[2:6] for b in d.start.beliefs
+                    if b.truth == "green_teabag" and _synthetic_t3_truth(b.values)]
+            assert held and np.all(start.model.membership(np.array(held)) == 1)
+        else:
+            assert default_kinds[key] == alone[key] == kind, key
     assert default.goal_.term(CRITERION, "hue").concept_id == GoalLearner(library=library).fit(
         make_demonstrations("T3", seed=6)[:2], task="T3").goal_.term(CRITERION, "hue").concept_id
 
