@@ -406,10 +406,10 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     from executor.commands import options
     from executor.commands.usage import UserError, layouts_of
     from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
-    from learning.learner import NoUsableDemonstrationsError
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.world.scenario import SCENARIOS_DIR, load_scenario
     from executor.teaching.teachers import load_teachers
+    from learning.learner import NoUsableDemonstrationsError
 
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")
     extra = Path(args.teachers_file) if args.teachers_file else SCENARIOS_DIR / "unusual_teachers.yaml"
