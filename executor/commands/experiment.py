@@ -206,7 +206,7 @@ def run_questions_command(args: argparse.Namespace) -> int:
     import time
 
     from executor.commands import options
-    from executor.commands.usage import UserError, layouts_of
+    from executor.commands.usage import UserError, scenario_errors
     from executor.experiments.questions_experiment import QuestionsConfig, run_questions
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.commands.run_folder import claim_out
@@ -245,7 +245,7 @@ def run_questions_command(args: argparse.Namespace) -> int:
     claim_out(args)
     start = time.perf_counter()
     try:
-        with layouts_of(scenario):
+        with scenario_errors(scenario):
             document = run_questions(scenario, args.out, tasks=tasks, config=config, teachers=teachers,
                                      learner=options.learner_of(args),
                                      cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
@@ -281,7 +281,7 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from executor.commands.usage import UserError, layouts_of
+    from executor.commands.usage import UserError, scenario_errors
     from executor.experiments.experiment import ExperimentConfig, run_experiment
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.commands.run_folder import claim_out
@@ -310,7 +310,7 @@ def run(args: argparse.Namespace) -> int:
     claim_out(args)
     start = time.perf_counter()
     try:
-        with layouts_of(scenario):
+        with scenario_errors(scenario):
             results = run_experiment(scenario, args.out, config=config, teachers=teachers,
                                      cache_dir=None if args.no_cache else DEFAULT_CACHE,
                                      workers=args.workers, ray_address=args.ray)
@@ -404,12 +404,11 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from executor.commands import options
-    from executor.commands.usage import UserError, layouts_of
+    from executor.commands.usage import UserError, scenario_errors
     from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
     from executor.teaching.recording import DEFAULT_CACHE
     from executor.world.scenario import SCENARIOS_DIR, load_scenario
     from executor.teaching.teachers import load_teachers
-    from learning.learner import NoUsableDemonstrationsError
 
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")
     extra = Path(args.teachers_file) if args.teachers_file else SCENARIOS_DIR / "unusual_teachers.yaml"
@@ -435,15 +434,12 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
 
     claim_out(args)
     start = time.perf_counter()
-    try:
-        with layouts_of(scenario):
-            document = run_generalisation(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config,
-                                          learner=options.learner_of(args),
-                                          cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
-                                          ray_address=args.ray, progress=print)
-    except NoUsableDemonstrationsError as err:
-        # A source task its teachers could not demonstrate grounds no library.
-        raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
+    # A source task its teachers could not demonstrate grounds no library: the scenario's to fix.
+    with scenario_errors(scenario):
+        document = run_generalisation(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config,
+                                      learner=options.learner_of(args),
+                                      cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
+                                      ray_address=args.ray, progress=print)
     print()
     print(generalisation_table(document))
     print(f"\nwrote {args.out}/generalisation.json and generalisation.png in {time.perf_counter() - start:.0f} s")

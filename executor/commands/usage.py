@@ -14,12 +14,13 @@ class UserError(Exception):
 
 
 @contextlib.contextmanager
-def layouts_of(scenario: Any) -> Iterator[None]:
-    """A layout the scenario's rules cannot draw is the user's to fix: a `UserError` that
-    names the scenario file."""
+def scenario_errors(scenario: Any) -> Iterator[None]:
+    """What a scenario's own rules make impossible is the user's to fix: a layout they cannot
+    draw, a task none of whose recordings could be kept. A `UserError` that names the file."""
     from executor.world.layout import LayoutError
+    from learning.learner import NoUsableDemonstrationsError
 
     try:
         yield
-    except LayoutError as err:
+    except (LayoutError, NoUsableDemonstrationsError) as err:
         raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
