@@ -42,11 +42,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError, scenario_errors
     from executor.commands.execute import execution_params, load_goal
     from executor.experiments.evaluation import evaluate_task
     from executor.motion.goal_reach import UnreachableGoalError
-    from executor.world.layout import LayoutError
     from executor.progress import progress_bar
     from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
@@ -69,7 +68,9 @@ def run(args: argparse.Namespace) -> int:
     spread = args.workers > 1 or args.ray is not None
     where = f"on Ray ({args.ray})" if args.ray is not None else f"over {args.workers} processes"
     try:
-        with progress_bar(f"{args.scenes} scenes {where}", total=args.scenes, enabled=spread) as update:
+        # A layout the scenario cannot draw is a LayoutError, a RuntimeError: named first.
+        with scenario_errors(scenario), progress_bar(f"{args.scenes} scenes {where}", total=args.scenes,
+                                                     enabled=spread) as update:
             evaluation = evaluate_task(
                 scenario, goal, args.task, scenes=args.scenes, seed=args.seed, time_step=args.time_step,
                 progress=progress, workers=args.workers, ray_address=args.ray,
@@ -82,8 +83,6 @@ def run(args: argparse.Namespace) -> int:
         raise
     except UnreachableGoalError as err:
         raise UserError(f"{args.goal or 'the taught goal'}: {err}") from None
-    except LayoutError as err:
-        raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     document = evaluation.to_json()
     document = {**{k: v for k, v in document.items() if k != "reports"}, "source": source,
                 "scenario": scenario.source_path or scenario.name, "reports": document["reports"]}

@@ -143,10 +143,9 @@ def load_goal(args: argparse.Namespace, scenario: Any) -> tuple[Any, dict[str, A
 
 
 def run(args: argparse.Namespace) -> int:
-    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError
+    from executor.commands.usage import EXIT_OK, EXIT_PARTIAL, UserError, scenario_errors
     from executor.experiments.evaluation import run_scene
     from executor.motion.goal_reach import UnreachableGoalError
-    from executor.world.layout import LayoutError
     from executor.commands.run_folder import claim_out
     from executor.world.scenario import load_scenario
 
@@ -154,15 +153,14 @@ def run(args: argparse.Namespace) -> int:
     goal, source = load_goal(args, scenario)
     claim_out(args)
     try:
-        scene = run_scene(
-            scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,
-            replay=not args.no_replay, extra={"source": source}, scenes_with_room=args.scenes_with_room,
-            params=execution_params(args),
-        )
+        with scenario_errors(scenario):
+            scene = run_scene(
+                scenario, goal, args.task, seed=args.seed, out=args.out, time_step=args.time_step,
+                replay=not args.no_replay, extra={"source": source}, scenes_with_room=args.scenes_with_room,
+                params=execution_params(args),
+            )
     except UnreachableGoalError as err:
         raise UserError(f"{args.goal or 'the taught goal'}: {err}") from None
-    except LayoutError as err:
-        raise UserError(f"{scenario.source_path or scenario.name}: {err}") from None
     report = scene.report
     if report.redrawn:
         print(f"{report.redrawn} layouts of seed {args.seed} set aside first: the target had no room for all their work")

@@ -70,3 +70,10 @@ def test_a_layout_the_scenario_cannot_draw_is_bad_input(tmp_path, t1_goal_file, 
     err = capsys.readouterr().err
     assert f"grounded execute: error: {full}: " in err and "fill" in err
     assert not (tmp_path / "out").exists()
+    # The same for evaluate, where a LayoutError (a RuntimeError) used to meet the clause for
+    # Ray's first and leave as a traceback.
+    assert main(["evaluate", "--task", "T2", "--scenario", str(full), "--goal", str(goal), "--scenes", "1",
+                 "--out", str(tmp_path / "eval")]) == 2
+    err = capsys.readouterr().err
+    assert f"grounded evaluate: error: {full}: " in err and "fill" in err
+    assert not (tmp_path / "eval" / "evaluation.json").exists()
