@@ -19,6 +19,7 @@ specific concept preferred; the top-ranked p' in V replaces p_j, and when V is e
 continuous model of p_j is the fallback.
 """
 
+import collections
 import dataclasses
 import inspect
 import math
@@ -246,10 +247,7 @@ class NoUsableDemonstrationsError(ValueError):
         self.dropped = list(dropped)
 
         def most_often(reasons: Sequence[str]) -> str:
-            counts: dict[str, int] = {}
-            for r in reasons:
-                counts[r] = counts.get(r, 0) + 1
-            return "; ".join(f"{n} x {r}" for r, n in sorted(counts.items(), key=lambda x: -x[1])[:3])
+            return "; ".join(f"{n} x {r}" for r, n in collections.Counter(reasons).most_common(3))
 
         if self.dropped and not self.rejected:
             super().__init__(
