@@ -51,6 +51,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         paper.set_defaults(run=run, protocol=protocol)
     _register_teach_execute(which)
     _register_generalisation(which)
+    _register_ideal(which)
     _register_questions(which)
 
 
@@ -124,8 +125,17 @@ def _register_generalisation(which: argparse._SubParsersAction) -> None:
                "\n  grounded experiment generalisation --out runs/gen --tasks T6,T7 --orderings 3",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    _add_suite_options(parser)
+    options.add_choice_sets(parser)
+    options.add_parallel(parser)
+    parser.set_defaults(run=run_generalisation_command)
+
+
+def _add_suite_options(parser: argparse.ArgumentParser) -> None:
+    from executor.commands import options
+
     options.add_out(parser)
-    options.add_scenario(parser)
+    options.add_scenario(parser, "scenarios/generalisation.scenario.yaml")
     options.add_seed(parser, "demonstrations, orderings and held-out scenes")
     parser.add_argument("--tasks", default=None, metavar="T6,T7,...",
                         help="the tasks to measure (default: every task with transfer_from)")
@@ -136,9 +146,32 @@ def _register_generalisation(which: argparse._SubParsersAction) -> None:
     parser.add_argument("--orderings", type=int, default=None, help="random orderings per curve (default 20)")
     parser.add_argument("--heldout-scenes", type=int, default=None, help="fresh scenes per task for the score")
     parser.add_argument("--no-cache", action="store_true", help="record every demonstration again")
-    options.add_choice_sets(parser)
+
+
+def _register_ideal(which: argparse._SubParsersAction) -> None:
+    from executor.commands import options
+
+    parser = which.add_parser(
+        "ideal",
+        help="what n demonstrations tell at all: an ideal observer, told kinds, colours and hE, on the suite",
+        description=(
+            "The generalisation experiment's demonstrations, orderings and held-out scenes, learned by an "
+            "ideal observer instead of the robot: it is told each object's kind and colour and where the task "
+            "puts objects, and takes the most probable of the conjunctions kind (one or any) x colour (one or "
+            "any) x source place, under the size principle and under the teacher's choice among the scene's "
+            "objects, with a prior of --any-bonus nats for each of kind and colour that is 'any' "
+            "(docs/learner.md). Its held-out score bounds what a learner of that family can reach from n "
+            "demonstrations with that prior. Writes ideal.json and prints the scores at n = 2 and 3."
+        ),
+        epilog="examples:\n  grounded experiment ideal --out runs/ideal"
+               "\n  grounded experiment ideal --out runs/ideal --tasks T5,T8,T10 --any-bonus 0,2",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    _add_suite_options(parser)
+    parser.add_argument("--any-bonus", default="-1,0,1,2,3", metavar="B,...",
+                        help="the priors: nats for each of kind and colour that is 'any' (default -1,0,1,2,3)")
     options.add_parallel(parser)
-    parser.set_defaults(run=run_generalisation_command)
+    parser.set_defaults(run=run_ideal_command)
 
 
 # The questions experiment's defaults, as its help states them (executor.questions_experiment
@@ -170,7 +203,7 @@ def _register_questions(which: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     options.add_out(parser)
-    options.add_scenario(parser)
+    options.add_scenario(parser, "scenarios/generalisation.scenario.yaml")
     options.add_seed(parser, "demonstrations, orderings, question scenes, held-out scenes and random questions")
     parser.add_argument("--tasks", default=None, metavar="T3,T5,...",
                         help="the tasks (default: every task with transfer_from)")
@@ -397,18 +430,16 @@ def run_teach_execute_command(args: argparse.Namespace) -> int:
     return 0
 
 
-def run_generalisation_command(args: argparse.Namespace) -> int:
-    """`grounded experiment generalisation`: the suite's table, figure and JSON."""
+def _suite_args(args: argparse.Namespace):
+    """The scenario, teacher sets, protocol and tasks that the generalisation experiment's
+    options name (the ideal observer's too)."""
     import dataclasses
-    import time
     from pathlib import Path
 
-    from executor.commands import options
-    from executor.commands.usage import UserError, scenario_errors
-    from executor.experiments.generalisation import GeneralisationConfig, run_generalisation
-    from executor.teaching.recording import DEFAULT_CACHE
-    from executor.world.scenario import SCENARIOS_DIR, load_scenario
+    from executor.commands.usage import UserError
+    from executor.experiments.generalisation import GeneralisationConfig
     from executor.teaching.teachers import load_teachers
+    from executor.world.scenario import SCENARIOS_DIR, load_scenario
 
     scenario = load_scenario(args.scenario or SCENARIOS_DIR / "generalisation.scenario.yaml")
     extra = Path(args.teachers_file) if args.teachers_file else SCENARIOS_DIR / "unusual_teachers.yaml"
@@ -430,8 +461,20 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
         if unknown or not tasks:
             raise UserError(f"--tasks {args.tasks}: unknown tasks {unknown}; the scenario's tasks are "
                             f"{', '.join(scenario.tasks)}")
-    from executor.commands.run_folder import claim_out
+    return scenario, sets, config, tasks
 
+
+def run_generalisation_command(args: argparse.Namespace) -> int:
+    """`grounded experiment generalisation`: the suite's table, figure and JSON."""
+    import time
+
+    from executor.commands import options
+    from executor.commands.run_folder import claim_out
+    from executor.commands.usage import scenario_errors
+    from executor.experiments.generalisation import run_generalisation
+    from executor.teaching.recording import DEFAULT_CACHE
+
+    scenario, sets, config, tasks = _suite_args(args)
     claim_out(args)
     start = time.perf_counter()
     # A source task its teachers could not demonstrate grounds no library: the scenario's to fix.
@@ -443,6 +486,35 @@ def run_generalisation_command(args: argparse.Namespace) -> int:
     print()
     print(generalisation_table(document))
     print(f"\nwrote {args.out}/generalisation.json and generalisation.png in {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+def run_ideal_command(args: argparse.Namespace) -> int:
+    """`grounded experiment ideal`: the ideal observer's held-out scores, tables at n = 2 and 3."""
+    import time
+
+    from executor.commands.run_folder import claim_out
+    from executor.commands.usage import UserError, scenario_errors
+    from executor.experiments.ideal import ideal_table, run_ideal
+    from executor.teaching.recording import DEFAULT_CACHE
+
+    scenario, sets, config, tasks = _suite_args(args)
+    try:
+        bonuses = [float(b) for b in args.any_bonus.split(",") if b.strip()]
+    except ValueError:
+        raise UserError(f"--any-bonus {args.any_bonus}: expected numbers of nats separated by commas, e.g. 0,1,2")
+    if not bonuses:
+        raise UserError(f"--any-bonus {args.any_bonus!r}: name one or more priors, e.g. 0,1,2")
+    claim_out(args)
+    start = time.perf_counter()
+    with scenario_errors(scenario):
+        document = run_ideal(scenario, args.out, teacher_sets=sets, tasks=tasks, config=config, bonuses=bonuses,
+                             cache_dir=None if args.no_cache else DEFAULT_CACHE, workers=args.workers,
+                             ray_address=args.ray, progress=print)
+    for n in (2, 3):
+        print(f"\nheld-out score of the ideal observer at n = {n} (likelihood, any-bonus):")
+        print(ideal_table(document, n))
+    print(f"\nwrote {args.out}/ideal.json in {time.perf_counter() - start:.0f} s")
     return 0
 
 

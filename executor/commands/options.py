@@ -7,10 +7,8 @@ if TYPE_CHECKING:
     from learning.learner import GoalLearner
 
 
-def add_scenario(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument(
-        "--scenario", default=None, metavar="FILE", help="scenario YAML (default: scenarios/default.scenario.yaml)"
-    )
+def add_scenario(parser: argparse.ArgumentParser, default: str = "scenarios/default.scenario.yaml") -> None:
+    parser.add_argument("--scenario", default=None, metavar="FILE", help=f"scenario YAML (default: {default})")
 
 
 def add_choice_sets(parser: argparse.ArgumentParser) -> None:

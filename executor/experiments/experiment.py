@@ -288,6 +288,8 @@ class HeldoutObjects:
         unseen: how many objects perception missed or merged, in all.
         scenes: the number of scenes; objects: every object in them.
         skipped: scenes whose layout could not be drawn (each with its reason).
+        names: (k,) each seen object's name, for yardsticks told the truth (the ideal
+            observer); no goal is scored by it.
     """
 
     values: dict[str, np.ndarray]
@@ -299,6 +301,7 @@ class HeldoutObjects:
     scenes: int
     objects: int
     skipped: tuple[str, ...] = ()
+    names: tuple[str, ...] = ()
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -311,6 +314,7 @@ class HeldoutObjects:
             "scenes": self.scenes,
             "objects": self.objects,
             "skipped": list(self.skipped),
+            "names": list(self.names),
         }
 
     @classmethod
@@ -325,6 +329,7 @@ class HeldoutObjects:
             int(data["scenes"]),
             int(data["objects"]),
             tuple(data.get("skipped", ())),
+            tuple(data.get("names", ())),
         )
 
 
@@ -345,6 +350,7 @@ def observe_heldout(
     values: dict[str, list[np.ndarray]] = {p: [] for p in percepts}
     work_seen: list[bool] = []
     done_seen: list[bool] = []
+    names: list[str] = []
     unseen_work = unseen_done = unseen = objects = 0
     skipped: list[str] = []
     for k in range(scenes):
@@ -372,6 +378,7 @@ def observe_heldout(
                 values[p].append(np.asarray(belief.values[p], dtype=np.float64))
             work_seen.append(work)
             done_seen.append(done)
+            names.append(obj.name)
         if progress is not None:
             progress(k + 1, scenes, f"{task} scene {k + 1}")
     if scenes and len(skipped) == scenes:
@@ -390,6 +397,7 @@ def observe_heldout(
         scenes - len(skipped),
         objects,
         tuple(skipped),
+        tuple(names),
     )
 
 
@@ -410,6 +418,12 @@ def score_heldout(observed: HeldoutObjects, goal: TaskGoal) -> dict[str, Any]:
         selected = goal.criteria_members(observed.values) & ~achieved
     else:
         achieved = selected = np.zeros(0, dtype=bool)
+    return score_decisions(observed, selected, achieved)
+
+
+def score_decisions(observed: HeldoutObjects, selected: np.ndarray, achieved: np.ndarray) -> dict[str, Any]:
+    """`score_heldout`'s figures of any decisions about the seen objects: which are selected
+    as work, which are held done."""
     work, done = observed.work, observed.done
     wtp, wfp = int(np.sum(selected & work)), int(np.sum(selected & ~work))
     wfn = int(np.sum(~selected & work)) + observed.unseen_work

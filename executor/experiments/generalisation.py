@@ -133,14 +133,8 @@ def run_generalisation(
             libraries[sources] = library
             say(f"library from {', '.join(sources)}: {len(library)} concepts")
 
-    seed_scenes = config.seed + 1000
-    if local:
-        observed = {t: observe_heldout(recorder, t, scenes=config.heldout_scenes, seed=seed_scenes) for t in tasks}
-    else:
-        text = scenario_to_yaml(scenario)
-        found = run_jobs(_observe_job, [(text, t, config.heldout_scenes, seed_scenes) for t in tasks],
-                         workers=workers, ray_address=ray_address)
-        observed = {t: HeldoutObjects.from_json(doc) for t, doc in zip(tasks, found)}
+    observed = observe_tasks(scenario, tasks, config=config, recorder=recorder, workers=workers,
+                             ray_address=ray_address)
     say(f"held-out scenes observed: {sum(o.objects for o in observed.values())} objects")
 
     results: dict[str, Any] = {}
@@ -185,6 +179,33 @@ def run_generalisation(
     return document
 
 
+def observe_tasks(scenario: Scenario, tasks: Sequence[str], *, config: GeneralisationConfig,
+                  recorder: Recorder | None, workers: int = 1,
+                  ray_address: str | None = None) -> dict[str, HeldoutObjects]:
+    """Each task's held-out scenes (seed + 1000), seen through the camera: here with
+    `recorder`, or in workers when it is None."""
+    seed_scenes = config.seed + 1000
+    if recorder is not None:
+        return {t: observe_heldout(recorder, t, scenes=config.heldout_scenes, seed=seed_scenes) for t in tasks}
+    text = scenario_to_yaml(scenario)
+    found = run_jobs(_observe_job, [(text, t, config.heldout_scenes, seed_scenes) for t in tasks],
+                     workers=workers, ray_address=ray_address)
+    return {t: HeldoutObjects.from_json(doc) for t, doc in zip(tasks, found)}
+
+
+def orderings(config: GeneralisationConfig, task: str, salt: str, total: int) -> list[np.ndarray]:
+    """The K random orderings of a task's `total` usable demonstrations (salted by the
+    teacher set's name): the same for every learner and yardstick measured on them."""
+    digest = int(hashlib.sha256(f"{task}/{salt}".encode()).hexdigest()[:8], 16)
+    rng = np.random.default_rng([config.seed, digest])
+    return [rng.permutation(total) for _ in range(config.orderings)]
+
+
+def n_values(config: GeneralisationConfig, total: int) -> list[int]:
+    """The n learned from: the protocol's below `total`, and all of them."""
+    return sorted({n for n in config.n_values if n < total} | {total})
+
+
 def _fmt(values: Sequence[float]) -> str:
     return " ".join(f"{v:.2f}" for v in values)
 
@@ -216,7 +237,7 @@ def measure_task(
                            "figures": {m: {f: [] for f in FIGURES} for m in MODES}, "sem": {m: [] for m in MODES}}
     if total == 0:
         return row
-    ns = sorted({n for n in config.n_values if n < total} | {total})
+    ns = n_values(config, total)
     fitted = {}
     for mode in MODES:
         fit = learner.clone(library=library if mode == "grounded" else None)
@@ -224,9 +245,7 @@ def measure_task(
         fit._prepare()
         fit.task_ = task
         fitted[mode] = fit
-    digest = int(hashlib.sha256(f"{task}/{salt}".encode()).hexdigest()[:8], 16)
-    rng = np.random.default_rng([config.seed, digest])
-    orders = [rng.permutation(total) for _ in range(config.orderings)]
+    orders = orderings(config, task, salt, total)
     for n in ns:
         # All n demonstrations are the same set in every ordering: one fit does.
         subsets = orders[:1] if n == total else orders

@@ -163,3 +163,29 @@ def test_a_scenario_whose_source_tasks_cannot_be_demonstrated_is_a_clear_error(t
     assert code == 2
     assert "task 'T1': no demonstration to learn from: all 10 recordings were dropped" in err
     assert "the layout could not be drawn" in err and "fewer objects in the scenario" in err
+
+
+def test_the_ideal_observer_learns_from_the_same_demonstrations_and_orderings(small_run):
+    from executor.experiments.ideal import ideal_table, run_ideal
+
+    out, generalisation = small_run
+    scenario = load_scenario(SCENARIOS_DIR / "test_small.scenario.yaml")
+    default = load_teachers()
+    sets = {"default": TeacherSet(demonstrations_per_task=3, satisfied_share=default.satisfied_share,
+                                  teachers=default.teachers[:2])}
+    config = GeneralisationConfig(seed=0, orderings=2, heldout_scenes=2, n_values=(1, 2))
+    document = run_ideal(scenario, out / "ideal", teacher_sets=sets, tasks=["T3"], config=config,
+                         bonuses=(0.0, 2.0), cache_dir=out / "cache")
+    assert json.loads((out / "ideal" / "ideal.json").read_text()) == json.loads(json.dumps(document))
+    row, learned = document["tasks"]["T3"]["default"], generalisation["tasks"]["T3"]["default"]
+    # The recordings the learner was measured on (cached), and so the same n.
+    assert row["n"] == learned["n"] and row["demonstrations"] == learned["demonstrations"]
+    assert row["in_family"] is True
+    for likelihood in ("size", "choice"):
+        assert set(row[likelihood]) == {"0", "2"}
+        for cells in row[likelihood].values():
+            assert len(cells["score"]) == len(row["n"]) and all(0.0 <= v <= 1.0 for v in cells["score"])
+            # Its hE is the truth: the score is at least the goal's half.
+            assert all(v >= 0.5 for v in cells["score"])
+    table = ideal_table(document, 2)
+    assert "| T3 | default | yes |" in table and "size, 0 | size, 2 | choice, 0 | choice, 2" in table
