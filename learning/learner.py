@@ -50,6 +50,7 @@ from learning.choice import (
 from learning.concepts import GENERAL_PREFIX, Concept, ConceptLibrary
 from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
 from learning.goal import CRITERION, EXPECTATION, ROLES, GoalTerm, TaskGoal
+from learning.kinds import DEFAULT_KIND_GROUPS, KindHypothesis, kind_hypotheses
 from learning.model import DEFAULT_C, PerceptModel
 
 # rho: one value in a hundred may come from anywhere (a teacher's slip, a perception error);
@@ -198,6 +199,19 @@ class FrameChoice:
     everywhere: float
 
 
+@dataclasses.dataclass(frozen=True)
+class KindChoice:
+    """A kind group chosen as one in hC (kept for inspection): its percepts and its
+    hypotheses, scored (`learning.kinds.KindHypothesis`)."""
+
+    percepts: tuple[str, ...]
+    hypotheses: tuple[KindHypothesis, ...]
+
+
+# The log weight of a candidate that no hypothesis of its group takes: none.
+_NO_WEIGHT = -1e4
+
+
 def _one_frame(
     scored: dict[str, list[tuple[CandidateScore, "PerceptModel"]]]
 ) -> tuple[dict[str, list[tuple[CandidateScore, "PerceptModel"]]], float]:
@@ -299,6 +313,12 @@ class GoalLearner:
             values, so that one place is not counted as evidence twice (docs/learner.md,
             "One place, one frame"). None: the location and the shelf location, where the
             percept set has both; () models every percept on its own.
+        kind_groups: groups of percepts that one thing, the kind of object, decides
+            (width, height, corners, area). In hC a group is chosen as one: its hypotheses
+            are whole kinds (a source task's concepts of the group together, their
+            extension, a new kind, "any"), scored on the objects as wholes, and each
+            percept takes its marginal (docs/learner.md, "One kind, one hypothesis"). None:
+            that group, where the percept set has it; () chooses each percept on its own.
         choice_sets: size a place criterion (a frame group's, in hC) by the objects each
             demonstration's teacher chose among, those the goal's other criteria accept
             and its expectations do not yet hold, instead of by everything seen
@@ -334,6 +354,7 @@ class GoalLearner:
         orderings: int = 12,
         seed: int = 0,
         frame_groups: tuple[tuple[str, ...], ...] | None = None,
+        kind_groups: tuple[tuple[str, ...], ...] | None = None,
         choice_sets: bool = False,
     ) -> None:
         self.percepts = percepts
@@ -349,6 +370,7 @@ class GoalLearner:
         self.orderings = orderings
         self.seed = seed
         self.frame_groups = frame_groups
+        self.kind_groups = kind_groups
         self.choice_sets = choice_sets
 
     def clone(self, **changes: object) -> "GoalLearner":
@@ -388,16 +410,23 @@ class GoalLearner:
                 raise ValueError(f"{name}={value!r} must be an integer >= {1 if name == 'orderings' else 0}")
         if not isinstance(self.percepts, PerceptSet):
             raise ValueError(f"percepts={self.percepts!r} must be a PerceptSet")
-        groups = () if self.frame_groups is None else self.frame_groups
-        if isinstance(groups, str) or not isinstance(groups, (tuple, list)) or any(
-            isinstance(g, str) or not isinstance(g, (tuple, list)) or len(g) < 2 or len(set(g)) != len(g)
-            or any(p not in self.percepts for p in g) for g in groups
-        ):
-            raise ValueError(f"frame_groups={groups!r} must be groups of two or more distinct percepts of "
-                             f"{tuple(self.percepts)}, e.g. (('location', 'shelf_location'),)")
-        grouped = [p for g in groups for p in g]
-        if len(grouped) != len(set(grouped)):
-            raise ValueError(f"frame_groups={groups!r}: a percept may be in one group only")
+        for name, example in (("frame_groups", "(('location', 'shelf_location'),)"),
+                              ("kind_groups", "(('width', 'height', 'corners', 'area'),)")):
+            groups = getattr(self, name)
+            groups = () if groups is None else groups
+            if isinstance(groups, str) or not isinstance(groups, (tuple, list)) or any(
+                isinstance(g, str) or not isinstance(g, (tuple, list)) or len(g) < 2 or len(set(g)) != len(g)
+                or any(p not in self.percepts for p in g) for g in groups
+            ):
+                raise ValueError(f"{name}={groups!r} must be groups of two or more distinct percepts of "
+                                 f"{tuple(self.percepts)}, e.g. {example}")
+            grouped = [p for g in groups for p in g]
+            if len(grouped) != len(set(grouped)):
+                raise ValueError(f"{name}={groups!r}: a percept may be in one group only")
+        framed = {p for g in self._frame_groups() for p in g}
+        both = sorted(framed & {p for g in self._kind_groups() for p in g})
+        if both:
+            raise ValueError(f"percepts {both} are in a frame group and a kind group; a percept may be in one")
         if self.library is not None:
             if not isinstance(self.library, ConceptLibrary):
                 raise ValueError(f"library={self.library!r} must be a ConceptLibrary or None")
@@ -471,6 +500,7 @@ class GoalLearner:
         examples = {role: {p: v for (r, p), v in (given or {}).items() if r == role} for role in ROLES}
         self._scored: dict[tuple[str, str], list[tuple[CandidateScore, PerceptModel]]] = {}
         self._frame_choices: list[FrameChoice] = []
+        self._kind_choices: list[KindChoice] = []
         terms: dict[str, list[GoalTerm]] = {CRITERION: [], EXPECTATION: []}
         selections = []
         for role in ROLES:
@@ -581,6 +611,9 @@ class GoalLearner:
             scored[name] = self._choose(name, fitted_on[name], self._candidates.get(name, []), before=before,
                                         reference=self._reference.get((role, name)), choice_sets=sets,
                                         given=(given or {}).get(name), answer_noise=answer_noise)
+        if role == CRITERION:
+            for group in self._kind_groups():
+                scored.update(self._one_kind(group, scored, values, given=given, answer_noise=answer_noise))
         for group in self._frame_groups():
             members = tuple(p for p in group if p in scored)
             if len(members) > 1 and all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members):
@@ -600,6 +633,60 @@ class GoalLearner:
         if self.frame_groups is not None:
             return tuple(tuple(g) for g in self.frame_groups)
         return tuple(g for g in DEFAULT_FRAME_GROUPS if all(p in self.percepts for p in g))
+
+    def _kind_groups(self) -> tuple[tuple[str, ...], ...]:
+        if self.kind_groups is not None:
+            return tuple(tuple(g) for g in self.kind_groups)
+        return tuple(g for g in DEFAULT_KIND_GROUPS if all(p in self.percepts for p in g))
+
+    def _one_kind(
+        self,
+        group: Sequence[str],
+        scored: dict[str, list[tuple[CandidateScore, PerceptModel]]],
+        values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]],
+        *,
+        given: Mapping[str, npt.NDArray[np.float64]] | None = None,
+        answer_noise: float | None = None,
+    ) -> dict[str, list[tuple[CandidateScore, PerceptModel]]]:
+        """A kind group's percepts, chosen as one (`learning.kinds`): each percept's
+        candidates come back ranked by their marginal over the group's hypotheses (log_score
+        the log of its weight), or unchanged where the group cannot be scored as one (a
+        percept without a general concept, what was seen not one row per object)."""
+        members = [p for p in group if p in scored]
+        refs = [self._reference.get((CRITERION, p)) for p in members]
+        answered = {len((given or {}).get(p, ())) for p in members}
+        if (len(members) < 2 or any(r is None for r in refs) or len({len(r) for r in refs}) != 1
+                or len(answered) != 1 or not all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members)):
+            return {}
+        X = {p: np.asarray(values[p][0], dtype=np.float64) for p in members}
+        U = {p: Universe.of(r, X[p]).points for p, r in zip(members, refs)}
+        sources: dict[str, dict[str, int]] = {}
+        for p in members:
+            for k, (s, _) in enumerate(scored[p]):
+                if s.kind == CONCEPT:
+                    sources.setdefault(self.library[s.concept_id].task, {}).setdefault(p, k)
+        hypotheses = kind_hypotheses(
+            {p: scored[p] for p in members}, X, U, sources,
+            pads={p: self.percepts[p].eps for p in members},
+            new_model=self._new_model, c=self.c,
+            sigma_floors={p: self.sigma_floor_scale * self.percepts[p].eps / self.c for p in members},
+            outlier_share=self.outlier_share, count=self.orderings, seed=self.seed,
+            given={p: given[p] for p in members} if answered != {0} else None, answer_noise=answer_noise)
+        logs = np.array([h.log_score for h in hypotheses])
+        total = _logsumexp(logs)
+        out = {}
+        for p in members:
+            weights = {}
+            for k in range(len(scored[p])):
+                mine = logs[[h.parts[p] == k for h in hypotheses]]
+                # A candidate no whole kind takes (a concept of no source of this group) has none.
+                weights[k] = _logsumexp(mine) if len(mine) else _NO_WEIGHT
+            order = sorted(weights, key=lambda k: (-round(weights[k], 9), k))
+            out[p] = [(dataclasses.replace(scored[p][k][0], log_score=weights[k],
+                                           posterior=float(math.exp(weights[k] - total))), scored[p][k][1])
+                      for k in order]
+        self._kind_choices.append(KindChoice(tuple(members), tuple(hypotheses)))
+        return out
 
     @staticmethod
     def _canonical(
