@@ -42,40 +42,48 @@ DEFAULT_KIND_GROUPS: tuple[tuple[str, ...], ...] = (("width", "height", "corners
 
 
 @dataclasses.dataclass(frozen=True)
-class KindHypothesis:
-    """One hypothesis of a kind group.
-
-    Attributes:
-        name: for people ("T1's kind", "T1's kind, extended", "a new kind", "any kind").
-        kind: "concept" (a source's kind), "extension", "new" or "general".
-        parts: percept -> the index of the candidate it takes in that percept's ranked list.
-        log_score: its score on the objects as wholes.
-        log_share: log |h| of the whole region.
-    """
-
-    name: str
-    kind: str
-    parts: Mapping[str, int]
-    log_score: float
-    log_share: float
-
-
-@dataclasses.dataclass(frozen=True)
-class _Grown:
-    """A component's prequential boxes: inside (p, n) whether value k lies in the box
-    before it, and universe (p, n, N) which seen values that box holds."""
+class Grown:
+    """A region's prequential boxes on the objects in one ordering set: inside (p, n),
+    whether object k lies in the box before it (the box fitted to the objects before it, or
+    a fixed region), and universe (p, n, N), which objects seen that box holds."""
 
     inside: BoolArray
     universe: BoolArray
 
 
-def _fixed(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_]) -> _Grown:
+@dataclasses.dataclass(frozen=True)
+class GroupHypothesis:
+    """One hypothesis of a group of percepts chosen as one (a kind, a place, a percept on
+    its own), as a factor of hC's joint hypothesis (`learning.joint`).
+
+    Attributes:
+        name: for people ("T1's kind", "a new kind", "any kind", "green", ...).
+        kind: "concept", "extension", "new" or "general".
+        parts: percept -> the index of the candidate it takes in that percept's ranked list.
+        grown: its region's boxes, one per percept it restricts.
+        floor: for a fitted model, the boxes of the library's most specific region of the
+            group that its prediction counts as holding at least (None: no bound).
+        fitted: whether its region was fitted to the objects (a new model, an extension):
+            the first object it predicts from what there was before.
+        answers: what the answered examples cost it (log epsilon - log(1 - epsilon) for
+            each it had to grow for).
+    """
+
+    name: str
+    kind: str
+    parts: Mapping[str, int]
+    grown: tuple[Grown, ...]
+    floor: tuple[Grown, ...] | None = None
+    answers: float = 0.0
+
+
+def fixed(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_]) -> Grown:
     inside = model.membership(X).astype(bool)[perms]
     held = model.membership(U).astype(bool)
-    return _Grown(inside, np.broadcast_to(held, inside.shape + held.shape))
+    return Grown(inside, np.broadcast_to(held, inside.shape + held.shape))
 
 
-def _extended(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], pad: float) -> _Grown:
+def extended(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], pad: float) -> Grown:
     """The concept's box, grown (in its own frame) to hold the values before each."""
     P = ((X - model.mean_) @ model.components_.T)[perms]  # (p, n, m)
     start = np.broadcast_to(model.tau_, P[:, :1].shape)
@@ -84,10 +92,10 @@ def _extended(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDAr
     inside = np.all((P > lo) & (P < hi), axis=-1)
     Q = (U - model.mean_) @ model.components_.T  # (N, m)
     held = np.all((Q[None, None] > lo[:, :, None]) & (Q[None, None] < hi[:, :, None]), axis=-1)
-    return _Grown(inside, held)
+    return Grown(inside, held)
 
 
-def _new(X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], c: float, sigma_floor: float) -> _Grown:
+def new(X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], c: float, sigma_floor: float) -> Grown:
     """New models fitted to the values before each (the first predicted by the universe)."""
     Xp = X[perms]  # (p, n, m)
     p, n, m = Xp.shape
@@ -104,107 +112,75 @@ def _new(X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], c: float, si
     held = np.ones((p, n, len(U)), dtype=bool)
     projU = np.einsum("um,pkmi->pkui", U, vectors) - np.einsum("pkm,pkmi->pki", mean, vectors)[:, :, None, :]
     held[:, 1:] = np.all(np.abs(projU) < tau[:, :, None, :], axis=-1)
-    return _Grown(inside, held)
+    return Grown(inside, held)
 
 
-def _score(parts: Sequence[_Grown], rho: float, floor: float = -math.inf, skip_first: bool = False) -> tuple[float, float]:
-    """The mean over orderings of sum_k log p(x_k | h_(k-1)) of the parts' conjunction, and
-    log |h| of the last region (of the first ordering)."""
-    inside = np.logical_and.reduce([g.inside for g in parts])
-    held = np.logical_and.reduce([g.universe for g in parts])
-    share = np.maximum(log_share(held.sum(axis=-1), held.shape[-1]), floor)
-    dens = log_density(inside, share, rho)
-    if skip_first:
-        dens = dens[:, 1:]
-    return float(np.mean(np.sum(dens, axis=1))), float(share[0, -1])
-
-
-def kind_hypotheses(
+def kind_group(
     rows: Mapping[str, Sequence[tuple[object, PerceptModel]]],
     X: Mapping[str, FloatArray],
     U: Mapping[str, FloatArray],
+    perms: npt.NDArray[np.int_],
     sources: Mapping[str, Mapping[str, int]],
     *,
     pads: Mapping[str, float],
     new_model: Callable[[str, FloatArray], PerceptModel],
     c: float,
     sigma_floors: Mapping[str, float],
-    outlier_share: float,
-    count: int,
-    seed: int,
     given: Mapping[str, FloatArray] | None = None,
-    answer_noise: float | None = None,
-) -> list[KindHypothesis]:
-    """Every hypothesis of a kind group, scored.
+    surprise: float = 0.0,
+) -> list[GroupHypothesis]:
+    """The hypotheses of a kind group: "any kind", each source's kind, its extension, a new
+    kind.
 
     Args:
-        rows: percept -> its ranked candidates (CandidateScore, model), as `GoalLearner._choose`
-            made them; each has one GENERAL row and, for a concept that does not hold the
-            values, an EXTENSION row (`extends` its id).
-        X: percept -> (n, m) the values, the rows of every percept the same objects.
-        U: percept -> (N, m) what was seen, aligned the same way.
+        rows: percept -> its ranked candidates (CandidateScore, model), as
+            `GoalLearner._choose` made them: each has one GENERAL and one NEW row, and an
+            EXTENSION row (`extends` the concept's id) for a concept that does not hold the
+            examples.
+        X, U: percept -> (n, m) the objects' values and (N, m) what was seen, the rows of
+            every percept the same objects (X in the order `perms` permutes).
+        perms: the orderings the fitted regions are scored over.
         sources: a source's name -> percept -> the index of its CONCEPT row.
         pads, new_model, c, sigma_floors: how each percept's regions grow and are fitted.
-        outlier_share, count, seed: rho and the orderings (`learning.choice.orderings`).
-        given: percept -> (q, m) answered examples besides X (aligned), which fitted
-            hypotheses are grown to hold, each one it had to grow for costing
-            log(epsilon) - log(1 - epsilon).
+        given: percept -> (q, m) answered examples besides X (aligned), which a fitted kind
+            grows to hold, each one it had to grow for costing `surprise`.
     """
     members = list(rows)
-    n = len(next(iter(X.values())))
-    order = canonical_order(np.hstack([X[p] for p in members]))
-    X = {p: np.asarray(X[p], dtype=np.float64)[order] for p in members}
-    perms = orderings(n, count=count, seed=seed)
-    rho = outlier_share
-    Y = {p: np.asarray(given[p], dtype=np.float64).reshape(len(given[p]), -1) for p in members} if given else None
-    q = 0 if Y is None else len(next(iter(Y.values())))
-    examples = {p: X[p] if not q else np.vstack([X[p], Y[p]]) for p in members}
-    eps_a = rho if answer_noise is None else answer_noise
-    surprise = math.log(eps_a) - math.log1p(-eps_a)
+    q = 0 if not given else len(next(iter(given.values())))
+    examples = {p: X[p] if not q else np.vstack([X[p], given[p]]) for p in members}
 
     def index(p: str, kind: str, extends: str | None = None) -> int:
         return next(i for i, (s, _) in enumerate(rows[p]) if s.kind == kind and (extends is None or s.extends == extends))
 
-    def answers_cost(region: Callable[[str, FloatArray], PerceptModel]) -> float:
-        # Each answer predicted by the whole region grown to the objects and answers before it.
-        missed = 0
-        for j in range(q):
-            held = all(region(p, np.vstack([X[p], Y[p][:j]])).membership(Y[p][j:j + 1])[0] for p in members)
-            missed += not held
+    def answers(region: Callable[[str, FloatArray], PerceptModel]) -> float:
+        # Each answer predicted by the whole kind grown to the objects and answers before it.
+        missed = sum(not all(region(p, np.vstack([X[p], given[p][:j]])).membership(given[p][j:j + 1])[0]
+                             for p in members) for j in range(q))
         return surprise * missed
 
     general = {p: index(p, GENERAL) for p in members}
-    fixed_general = {p: _fixed(rows[p][general[p]][1], X[p], U[p], perms) for p in members}
-    out = []
-    score, share = _score(list(fixed_general.values()), rho)
-    out.append(KindHypothesis("any kind", GENERAL, dict(general), score, share))
-    source_shares = []
+    out = [GroupHypothesis("any kind", GENERAL, dict(general),
+                           tuple(fixed(rows[p][general[p]][1], X[p], U[p], perms) for p in members))]
+    smallest: tuple[Grown, ...] | None = None
+    smallest_share = math.inf
     for name, concepts in sources.items():
         parts = {p: concepts.get(p, general[p]) for p in members}
-        grown = {p: _fixed(rows[p][k][1], X[p], U[p], perms) if p in concepts else fixed_general[p]
-                 for p, k in parts.items()}
-        score, share = _score(list(grown.values()), rho)
-        out.append(KindHypothesis(f"{name}'s kind", CONCEPT, parts, score, share))
-        source_shares.append(share)
+        grown = {p: fixed(rows[p][k][1], X[p], U[p], perms) for p, k in parts.items() if p in concepts}
+        held = np.logical_and.reduce([g.universe[0, 0] for g in grown.values()])
+        if held.mean() < smallest_share:
+            smallest, smallest_share = tuple(grown.values()), float(held.mean())
+        out.append(GroupHypothesis(f"{name}'s kind", CONCEPT, parts, tuple(grown.values())))
         short = [p for p in concepts if not rows[p][concepts[p]][1].membership(examples[p]).all()]
         if not short:
             continue
         ext_parts = {**parts, **{p: index(p, EXTENSION, rows[p][concepts[p]][0].concept_id) for p in short}}
-        for p in short:
-            grown[p] = _extended(rows[p][concepts[p]][1], X[p], U[p], perms, pads[p])
-        score, share = _score(list(grown.values()), rho)
-        score += answers_cost(lambda p, V: rows[p][concepts[p]][1].extended(V, pad=pads[p]) if p in short
-                              else rows[p][parts[p]][1])
-        out.append(KindHypothesis(f"{name}'s kind, extended", EXTENSION, ext_parts, score, share))
-    if n > 1:
-        floor = min(source_shares) if source_shares else -math.inf
-        fitted = [_new(X[p], U[p], perms, c, sigma_floors[p]) for p in members]
-        score, _ = _score(fitted, rho, floor, skip_first=True)
-    else:
-        score = 0.0
-    new_parts = {p: index(p, NEW) for p in members}
-    news = {p: rows[p][new_parts[p]][1] for p in members}
-    held = np.logical_and.reduce([news[p].membership(U[p]).astype(bool) for p in members])
-    score += answers_cost(new_model)
-    out.append(KindHypothesis("a new kind", NEW, new_parts, score, float(log_share(held.sum(), len(held)))))
+        ext = {p: extended(rows[p][concepts[p]][1], X[p], U[p], perms, pads[p]) if p in short else g
+               for p, g in grown.items()}
+        cost = answers(lambda p, V: rows[p][concepts[p]][1].extended(V, pad=pads[p]) if p in short
+                       else rows[p][parts[p]][1]) if q else 0.0
+        out.append(GroupHypothesis(f"{name}'s kind, extended", EXTENSION, ext_parts, tuple(ext.values()),
+                                   answers=cost))
+    news = tuple(new(X[p], U[p], perms, c, sigma_floors[p]) for p in members)
+    out.append(GroupHypothesis("a new kind", NEW, {p: index(p, NEW) for p in members}, news, floor=smallest,
+                               answers=answers(new_model) if q else 0.0))
     return out

@@ -45,12 +45,14 @@ from learning.choice import (
     fixed_score,
     log_density,
     new_model_score,
+    orderings,
     softmax,
 )
 from learning.concepts import GENERAL_PREFIX, Concept, ConceptLibrary
 from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
 from learning.goal import CRITERION, EXPECTATION, ROLES, GoalTerm, TaskGoal
-from learning.kinds import DEFAULT_KIND_GROUPS, KindHypothesis, kind_hypotheses
+from learning.joint import joint_marginals, percept_group
+from learning.kinds import DEFAULT_KIND_GROUPS, GroupHypothesis, fixed, kind_group
 from learning.model import DEFAULT_C, PerceptModel
 
 # rho: one value in a hundred may come from anywhere (a teacher's slip, a perception error);
@@ -197,19 +199,6 @@ class FrameChoice:
     percepts: tuple[str, ...]
     own: dict[str, list[tuple[CandidateScore, "PerceptModel"]]]
     everywhere: float
-
-
-@dataclasses.dataclass(frozen=True)
-class KindChoice:
-    """A kind group chosen as one in hC (kept for inspection): its percepts and its
-    hypotheses, scored (`learning.kinds.KindHypothesis`)."""
-
-    percepts: tuple[str, ...]
-    hypotheses: tuple[KindHypothesis, ...]
-
-
-# The log weight of a candidate that no hypothesis of its group takes: none.
-_NO_WEIGHT = -1e4
 
 
 def _one_frame(
@@ -500,7 +489,7 @@ class GoalLearner:
         examples = {role: {p: v for (r, p), v in (given or {}).items() if r == role} for role in ROLES}
         self._scored: dict[tuple[str, str], list[tuple[CandidateScore, PerceptModel]]] = {}
         self._frame_choices: list[FrameChoice] = []
-        self._kind_choices: list[KindChoice] = []
+        self._criteria_joint: list = []
         terms: dict[str, list[GoalTerm]] = {CRITERION: [], EXPECTATION: []}
         selections = []
         for role in ROLES:
@@ -611,10 +600,11 @@ class GoalLearner:
             scored[name] = self._choose(name, fitted_on[name], self._candidates.get(name, []), before=before,
                                         reference=self._reference.get((role, name)), choice_sets=sets,
                                         given=(given or {}).get(name), answer_noise=answer_noise)
-        if role == CRITERION:
-            for group in self._kind_groups():
-                scored.update(self._one_kind(group, scored, values, given=given, answer_noise=answer_noise))
-        for group in self._frame_groups():
+        joint = self._joint_criteria(scored, values, given=given, answer_noise=answer_noise) \
+            if role == CRITERION else None
+        if joint is not None:
+            scored.update(joint)
+        for group in self._frame_groups() if joint is None else ():
             members = tuple(p for p in group if p in scored)
             if len(members) > 1 and all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members):
                 own = {p: scored[p] for p in members}
@@ -639,53 +629,101 @@ class GoalLearner:
             return tuple(tuple(g) for g in self.kind_groups)
         return tuple(g for g in DEFAULT_KIND_GROUPS if all(p in self.percepts for p in g))
 
-    def _one_kind(
+    def _joint_criteria(
         self,
-        group: Sequence[str],
         scored: dict[str, list[tuple[CandidateScore, PerceptModel]]],
         values: dict[str, tuple[npt.NDArray[np.float64], npt.NDArray[np.float64] | None]],
         *,
         given: Mapping[str, npt.NDArray[np.float64]] | None = None,
         answer_noise: float | None = None,
-    ) -> dict[str, list[tuple[CandidateScore, PerceptModel]]]:
-        """A kind group's percepts, chosen as one (`learning.kinds`): each percept's
-        candidates come back ranked by their marginal over the group's hypotheses (log_score
-        the log of its weight), or unchanged where the group cannot be scored as one (a
-        percept without a general concept, what was seen not one row per object)."""
-        members = [p for p in group if p in scored]
-        refs = [self._reference.get((CRITERION, p)) for p in members]
+    ) -> dict[str, list[tuple[CandidateScore, PerceptModel]]] | None:
+        """hC chosen as one hypothesis (`learning.joint`): each percept's candidates ranked
+        by their marginal over the joint (log_score the log of its weight), a kind group's
+        and a frame group's percepts chosen as one; None where hC cannot be scored on whole
+        objects (what was seen not one row per object, a percept without a general concept,
+        answers not one example per percept, places sized by choice sets)."""
+        members = list(scored)
+        refs = {p: self._reference.get((CRITERION, p)) for p in members}
         answered = {len((given or {}).get(p, ())) for p in members}
-        if (len(members) < 2 or any(r is None for r in refs) or len({len(r) for r in refs}) != 1
+        if (self.choice_sets or any(r is None for r in refs.values()) or len({len(r) for r in refs.values()}) != 1
                 or len(answered) != 1 or not all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members)):
-            return {}
-        X = {p: np.asarray(values[p][0], dtype=np.float64) for p in members}
-        U = {p: Universe.of(r, X[p]).points for p, r in zip(members, refs)}
-        sources: dict[str, dict[str, int]] = {}
-        for p in members:
-            for k, (s, _) in enumerate(scored[p]):
-                if s.kind == CONCEPT:
-                    sources.setdefault(self.library[s.concept_id].task, {}).setdefault(p, k)
-        hypotheses = kind_hypotheses(
-            {p: scored[p] for p in members}, X, U, sources,
-            pads={p: self.percepts[p].eps for p in members},
-            new_model=self._new_model, c=self.c,
-            sigma_floors={p: self.sigma_floor_scale * self.percepts[p].eps / self.c for p in members},
-            outlier_share=self.outlier_share, count=self.orderings, seed=self.seed,
-            given={p: given[p] for p in members} if answered != {0} else None, answer_noise=answer_noise)
-        logs = np.array([h.log_score for h in hypotheses])
+            return None
+        raw = {p: np.asarray(values[p][0], dtype=np.float64) for p in members}
+        order = canonical_order(np.hstack([raw[p] for p in members]))
+        X = {p: raw[p][order] for p in members}
+        U = {p: Universe.of(refs[p], X[p]).points for p in members}
+        perms = orderings(len(order), count=self.orderings, seed=self.seed)
+        Y = {p: np.asarray(given[p], dtype=np.float64).reshape(len(given[p]), -1) for p in members} \
+            if answered != {0} else None
+        eps_a = self.outlier_share if answer_noise is None else answer_noise
+        surprise = math.log(eps_a) - math.log1p(-eps_a)
+        general = {p: next(k for k, (s, _) in enumerate(scored[p]) if s.kind == GENERAL) for p in members}
+        concepts = {s.concept_id: m for p in members for s, m in scored[p] if s.kind == CONCEPT}
+
+        def grows(p: str, s: CandidateScore) -> float:
+            # What the answers cost a fitted candidate: each one its region, grown to the
+            # objects and the answers before it, did not hold.
+            if Y is None or s.kind not in (EXTENSION, NEW):
+                return 0.0
+            region = (lambda V: self._new_model(p, V)) if s.kind == NEW else \
+                (lambda V: concepts[s.extends].extended(V, pad=self.percepts[p].eps))
+            return surprise * sum(not region(np.vstack([X[p], Y[p][:j]])).membership(Y[p][j:j + 1])[0]
+                                  for j in range(len(Y[p])))
+
+        def alone(p: str, others: Mapping[str, int] | None = None) -> list[GroupHypothesis]:
+            hyps = percept_group(p, scored[p], X[p], U[p], perms, pad=self.percepts[p].eps, c=self.c,
+                                 sigma_floor=self.sigma_floor_scale * self.percepts[p].eps / self.c, others=others)
+            return [dataclasses.replace(h, answers=grows(p, scored[p][h.parts[p]][0])) for h in hyps]
+
+        groups: list[list[GroupHypothesis]] = []
+        covered: set[str] = set()
+        for group in self._kind_groups():
+            kinds = [p for p in group if p in scored]
+            if len(kinds) < 2:
+                continue
+            sources: dict[str, dict[str, int]] = {}
+            for p in kinds:
+                for k, (s, _) in enumerate(scored[p]):
+                    if s.kind == CONCEPT:
+                        sources.setdefault(self.library[s.concept_id].task, {}).setdefault(p, k)
+            groups.append(kind_group(
+                {p: scored[p] for p in kinds}, {p: X[p] for p in kinds}, {p: U[p] for p in kinds}, perms, sources,
+                pads={p: self.percepts[p].eps for p in kinds}, new_model=self._new_model, c=self.c,
+                sigma_floors={p: self.sigma_floor_scale * self.percepts[p].eps / self.c for p in kinds},
+                given={p: Y[p] for p in kinds} if Y is not None else None, surprise=surprise))
+            covered.update(kinds)
+        frames = []
+        for group in self._frame_groups():
+            places = [p for p in group if p in scored and p not in covered]
+            if len(places) < 2:
+                continue
+            anywhere = {f: general[f] for f in places}
+            hyps = [GroupHypothesis("anywhere", GENERAL, anywhere,
+                                    tuple(fixed(scored[f][general[f]][1], X[f], U[f], perms) for f in places))]
+            for f in places:
+                hyps += [h for h in alone(f, {o: general[o] for o in places if o != f}) if h.kind != GENERAL]
+            groups.append(hyps)
+            frames.append(tuple(places))
+            covered.update(places)
+        groups += [alone(p) for p in members if p not in covered]
+        weights, joints = joint_marginals(groups, {p: len(scored[p]) for p in members}, self.outlier_share)
+        logs = np.array([score for _, score in joints])
         total = _logsumexp(logs)
         out = {}
         for p in members:
-            weights = {}
-            for k in range(len(scored[p])):
-                mine = logs[[h.parts[p] == k for h in hypotheses]]
-                # A candidate no whole kind takes (a concept of no source of this group) has none.
-                weights[k] = _logsumexp(mine) if len(mine) else _NO_WEIGHT
-            order = sorted(weights, key=lambda k: (-round(weights[k], 9), k))
-            out[p] = [(dataclasses.replace(scored[p][k][0], log_score=weights[k],
-                                           posterior=float(math.exp(weights[k] - total))), scored[p][k][1])
-                      for k in order]
-        self._kind_choices.append(KindChoice(tuple(members), tuple(hypotheses)))
+            w = weights[p]
+            order_p = sorted(w, key=lambda k: (-round(w[k], 9), k))
+            out[p] = [(dataclasses.replace(scored[p][k][0], log_score=w[k], posterior=float(math.exp(w[k] - total))),
+                       scored[p][k][1]) for k in order_p]
+        for places in frames:
+            # For the questions, as `_one_frame` leaves it: each frame's candidates weighed by
+            # their marginal, and "any" in every frame by the joints that leave it so.
+            every = logs[[all(any(h.parts.get(f) == general[f] for h in combo) for f in places)
+                          for combo, _ in joints]]
+            own = {f: [(dataclasses.replace(scored[f][k][0], log_score=weights[f][k]), scored[f][k][1])
+                       for k in range(len(scored[f])) if k != general[f]] for f in places}
+            self._frame_choices.append(FrameChoice(CRITERION, places, own, _logsumexp(every)))
+        self._criteria_joint = joints
         return out
 
     @staticmethod
