@@ -106,7 +106,7 @@ def score(hypotheses: Sequence[GroupHypothesis], rho: float, cache: dict | None 
 
 def joint_marginals(
     groups: Sequence[Sequence[GroupHypothesis]], rows: Mapping[str, int], rho: float, *, keep: int = KEEP,
-) -> tuple[dict[str, dict[int, float]], list[tuple[tuple[GroupHypothesis, ...], float]]]:
+) -> tuple[dict[str, dict[int, float]], dict[str, dict[int, float]], list[tuple[tuple[GroupHypothesis, ...], float]]]:
     """Every percept's candidates' log weights over hC's joint hypotheses.
 
     Args:
@@ -116,7 +116,12 @@ def joint_marginals(
         keep: of each group, the best this many on their own, and its "any".
 
     Returns:
-        percept -> candidate index -> log weight; and the joint hypotheses scored.
+        percept -> candidate index -> the log of its marginal weight (the sum over the joint
+        hypotheses that take it), and -> the log weight of the best of them (its
+        max-marginal: the most probable joint takes the candidate of largest max-marginal
+        in every percept, where several joints that differ only in a region no object
+        tells apart, a concept and its unearned extension, do not add up against it); and
+        the joint hypotheses scored.
     """
     kept = []
     cache: dict = {}
@@ -126,13 +131,15 @@ def joint_marginals(
         kept.append([group[i] for i in sorted(chosen)])
     joints = [(combo, score(combo, rho, cache)) for combo in itertools.product(*kept)]
     logs = np.array([s for _, s in joints])
-    weights: dict[str, dict[int, float]] = {}
+    summed: dict[str, dict[int, float]] = {}
+    best: dict[str, dict[int, float]] = {}
     for p, count in rows.items():
-        weights[p] = {}
+        summed[p], best[p] = {}, {}
         for k in range(count):
             mine = logs[[any(h.parts.get(p) == k for h in combo) for combo, _ in joints]]
-            weights[p][k] = _logsumexp(mine) if len(mine) else NO_WEIGHT
-    return weights, joints
+            summed[p][k] = _logsumexp(mine) if len(mine) else NO_WEIGHT
+            best[p][k] = float(np.max(mine)) if len(mine) else NO_WEIGHT
+    return summed, best, joints
 
 
 # The log weight of a candidate that no joint hypothesis takes: none.

@@ -706,23 +706,27 @@ class GoalLearner:
             frames.append(tuple(places))
             covered.update(places)
         groups += [alone(p) for p in members if p not in covered]
-        weights, joints = joint_marginals(groups, {p: len(scored[p]) for p in members}, self.outlier_share)
+        summed, best, joints = joint_marginals(groups, {p: len(scored[p]) for p in members}, self.outlier_share)
         logs = np.array([score for _, score in joints])
         total = _logsumexp(logs)
         out = {}
         for p in members:
-            w = weights[p]
+            # Ranked, and weighed for the questions, by the best joint that takes each
+            # candidate, so that the choice is the most probable joint's; the posterior is
+            # the marginal.
+            w = best[p]
             order_p = sorted(w, key=lambda k: (-round(w[k], 9), k))
-            out[p] = [(dataclasses.replace(scored[p][k][0], log_score=w[k], posterior=float(math.exp(w[k] - total))),
-                       scored[p][k][1]) for k in order_p]
+            out[p] = [(dataclasses.replace(scored[p][k][0], log_score=w[k],
+                                           posterior=float(math.exp(summed[p][k] - total))), scored[p][k][1])
+                      for k in order_p]
         for places in frames:
             # For the questions, as `_one_frame` leaves it: each frame's candidates weighed by
-            # their marginal, and "any" in every frame by the joints that leave it so.
+            # the best joint that takes them, "any" in every frame by the best that leaves it so.
             every = logs[[all(any(h.parts.get(f) == general[f] for h in combo) for f in places)
                           for combo, _ in joints]]
-            own = {f: [(dataclasses.replace(scored[f][k][0], log_score=weights[f][k]), scored[f][k][1])
+            own = {f: [(dataclasses.replace(scored[f][k][0], log_score=best[f][k]), scored[f][k][1])
                        for k in range(len(scored[f])) if k != general[f]] for f in places}
-            self._frame_choices.append(FrameChoice(CRITERION, places, own, _logsumexp(every)))
+            self._frame_choices.append(FrameChoice(CRITERION, places, own, float(np.max(every))))
         self._criteria_joint = joints
         return out
 

@@ -298,11 +298,26 @@ def test_a_noisy_teacher_does_not_make_the_learner_reject_every_concept(library)
     # One answer in ten wrong, three in all, one of them a "yes" about an object that is no
     # tea bag. A learner that knows its teacher's error rate keeps every term as the right
     # answers gave it: each wrong answer is an outlier.
+    right_asker = _asked_about_t3(library, answer_noise=0.1, wrong_every=0)[0]
     asker, wrong, terms, kinds = _asked_about_t3(library, answer_noise=0.1, wrong_every=10)
     assert len(asker.exchanges_) >= 30 and wrong >= 3
     assert any(e.reply == YES and e.question.question.kind == LABEL and e.question.question.label != "green_teabag"
                for e in asker.exchanges_)
-    assert terms == right and kinds == right_kinds
+    # The kind is one hypothesis to the learner (docs/learner.md, "One kind, one hypothesis"),
+    # four slots to the questions: a wrong "yes" on an object unlike a tea bag in width only
+    # may leave that one percept "any" while the others keep the tea bag's; the goal decides
+    # every object as the right answers' goal does.
+    shape = {(CRITERION, p) for p in ("width", "height", "corners", "area")}
+    assert {k: v for k, v in terms.items() if k not in shape} == {k: v for k, v in right.items() if k not in shape}
+    assert all(terms[k] == right[k] or kinds[k] == GENERAL for k in shape)
+    assert sum(terms[k] == right[k] for k in shape) >= 3
+    beliefs = [b for d in make_demonstrations("T3", seed=7) for b in d.start.beliefs]
+    values = {p: np.array([b.values[p] for b in beliefs]) for p in beliefs[0].values}
+
+    def selected(goal):
+        return goal.criteria_members(values) & ~goal.expectation_members(values)
+
+    assert len(beliefs) >= 300 and np.array_equal(selected(asker.goal_), selected(right_asker.goal_))
     # The same answers taken as all but certain (noise 1e-9): the wrong "yes" rules the tea
     # bag's shape out. The wrong answers matter; the answer noise is what absorbs them.
     _, _, trusting, trusting_kinds = _asked_about_t3(library, answer_noise=1e-9, wrong_every=10)
