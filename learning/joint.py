@@ -1,5 +1,5 @@
-"""hC as one hypothesis: the criteria chosen together, on whole objects (docs/learner.md,
-"hC as one hypothesis").
+"""hC as one hypothesis: the criteria chosen together, on whole objects (docs/learner.md, "One
+kind, one hypothesis; hC as one hypothesis").
 
 Chosen percept by percept, each criterion is sized by the share of everything seen that it
 holds, as if the percepts were independent. They are not: a kind decides width, height,
@@ -26,7 +26,7 @@ import numpy as np
 import numpy.typing as npt
 
 from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW, log_density, log_share
-from learning.kinds import Grown, GroupHypothesis, extended, fixed, new
+from learning.kinds import GroupHypothesis, extended, fixed, new
 from learning.model import PerceptModel
 
 FloatArray = npt.NDArray[np.float64]

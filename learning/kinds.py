@@ -1,5 +1,5 @@
 """One kind, one hypothesis: the percepts that a kind decides together, chosen as one
-(docs/learner.md, "One kind, one hypothesis").
+(docs/learner.md, "One kind, one hypothesis; hC as one hypothesis").
 
 Width, height, corners and area are four percepts of one thing, the kind of object. Chosen
 one by one, each counts the same objects as its own evidence, and a percept in which two
@@ -17,11 +17,13 @@ So in hC the group's hypotheses are whole kinds:
 - its extension: those concepts grown to hold the values (each that does not hold them);
 - a new kind: a new model of every percept of the group.
 
-Each is scored by the learner's criterion (`learning.choice`) on the objects as wholes: the
-size |h| is the share of the objects seen that the whole region holds, a fixed region scores
-sum_k log p(x_k | h), and a fitted one predicts each object from the region fitted to the
-objects before it, averaged over orderings. A new kind counts as holding at least the
-share of the smallest kind the library holds, as a new concept does per percept.
+They are scored with hC's other groups (the place, the colour) as one hypothesis
+(`learning.joint`), by the learner's criterion (`learning.choice`) on the objects as wholes:
+the size |h| is the share of the objects seen that the whole region holds, a fixed region
+scores sum_k log p(x_k | h), and a fitted one predicts each object from the region fitted to
+the objects before it, averaged over orderings. A new kind counts as holding at least what
+the smallest kind the library holds would, as a new concept does per percept. This module
+makes each hypothesis's regions (`Grown`, box by box as the objects come).
 """
 
 import dataclasses
@@ -31,7 +33,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW, canonical_order, log_density, log_share, orderings
+from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW
 from learning.model import PerceptModel
 
 FloatArray = npt.NDArray[np.float64]
@@ -61,10 +63,8 @@ class GroupHypothesis:
         kind: "concept", "extension", "new" or "general".
         parts: percept -> the index of the candidate it takes in that percept's ranked list.
         grown: its region's boxes, one per percept it restricts.
-        floor: for a fitted model, the boxes of the library's most specific region of the
-            group that its prediction counts as holding at least (None: no bound).
-        fitted: whether its region was fitted to the objects (a new model, an extension):
-            the first object it predicts from what there was before.
+        floor: for a new model, the boxes of the library's most specific region of the
+            group, which its predictions count as holding at least as much as (None: no bound).
         answers: what the answered examples cost it (log epsilon - log(1 - epsilon) for
             each it had to grow for).
     """

@@ -641,20 +641,21 @@ class GoalLearner:
         by their marginal over the joint (log_score the log of its weight), a kind group's
         and a frame group's percepts chosen as one; None where hC cannot be scored on whole
         objects (what was seen not one row per object, a percept without a general concept,
-        answers not one example per percept, places sized by choice sets)."""
+        a kind's percepts given different answers, places sized by choice sets)."""
         members = list(scored)
         refs = {p: self._reference.get((CRITERION, p)) for p in members}
-        answered = {len((given or {}).get(p, ())) for p in members}
+        Y = {p: np.asarray(given[p], dtype=np.float64).reshape(len(given[p]), -1)
+             for p in members if given and len(given.get(p, ()))}
+        kinds_answered = [{len(Y.get(p, ())) for p in g if p in scored} for g in self._kind_groups()]
         if (self.choice_sets or any(r is None for r in refs.values()) or len({len(r) for r in refs.values()}) != 1
-                or len(answered) != 1 or not all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members)):
+                or any(len(k) > 1 for k in kinds_answered)
+                or not all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members)):
             return None
         raw = {p: np.asarray(values[p][0], dtype=np.float64) for p in members}
         order = canonical_order(np.hstack([raw[p] for p in members]))
         X = {p: raw[p][order] for p in members}
         U = {p: Universe.of(refs[p], X[p]).points for p in members}
         perms = orderings(len(order), count=self.orderings, seed=self.seed)
-        Y = {p: np.asarray(given[p], dtype=np.float64).reshape(len(given[p]), -1) for p in members} \
-            if answered != {0} else None
         eps_a = self.outlier_share if answer_noise is None else answer_noise
         surprise = math.log(eps_a) - math.log1p(-eps_a)
         general = {p: next(k for k, (s, _) in enumerate(scored[p]) if s.kind == GENERAL) for p in members}
@@ -663,7 +664,7 @@ class GoalLearner:
         def grows(p: str, s: CandidateScore) -> float:
             # What the answers cost a fitted candidate: each one its region, grown to the
             # objects and the answers before it, did not hold.
-            if Y is None or s.kind not in (EXTENSION, NEW):
+            if p not in Y or s.kind not in (EXTENSION, NEW):
                 return 0.0
             region = (lambda V: self._new_model(p, V)) if s.kind == NEW else \
                 (lambda V: concepts[s.extends].extended(V, pad=self.percepts[p].eps))
@@ -690,7 +691,7 @@ class GoalLearner:
                 {p: scored[p] for p in kinds}, {p: X[p] for p in kinds}, {p: U[p] for p in kinds}, perms, sources,
                 pads={p: self.percepts[p].eps for p in kinds}, new_model=self._new_model, c=self.c,
                 sigma_floors={p: self.sigma_floor_scale * self.percepts[p].eps / self.c for p in kinds},
-                given={p: Y[p] for p in kinds} if Y is not None else None, surprise=surprise))
+                given={p: Y[p] for p in kinds} if all(p in Y for p in kinds) else None, surprise=surprise))
             covered.update(kinds)
         frames = []
         for group in self._frame_groups():

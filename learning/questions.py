@@ -40,7 +40,8 @@ It counts objects, and the place decides most of them: a question about a place 
 posterior doubts by a few per cent outweighs one about a kind it doubts by half, where the
 held-out score weighs the few objects of the task's work; docs/learner.md, "Questions").
 
-The learner's slots are independent; the percepts of one feature are not (the kind decides
+The slots are independent here (each weighs its candidates by the learner's scores, in hC
+the best joint that takes them); the percepts of one feature are not (the kind decides
 width, height, area and corners alike), and the product of their chances would say that
 "shape does not matter" or "a book counts too" is all but impossible after two markers, each
 percept having counted the same two objects. So the

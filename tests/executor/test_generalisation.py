@@ -189,3 +189,12 @@ def test_the_ideal_observer_learns_from_the_same_demonstrations_and_orderings(sm
             assert all(v >= 0.5 for v in cells["score"])
     table = ideal_table(document, 2)
     assert "| T3 | default | yes |" in table and "size, 0 | size, 2 | choice, 0 | choice, 2" in table
+
+
+def test_the_ideal_command_names_a_bad_prior(tmp_path, capsys):
+    from executor.cli import main
+
+    assert main(["experiment", "ideal", "--out", str(tmp_path), "--any-bonus", "0,lots"]) == 2
+    assert "--any-bonus 0,lots: expected numbers of nats separated by commas" in capsys.readouterr().err
+    assert main(["experiment", "ideal", "--out", str(tmp_path), "--tasks", "T99"]) == 2
+    assert "unknown tasks ['T99']" in capsys.readouterr().err
