@@ -105,14 +105,7 @@ def run_generalisation(
     """
     began = time.perf_counter()
     say = progress or (lambda text: None)
-    tasks = list(tasks) if tasks is not None else default_tasks(scenario)
-    unknown = [t for t in tasks if t not in scenario.tasks]
-    if unknown:
-        raise ValueError(f"unknown tasks {unknown}; the scenario's tasks are {sorted(scenario.tasks)}")
-    if not tasks:
-        raise ValueError("no task to measure: name some, or give tasks transfer_from in the scenario")
-    if not teacher_sets:
-        raise ValueError("no teacher set given")
+    tasks = suite_tasks(scenario, tasks, teacher_sets)
     base = learner or GoalLearner()
     default_name = next(iter(teacher_sets))
     local = workers == 1 and ray_address is None
@@ -134,8 +127,7 @@ def run_generalisation(
             say(f"library from {', '.join(sources)}: {len(library)} concepts")
 
     observed = observe_tasks(scenario, tasks, config=config, recorder=recorder, workers=workers,
-                             ray_address=ray_address)
-    say(f"held-out scenes observed: {sum(o.objects for o in observed.values())} objects")
+                             ray_address=ray_address, say=say)
 
     results: dict[str, Any] = {}
     for task in tasks:
@@ -154,12 +146,7 @@ def run_generalisation(
             say(f"{task} {set_name}: n={row['n']} grounded {_fmt(grounded)} continuous {_fmt(continuous)}")
     document = {
         "protocol": {
-            "scenario": scenario.name,
-            "seed": config.seed,
-            "orderings": config.orderings,
-            "heldout_scenes": config.heldout_scenes,
-            "n_values": list(config.n_values) + ["all"],
-            "teacher_sets": {name: [t.name for t in s.teachers] for name, s in teacher_sets.items()},
+            **suite_protocol(scenario, config, teacher_sets),
             "sources": {t: list(sources_of(scenario, t)) for t in tasks},
             "criterion": base.criterion,
             "outlier_share": base.outlier_share,
@@ -179,18 +166,50 @@ def run_generalisation(
     return document
 
 
+def suite_tasks(scenario: Scenario, tasks: Sequence[str] | None,
+                teacher_sets: Mapping[str, TeacherSet] | None = None) -> list[str]:
+    """The tasks a run measures (default: `default_tasks`), checked (and its teacher sets,
+    where it takes them)."""
+    tasks = list(tasks) if tasks is not None else default_tasks(scenario)
+    unknown = [t for t in tasks if t not in scenario.tasks]
+    if unknown:
+        raise ValueError(f"unknown tasks {unknown}; the scenario's tasks are {sorted(scenario.tasks)}")
+    if not tasks:
+        raise ValueError("no task to measure: name some, or give tasks transfer_from in the scenario")
+    if teacher_sets is not None and not teacher_sets:
+        raise ValueError("no teacher set given")
+    return tasks
+
+
+def suite_protocol(scenario: Scenario, config: GeneralisationConfig,
+                   teacher_sets: Mapping[str, TeacherSet]) -> dict[str, Any]:
+    """What a run on the suite's demonstrations, orderings and held-out scenes was, for its
+    document."""
+    return {
+        "scenario": scenario.name,
+        "seed": config.seed,
+        "orderings": config.orderings,
+        "heldout_scenes": config.heldout_scenes,
+        "n_values": list(config.n_values) + ["all"],
+        "teacher_sets": {name: [t.name for t in s.teachers] for name, s in teacher_sets.items()},
+    }
+
+
 def observe_tasks(scenario: Scenario, tasks: Sequence[str], *, config: GeneralisationConfig,
-                  recorder: Recorder | None, workers: int = 1,
-                  ray_address: str | None = None) -> dict[str, HeldoutObjects]:
+                  recorder: Recorder | None, workers: int = 1, ray_address: str | None = None,
+                  say: Callable[[str], None] = lambda text: None) -> dict[str, HeldoutObjects]:
     """Each task's held-out scenes (seed + 1000), seen through the camera: here with
-    `recorder`, or in workers when it is None."""
+    `recorder`, or in workers when it is None; `say` is told how many objects they hold."""
     seed_scenes = config.seed + 1000
     if recorder is not None:
-        return {t: observe_heldout(recorder, t, scenes=config.heldout_scenes, seed=seed_scenes) for t in tasks}
-    text = scenario_to_yaml(scenario)
-    found = run_jobs(_observe_job, [(text, t, config.heldout_scenes, seed_scenes) for t in tasks],
-                     workers=workers, ray_address=ray_address)
-    return {t: HeldoutObjects.from_json(doc) for t, doc in zip(tasks, found)}
+        observed = {t: observe_heldout(recorder, t, scenes=config.heldout_scenes, seed=seed_scenes) for t in tasks}
+    else:
+        text = scenario_to_yaml(scenario)
+        found = run_jobs(_observe_job, [(text, t, config.heldout_scenes, seed_scenes) for t in tasks],
+                         workers=workers, ray_address=ray_address)
+        observed = {t: HeldoutObjects.from_json(doc) for t, doc in zip(tasks, found)}
+    say(f"held-out scenes observed: {sum(o.objects for o in observed.values())} objects")
+    return observed
 
 
 def orderings(config: GeneralisationConfig, task: str, salt: str, total: int) -> list[np.ndarray]:

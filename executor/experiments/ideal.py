@@ -21,10 +21,11 @@ import numpy as np
 from executor.experiments.experiment import HeldoutObjects, heldout_score, score_decisions
 from executor.experiments.generalisation import (
     GeneralisationConfig,
-    default_tasks,
     n_values,
     observe_tasks,
     orderings,
+    suite_protocol,
+    suite_tasks,
 )
 from executor.teaching.recording import DEFAULT_CACHE, Recorder, record_dataset
 from executor.teaching.teachers import TeacherSet
@@ -176,17 +177,10 @@ def run_ideal(
     """Measure the ideal observer on every task and teacher set; write ideal.json into `out`."""
     began = time.perf_counter()
     say = progress or (lambda text: None)
-    tasks = list(tasks) if tasks is not None else default_tasks(scenario)
-    unknown = [t for t in tasks if t not in scenario.tasks]
-    if unknown or not tasks:
-        raise ValueError(f"unknown tasks {unknown or tasks}; the scenario's tasks are {sorted(scenario.tasks)}")
-    if not teacher_sets:
-        raise ValueError("no teacher set given")
-    local = workers == 1 and ray_address is None
-    recorder = Recorder.for_scenario(scenario) if local else None
+    tasks = suite_tasks(scenario, tasks, teacher_sets)
+    recorder = Recorder.for_scenario(scenario) if workers == 1 and ray_address is None else None
     observed = observe_tasks(scenario, tasks, config=config, recorder=recorder, workers=workers,
-                             ray_address=ray_address)
-    say(f"held-out scenes observed: {sum(o.objects for o in observed.values())} objects")
+                             ray_address=ray_address, say=say)
     results: dict[str, Any] = {}
     for task in tasks:
         results[task] = {}
@@ -203,12 +197,7 @@ def run_ideal(
                     + " ".join(f"{v:.2f}" for v in flat))
     document = {
         "protocol": {
-            "scenario": scenario.name,
-            "seed": config.seed,
-            "orderings": config.orderings,
-            "heldout_scenes": config.heldout_scenes,
-            "n_values": list(config.n_values) + ["all"],
-            "teacher_sets": {name: [t.name for t in s.teachers] for name, s in teacher_sets.items()},
+            **suite_protocol(scenario, config, teacher_sets),
             "family": "kind (one or any) x colour (one or any) x source place (anywhere, shelf, table, "
                       "left or right side of the table); hE the truth",
             "likelihoods": list(LIKELIHOODS),

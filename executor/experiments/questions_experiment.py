@@ -37,7 +37,7 @@ from executor.experiments.experiment import (
     observe_heldout,
     score_heldout,
 )
-from executor.experiments.generalisation import default_tasks
+from executor.experiments.generalisation import suite_tasks
 from executor.experiments.teach_execute import (
     SCENE_SEED_OFFSET,
     _ordering_figures,
@@ -146,12 +146,7 @@ def run_questions(
     config = config or QuestionsConfig()
     params = params or ExecutionParams()
     say = progress or (lambda text: None)
-    tasks = list(tasks) if tasks is not None else default_tasks(scenario)
-    unknown = [t for t in tasks if t not in scenario.tasks]
-    if unknown:
-        raise ValueError(f"unknown tasks {unknown}; the scenario's tasks are {sorted(scenario.tasks)}")
-    if not tasks:
-        raise ValueError("no task to measure: name some, or give tasks transfer_from in the scenario")
+    tasks = suite_tasks(scenario, tasks)
     lone = [t for t in tasks if not scenario.task(t).transfer_from]
     if lone:
         raise ValueError(f"tasks {lone} name no transfer_from tasks: without a library there is nothing to ask "
