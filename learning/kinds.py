@@ -77,6 +77,16 @@ class GroupHypothesis:
     answers: float = 0.0
 
 
+def answers_missed(grow: Mapping[str, Callable[[FloatArray], PerceptModel]], X: Mapping[str, FloatArray],
+                   Y: Mapping[str, FloatArray]) -> int:
+    """How many answered examples Y (q per percept, aligned) a region did not hold when grown,
+    percept by percept (`grow`), to the objects X and the answers before each: every percept's
+    part must hold an answer for the whole region to."""
+    q = len(Y[next(iter(grow))])
+    return sum(not all(grow[p](np.vstack([X[p], Y[p][:j]])).membership(Y[p][j:j + 1])[0] for p in grow)
+               for j in range(q))
+
+
 def fixed(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_]) -> Grown:
     inside = model.membership(X).astype(bool)[perms]
     held = model.membership(U).astype(bool)
@@ -154,9 +164,7 @@ def kind_group(
 
     def answers(region: Callable[[str, FloatArray], PerceptModel]) -> float:
         # Each answer predicted by the whole kind grown to the objects and answers before it.
-        missed = sum(not all(region(p, np.vstack([X[p], given[p][:j]])).membership(given[p][j:j + 1])[0]
-                             for p in members) for j in range(q))
-        return surprise * missed
+        return surprise * answers_missed({p: (lambda V, p=p: region(p, V)) for p in members}, X, given)
 
     general = {p: index(p, GENERAL) for p in members}
     out = [GroupHypothesis("any kind", GENERAL, dict(general),

@@ -52,7 +52,7 @@ from learning.concepts import GENERAL_PREFIX, Concept, ConceptLibrary
 from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
 from learning.goal import CRITERION, EXPECTATION, ROLES, GoalTerm, TaskGoal
 from learning.joint import joint_marginals, percept_group
-from learning.kinds import DEFAULT_KIND_GROUPS, GroupHypothesis, fixed, kind_group
+from learning.kinds import DEFAULT_KIND_GROUPS, GroupHypothesis, answers_missed, fixed, kind_group
 from learning.model import DEFAULT_C, PerceptModel
 
 # rho: one value in a hundred may come from anywhere (a teacher's slip, a perception error);
@@ -303,11 +303,12 @@ class GoalLearner:
             "One place, one frame"). None: the location and the shelf location, where the
             percept set has both; () models every percept on its own.
         kind_groups: groups of percepts that one thing, the kind of object, decides
-            (width, height, corners, area). In hC a group is chosen as one: its hypotheses
-            are whole kinds (a source task's concepts of the group together, their
-            extension, a new kind, "any"), scored on the objects as wholes, and each
-            percept takes its marginal (docs/learner.md, "One kind, one hypothesis"). None:
-            that group, where the percept set has it; () chooses each percept on its own.
+            (width, height, corners, area). hC is chosen as one hypothesis: a whole kind
+            per group (a source task's concepts of the group together, their extension, a
+            new kind, "any"), a place in one frame, each other percept's candidate, scored
+            together on the objects as wholes; its terms are the most probable joint's
+            (docs/learner.md, "One kind, one hypothesis; hC as one hypothesis"). None: that
+            group, where the percept set has it; () a percept of its own each.
         choice_sets: size a place criterion (a frame group's, in hC) by the objects each
             demonstration's teacher chose among, those the goal's other criteria accept
             and its expectations do not yet hold, instead of by everything seen
@@ -638,8 +639,8 @@ class GoalLearner:
         answer_noise: float | None = None,
     ) -> dict[str, list[tuple[CandidateScore, PerceptModel]]] | None:
         """hC chosen as one hypothesis (`learning.joint`): each percept's candidates ranked
-        by their marginal over the joint (log_score the log of its weight), a kind group's
-        and a frame group's percepts chosen as one; None where hC cannot be scored on whole
+        by the best joint that takes them (log_score its score; posterior the marginal), a
+        kind group's and a frame group's percepts chosen as one; None where hC cannot be scored on whole
         objects (what was seen not one row per object, a percept without a general concept,
         a kind's percepts given different answers, places sized by choice sets)."""
         members = list(scored)
@@ -668,8 +669,7 @@ class GoalLearner:
                 return 0.0
             region = (lambda V: self._new_model(p, V)) if s.kind == NEW else \
                 (lambda V: concepts[s.extends].extended(V, pad=self.percepts[p].eps))
-            return surprise * sum(not region(np.vstack([X[p], Y[p][:j]])).membership(Y[p][j:j + 1])[0]
-                                  for j in range(len(Y[p])))
+            return surprise * answers_missed({p: region}, X, Y)
 
         def alone(p: str, others: Mapping[str, int] | None = None) -> list[GroupHypothesis]:
             hyps = percept_group(p, scored[p], X[p], U[p], perms, pad=self.percepts[p].eps, c=self.c,
@@ -812,7 +812,7 @@ class GoalLearner:
             # Each answer predicted by the region grown to the demonstrations and the answers before it.
             if Y is None:
                 return 0.0
-            return surprise * sum(not region(np.vstack([Xs, Y[:j]])).membership(Y[j:j + 1])[0] for j in range(len(Y)))
+            return surprise * answers_missed({percept: region}, {percept: Xs}, {percept: Y})
 
         def unmoved(model: PerceptModel) -> float:
             if before is None:
