@@ -276,14 +276,7 @@ def new_model_score(
         return 0.0
     perms = orderings(n, count=count, seed=seed)
     Xp = X[perms]  # (p, n, m)
-    k = np.arange(1, n)[None, :, None]
-    S1 = np.cumsum(Xp, axis=1)[:, :-1]  # sums of the first 1..n-1 values
-    S2 = np.cumsum(Xp[..., :, None] * Xp[..., None, :], axis=1)[:, :-1]
-    mean = S1 / k
-    cov = S2 / k[..., None] - mean[..., :, None] * mean[..., None, :]
-    eigenvalues, vectors = np.linalg.eigh(cov)  # vectors: columns are the axes
-    sigma = np.maximum(np.sqrt(np.clip(eigenvalues, 0.0, None)), sigma_floor)
-    tau = c * sigma
+    mean, vectors, tau = prefix_boxes(Xp, c=c, sigma_floor=sigma_floor)
     nxt = Xp[:, 1:]
     proj = np.einsum("pkm,pkmi->pki", nxt - mean, vectors)
     inside = np.all(np.abs(proj) < tau, axis=-1)
@@ -292,6 +285,29 @@ def new_model_score(
         floor = floor[perms[:, 1:]]
     share = np.maximum(universe.boxes_log_share(mean, np.swapaxes(vectors, -1, -2), tau, which=perms[:, 1:]), floor)
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
+
+
+def prefix_boxes(Xp: FloatArray, *, c: float, sigma_floor: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The new models of the first 1 .. n-1 values of each ordering Xp (p, n, m): their
+    means (p, n-1, m), axes (p, n-1, m, m; columns) and half-widths tau (p, n-1, m)."""
+    n = Xp.shape[1]
+    k = np.arange(1, n)[None, :, None]
+    S1 = np.cumsum(Xp, axis=1)[:, :-1]  # sums of the first 1..n-1 values
+    S2 = np.cumsum(Xp[..., :, None] * Xp[..., None, :], axis=1)[:, :-1]
+    mean = S1 / k
+    cov = S2 / k[..., None] - mean[..., :, None] * mean[..., None, :]
+    eigenvalues, vectors = np.linalg.eigh(cov)  # vectors: columns are the axes
+    tau = c * np.maximum(np.sqrt(np.clip(eigenvalues, 0.0, None)), sigma_floor)
+    return mean, vectors, tau
+
+
+def grown_bounds(model: PerceptModel, Pp: FloatArray, pad: float) -> tuple[FloatArray, FloatArray]:
+    """The box before each value of the orderings Pp (p, n, m, in the concept's own frame):
+    the concept's, grown to hold the values before it (each padded), as lo < v' < hi."""
+    start = np.broadcast_to(model.tau_, Pp[:, :1].shape)
+    lo = np.minimum.accumulate(np.concatenate([-start, Pp[:, :-1] - pad], axis=1), axis=1)
+    hi = np.maximum.accumulate(np.concatenate([start, Pp[:, :-1] + pad], axis=1), axis=1)
+    return np.minimum(lo, -model.tau_), np.maximum(hi, model.tau_)
 
 
 def extension_score(
@@ -319,11 +335,7 @@ def extension_score(
         return fit + grown / len(model.tau_) * share
     perms = orderings(n, count=count, seed=seed)
     Pp = P[perms]  # (p, n, m)
-    # The box before value k: the concept's, grown to hold values 0..k-1 (padded).
-    lo = np.minimum.accumulate(np.concatenate([np.broadcast_to(-model.tau_, Pp[:, :1].shape), Pp[:, :-1] - pad], axis=1), axis=1)
-    hi = np.maximum.accumulate(np.concatenate([np.broadcast_to(model.tau_, Pp[:, :1].shape), Pp[:, :-1] + pad], axis=1), axis=1)
-    lo = np.minimum(lo, -model.tau_)
-    hi = np.maximum(hi, model.tau_)
+    lo, hi = grown_bounds(model, Pp, pad)
     inside = np.all((Pp > lo) & (Pp < hi), axis=-1)
     share = universe.growing_log_share(model, lo, hi, which=perms)
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))

@@ -33,7 +33,7 @@ from collections.abc import Callable, Mapping, Sequence
 import numpy as np
 import numpy.typing as npt
 
-from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW
+from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW, grown_bounds, prefix_boxes
 from learning.model import PerceptModel
 
 FloatArray = npt.NDArray[np.float64]
@@ -96,9 +96,7 @@ def fixed(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArray[
 def extended(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], pad: float) -> Grown:
     """The concept's box, grown (in its own frame) to hold the values before each."""
     P = ((X - model.mean_) @ model.components_.T)[perms]  # (p, n, m)
-    start = np.broadcast_to(model.tau_, P[:, :1].shape)
-    lo = np.minimum(np.minimum.accumulate(np.concatenate([-start, P[:, :-1] - pad], axis=1), axis=1), -model.tau_)
-    hi = np.maximum(np.maximum.accumulate(np.concatenate([start, P[:, :-1] + pad], axis=1), axis=1), model.tau_)
+    lo, hi = grown_bounds(model, P, pad)
     inside = np.all((P > lo) & (P < hi), axis=-1)
     Q = (U - model.mean_) @ model.components_.T  # (N, m)
     held = np.all((Q[None, None] > lo[:, :, None]) & (Q[None, None] < hi[:, :, None]), axis=-1)
@@ -108,14 +106,8 @@ def extended(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArr
 def new(X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], c: float, sigma_floor: float) -> Grown:
     """New models fitted to the values before each (the first predicted by the universe)."""
     Xp = X[perms]  # (p, n, m)
-    p, n, m = Xp.shape
-    k = np.arange(1, n)[None, :, None]
-    S1 = np.cumsum(Xp, axis=1)[:, :-1]
-    S2 = np.cumsum(Xp[..., :, None] * Xp[..., None, :], axis=1)[:, :-1]
-    mean = S1 / k
-    cov = S2 / k[..., None] - mean[..., :, None] * mean[..., None, :]
-    eigenvalues, vectors = np.linalg.eigh(cov)
-    tau = c * np.maximum(np.sqrt(np.clip(eigenvalues, 0.0, None)), sigma_floor)
+    p, n, _ = Xp.shape
+    mean, vectors, tau = prefix_boxes(Xp, c=c, sigma_floor=sigma_floor)
     proj = np.einsum("pkm,pkmi->pki", Xp[:, 1:] - mean, vectors)
     inside = np.ones((p, n), dtype=bool)
     inside[:, 1:] = np.all(np.abs(proj) < tau, axis=-1)
