@@ -169,6 +169,7 @@ def test_teach_asks_at_the_terminal_and_a_replay_of_its_answers_learns_the_same_
         assert [t["model"] for t in replayed[key]] == [t["model"] for t in goal[key]]
     # Asking needs a library and a count.
     assert main(["teach", "--task", "T5", "--scenario", str(SMALL), "--ask", "2", "--out", str(tmp_path / "x")]) == 2
+    assert "grounded teach --task T1 --library lib.json" in capsys.readouterr().err
     assert main(["teach", "--task", "T5", "--scenario", str(SMALL), "--answer", "terminal", "--library",
                  str(before), "--out", str(tmp_path / "y")]) == 2
     assert "only apply with --ask N" in capsys.readouterr().err
