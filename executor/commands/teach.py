@@ -93,13 +93,15 @@ def _check_asking(args: argparse.Namespace, scenario) -> None:
             raise UserError(f"{', '.join(given)} only apply with --ask N: give the number of questions to ask")
         return
     if args.library is None or args.no_transfer:
-        task = scenario.tasks.get(args.task)
-        sources = task.transfer_from if task is not None and task.transfer_from else ("SOURCE",)
-        first = "; ".join(f"grounded teach --task {t} --library lib.json --out runs/{t.lower()} --no-transfer"
-                          for t in sources)
+        fix = "drop --no-transfer"
+        if args.library is None:
+            task = scenario.tasks.get(args.task)
+            sources = task.transfer_from if task is not None and task.transfer_from else ("SOURCE",)
+            fix = "teach its source tasks into a library first ({}), then add --library lib.json".format(
+                "; ".join(f"grounded teach --task {t} --library lib.json --out runs/{t.lower()} --no-transfer"
+                          for t in sources))
         raise UserError("--ask needs --library FILE with concepts and no --no-transfer: the questions are about "
-                        f"which of its concepts the task uses. Teach its source tasks into a library first ({first}), "
-                        f"then add --library lib.json")
+                        f"which of its concepts the task uses; {fix}")
     if args.task not in scenario.tasks:
         raise UserError(f"--ask draws its scenes from the scenario, which has no task {args.task!r}; add the task "
                         f"to a scenario (--scenario) to ask about it")
