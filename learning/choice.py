@@ -349,6 +349,15 @@ def _check_one_universe(universe: "Universe | ChoiceSets") -> None:
                         f"choice sets are scored with criterion {PREQUENTIAL!r}")
 
 
+def logsumexp(x: npt.ArrayLike) -> float:
+    """log sum exp(x), -inf for none finite."""
+    # numpy's own: scipy.special.logsumexp costs ~100 us a call in array-API dispatch, which
+    # dominated learning curves.
+    x = np.asarray(x, dtype=np.float64)
+    top = float(np.max(x))
+    return top + float(np.log(np.sum(np.exp(x - top)))) if np.isfinite(top) else top
+
+
 def softmax(scores: Sequence[float]) -> FloatArray:
     """Normalised posterior weights of log scores."""
     s = np.asarray(scores, dtype=np.float64)

@@ -19,13 +19,12 @@ would, in the same conjunction. Each group keeps its best hypotheses scored on t
 """
 
 import itertools
-import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
 import numpy.typing as npt
 
-from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW, log_density, log_share
+from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW, log_density, log_share, logsumexp
 from learning.kinds import GroupHypothesis, extended, fixed, new
 from learning.model import PerceptModel
 
@@ -137,15 +136,10 @@ def joint_marginals(
         summed[p], best[p] = {}, {}
         for k in range(count):
             mine = logs[[any(h.parts.get(p) == k for h in combo) for combo, _ in joints]]
-            summed[p][k] = _logsumexp(mine) if len(mine) else NO_WEIGHT
+            summed[p][k] = logsumexp(mine) if len(mine) else NO_WEIGHT
             best[p][k] = float(np.max(mine)) if len(mine) else NO_WEIGHT
     return summed, best, joints
 
 
 # The log weight of a candidate that no joint hypothesis takes: none.
 NO_WEIGHT = -1e4
-
-
-def _logsumexp(x: FloatArray) -> float:
-    top = float(np.max(x))
-    return top + math.log(float(np.sum(np.exp(x - top))))

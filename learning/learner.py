@@ -44,6 +44,7 @@ from learning.choice import (
     extension_score,
     fixed_score,
     log_density,
+    logsumexp,
     new_model_score,
     orderings,
     softmax,
@@ -183,13 +184,6 @@ class DemonstrationTable:
         )
 
 
-def _logsumexp(x: npt.NDArray[np.float64]) -> float:
-    # numpy's own: scipy.special.logsumexp costs ~100 us a call in array-API dispatch, which
-    # dominated learning curves.
-    top = float(np.max(x))
-    return top + float(np.log(np.sum(np.exp(x - top)))) if np.isfinite(top) else top
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class FrameChoice:
     """A frame group chosen as one in a role (internal, for the questions): each percept's
@@ -223,7 +217,7 @@ def _one_frame(
     everywhere = max(frames, key=lambda f: (round(scored[f][general[f]][0].log_score, 9), -frames.index(f)))
     hypotheses.append((everywhere, general[everywhere]))
     logs = np.array([scored[f][k][0].log_score for f, k in hypotheses])
-    total = _logsumexp(logs)
+    total = logsumexp(logs)
     # The most probable hypothesis; ties as the learner breaks them within a percept (its
     # ranking), then by the group's order of frames.
     best = min(range(len(hypotheses)), key=lambda j: (-round(float(logs[j]), 9), hypotheses[j][1],
@@ -233,7 +227,7 @@ def _one_frame(
     for f in frames:
         own = {k: float(logs[j]) for j, (g, k) in enumerate(hypotheses) if g == f and k != general[f]}
         elsewhere = [float(logs[j]) for j, (g, k) in enumerate(hypotheses) if g != f or k == general[f]]
-        weights = {**own, general[f]: _logsumexp(np.array(elsewhere))}
+        weights = {**own, general[f]: logsumexp(np.array(elsewhere))}
         chosen = best_index if f == best_frame and best_index != general[f] else general[f]
         order = [chosen] + sorted((k for k in weights if k != chosen), key=lambda k: (-round(weights[k], 9), k))
         out[f] = [(dataclasses.replace(scored[f][k][0], log_score=weights[k], posterior=float(math.exp(weights[k] - total))),
@@ -709,7 +703,7 @@ class GoalLearner:
         groups += [alone(p) for p in members if p not in covered]
         summed, best, joints = joint_marginals(groups, {p: len(scored[p]) for p in members}, self.outlier_share)
         logs = np.array([score for _, score in joints])
-        total = _logsumexp(logs)
+        total = logsumexp(logs)
         out = {}
         for p in members:
             # Ranked, and weighed for the questions, by the best joint that takes each
@@ -890,14 +884,14 @@ class GoalLearner:
         1 / volume normalised over the candidates, posterior over the version space."""
         likelihood = np.array([np.mean(c.model.membership(X)) for c in candidates])
         log_volume = np.array([c.model.log_volume() for c in candidates])
-        log_prior = -log_volume - _logsumexp(-log_volume)
+        log_prior = -log_volume - logsumexp(-log_volume)
         known = getattr(self, "_informativeness", {})
         in_v = likelihood >= self.consistency_tolerance - 1e-12
         posterior = np.zeros(len(candidates))
         log_post = np.where(likelihood > 0, np.log(np.maximum(likelihood, 1e-300)), -np.inf) + log_prior
         if in_v.any():
             inside = np.where(in_v, log_post, -np.inf)
-            posterior = np.exp(inside - _logsumexp(inside[in_v]))
+            posterior = np.exp(inside - logsumexp(inside[in_v]))
         # Rank: the version space by posterior (ties: the smaller region), then the rest by
         # likelihood and specificity.
         order = sorted(
