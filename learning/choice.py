@@ -54,7 +54,7 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
-from learning.model import PerceptModel
+from learning.model import FRAME, PCA, PerceptModel
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -256,9 +256,11 @@ def new_model_score(
     count: int,
     seed: int,
     share_floor: float | FloatArray = -math.inf,
+    axes: str = PCA,
 ) -> float:
     """The score of a new continuous model of X (X in canonical order): each value
-    predicted from the model of the values before it, the first by the universe (log 0).
+    predicted from the model of the values before it, the first by the universe (log 0);
+    `axes` the models' (`PerceptModel`).
 
     A predicting region counts as holding at least exp(share_floor) of what was seen (a
     log share, or one per value of X for choice sets): a region fitted to a few values that
@@ -267,7 +269,7 @@ def new_model_score(
     n = len(X)
     if criterion == OCCAM:
         _check_one_universe(universe)
-        model = PerceptModel(c=c, sigma_floor=sigma_floor).fit(X)
+        model = PerceptModel(c=c, sigma_floor=sigma_floor, axes=axes).fit(X)
         share = np.maximum(universe.model_log_share(model), share_floor)
         fit = float(np.sum(log_density(model.membership(X).astype(bool), share, outlier_share)))
         # Two numbers fitted per axis (centre and width), each known to about the box's width.
@@ -276,7 +278,7 @@ def new_model_score(
         return 0.0
     perms = orderings(n, count=count, seed=seed)
     Xp = X[perms]  # (p, n, m)
-    mean, vectors, tau = prefix_boxes(Xp, c=c, sigma_floor=sigma_floor)
+    mean, vectors, tau = prefix_boxes(Xp, c=c, sigma_floor=sigma_floor, axes=axes)
     nxt = Xp[:, 1:]
     proj = np.einsum("pkm,pkmi->pki", nxt - mean, vectors)
     inside = np.all(np.abs(proj) < tau, axis=-1)
@@ -287,16 +289,22 @@ def new_model_score(
     return float(np.mean(np.sum(log_density(inside, share, outlier_share), axis=1)))
 
 
-def prefix_boxes(Xp: FloatArray, *, c: float, sigma_floor: float) -> tuple[FloatArray, FloatArray, FloatArray]:
+def prefix_boxes(Xp: FloatArray, *, c: float, sigma_floor: float,
+                 axes: str = PCA) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The new models of the first 1 .. n-1 values of each ordering Xp (p, n, m): their
-    means (p, n-1, m), axes (p, n-1, m, m; columns) and half-widths tau (p, n-1, m)."""
+    means (p, n-1, m), axes (p, n-1, m, m; columns) and half-widths tau (p, n-1, m); the
+    principal axes, or with `axes="frame"` the values' own."""
     n = Xp.shape[1]
     k = np.arange(1, n)[None, :, None]
     S1 = np.cumsum(Xp, axis=1)[:, :-1]  # sums of the first 1..n-1 values
     S2 = np.cumsum(Xp[..., :, None] * Xp[..., None, :], axis=1)[:, :-1]
     mean = S1 / k
     cov = S2 / k[..., None] - mean[..., :, None] * mean[..., None, :]
-    eigenvalues, vectors = np.linalg.eigh(cov)  # vectors: columns are the axes
+    if axes == FRAME:
+        eigenvalues = np.diagonal(cov, axis1=-2, axis2=-1)
+        vectors = np.broadcast_to(np.eye(Xp.shape[-1]), cov.shape)
+    else:
+        eigenvalues, vectors = np.linalg.eigh(cov)  # vectors: columns are the axes
     tau = c * np.maximum(np.sqrt(np.clip(eigenvalues, 0.0, None)), sigma_floor)
     return mean, vectors, tau
 

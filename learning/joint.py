@@ -26,7 +26,7 @@ import numpy.typing as npt
 
 from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW, log_density, log_share, logsumexp
 from learning.kinds import GroupHypothesis, extended, fixed, new
-from learning.model import PerceptModel
+from learning.model import PCA, PerceptModel
 
 FloatArray = npt.NDArray[np.float64]
 # The hypotheses of each group, ranked on their own, that the joint is taken over (and the
@@ -45,9 +45,11 @@ def percept_group(
     c: float,
     sigma_floor: float,
     others: Mapping[str, int] | None = None,
+    axes: str = PCA,
 ) -> list[GroupHypothesis]:
     """One percept's candidates as hypotheses (of its own, or of a frame group: `others`,
-    the other frames' GENERAL rows, which each of these leaves "any")."""
+    the other frames' GENERAL rows, which each of these leaves "any"); `axes`, its new
+    models' (`PerceptModel`)."""
     concepts = {s.concept_id: model for s, model in rows if s.kind == CONCEPT}
     floor = None
     if concepts:
@@ -61,7 +63,7 @@ def percept_group(
         elif s.kind == EXTENSION:
             out.append(GroupHypothesis(s.name, s.kind, parts, (extended(concepts[s.extends], X, U, perms, pad),)))
         elif s.kind == NEW:
-            out.append(GroupHypothesis(s.name, s.kind, parts, (new(X, U, perms, c, sigma_floor),), floor=floor))
+            out.append(GroupHypothesis(s.name, s.kind, parts, (new(X, U, perms, c, sigma_floor, axes),), floor=floor))
     return out
 
 

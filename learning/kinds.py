@@ -34,7 +34,7 @@ import numpy as np
 import numpy.typing as npt
 
 from learning.choice import CONCEPT, EXTENSION, GENERAL, NEW, grown_bounds, prefix_boxes
-from learning.model import PerceptModel
+from learning.model import PCA, PerceptModel
 
 FloatArray = npt.NDArray[np.float64]
 BoolArray = npt.NDArray[np.bool_]
@@ -103,11 +103,12 @@ def extended(model: PerceptModel, X: FloatArray, U: FloatArray, perms: npt.NDArr
     return Grown(inside, held)
 
 
-def new(X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], c: float, sigma_floor: float) -> Grown:
+def new(X: FloatArray, U: FloatArray, perms: npt.NDArray[np.int_], c: float, sigma_floor: float,
+        axes: str = PCA) -> Grown:
     """New models fitted to the values before each (the first predicted by the universe)."""
     Xp = X[perms]  # (p, n, m)
     p, n, _ = Xp.shape
-    mean, vectors, tau = prefix_boxes(Xp, c=c, sigma_floor=sigma_floor)
+    mean, vectors, tau = prefix_boxes(Xp, c=c, sigma_floor=sigma_floor, axes=axes)
     proj = np.einsum("pkm,pkmi->pki", Xp[:, 1:] - mean, vectors)
     inside = np.ones((p, n), dtype=bool)
     inside[:, 1:] = np.all(np.abs(proj) < tau, axis=-1)

@@ -54,7 +54,7 @@ from learning.demonstration import DemonstrationAnalysis, analyse_demonstration
 from learning.goal import CRITERION, EXPECTATION, ROLES, GoalTerm, TaskGoal
 from learning.joint import joint_marginals, percept_group
 from learning.kinds import DEFAULT_KIND_GROUPS, GroupHypothesis, answers_missed, fixed, kind_group
-from learning.model import DEFAULT_C, PerceptModel
+from learning.model import AXES, DEFAULT_C, FRAME, PCA, PerceptModel
 
 # rho: one value in a hundred may come from anywhere (a teacher's slip, a perception error);
 # chosen on the generalisation suite among 0.005, 0.01, 0.02 and 0.05 (docs/learner.md).
@@ -309,6 +309,11 @@ class GoalLearner:
             (docs/learner.md, "Sizing the start place by the teacher's choices": better
             from few demonstrations where the place does not matter, worse for asking
             where it does; not the default); prequential criterion only.
+        place_axes: the axes of a place's boxes (the percepts of the frame groups): "frame",
+            square with the frame the place is measured in (the table's edges, the shelf's),
+            or "pca", the principal axes of the values, as the paper has every model
+            (docs/learner.md, "A place's box is square with its frame"). The paper's mode
+            uses "pca" whatever this says.
 
     Attributes (after `fit`):
         goal_: the learned TaskGoal.
@@ -340,6 +345,7 @@ class GoalLearner:
         frame_groups: tuple[tuple[str, ...], ...] | None = None,
         kind_groups: tuple[tuple[str, ...], ...] | None = None,
         choice_sets: bool = False,
+        place_axes: str = FRAME,
     ) -> None:
         self.percepts = percepts
         self.library = library
@@ -356,6 +362,7 @@ class GoalLearner:
         self.frame_groups = frame_groups
         self.kind_groups = kind_groups
         self.choice_sets = choice_sets
+        self.place_axes = place_axes
 
     def clone(self, **changes: object) -> "GoalLearner":
         """An unfitted learner with this one's parameters, `changes` applied."""
@@ -384,6 +391,8 @@ class GoalLearner:
                 raise ValueError(f"{name}={getattr(self, name)!r} must be True or False")
         if self.criterion not in CRITERIA:
             raise ValueError(f"criterion={self.criterion!r} must be one of {CRITERIA}")
+        if self.place_axes not in AXES:
+            raise ValueError(f"place_axes={self.place_axes!r} must be one of {AXES}")
         if self.choice_sets and self.criterion != PREQUENTIAL:
             raise ValueError(f"choice_sets=True sizes each value by its own demonstration's choices, which only the "
                              f"{PREQUENTIAL!r} criterion predicts value by value; criterion={self.criterion!r} "
@@ -667,6 +676,7 @@ class GoalLearner:
 
         def alone(p: str, others: Mapping[str, int] | None = None) -> list[GroupHypothesis]:
             hyps = percept_group(p, scored[p], X[p], U[p], perms, pad=self.percepts[p].eps, c=self.c,
+                                 axes=self._axes_of(p),
                                  sigma_floor=self.sigma_floor_scale * self.percepts[p].eps / self.c, others=others)
             return [dataclasses.replace(h, answers=grows(p, scored[p][h.parts[p]][0])) for h in hyps]
 
@@ -750,7 +760,15 @@ class GoalLearner:
 
     def _new_model(self, percept: str, X: npt.NDArray[np.float64]) -> PerceptModel:
         eps = self.percepts[percept].eps
-        return PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c).fit(X)
+        return PerceptModel(c=self.c, sigma_floor=self.sigma_floor_scale * eps / self.c,
+                            axes=self._axes_of(percept)).fit(X)
+
+    def _axes_of(self, percept: str) -> str:
+        """The axes of the percept's new models: a place's frame (`place_axes`), else, and
+        in the paper's mode, the principal axes."""
+        if self.paper or self.place_axes == PCA:
+            return PCA
+        return FRAME if any(percept in g for g in self._frame_groups()) else PCA
 
     def _choose(
         self,
@@ -846,7 +864,8 @@ class GoalLearner:
         new = self._new_model(percept, examples)
         rows.append((CandidateScore(
             None, "new model", NEW,
-            new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, share_floor=floor, **opts)
+            new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, share_floor=floor,
+                            axes=self._axes_of(percept), **opts)
             + unmoved(new) + grown_by(lambda V: self._new_model(percept, V)), 0.0,
             float(np.mean(new.membership(Xs))), seen.model_log_share(new),
         ), new))

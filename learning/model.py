@@ -12,6 +12,12 @@ With one demonstration, or none of the spread along a component, sigma_i would b
 the model would reject even its own data. sigma_i is floored at `sigma_floor`, which
 defaults to the percept's noise threshold divided by c (so the tolerance along a
 degenerate direction is the noise threshold itself). The floor is recorded in the model.
+
+With `axes="frame"` the components are the percept's own axes instead of the principal
+ones: the box is aligned with the frame the values are measured in. That suits a place
+(docs/learner.md, "A place's box is square with its frame"): the regions of a table or a
+shelf are bounded by its edges, and the principal axes of where people put things are
+their habits, not the region's.
 """
 
 import math
@@ -24,6 +30,8 @@ import numpy.typing as npt
 from perception.files import DataFormatError, check_keys, check_number, check_vector
 
 DEFAULT_C = 2.5
+PCA, FRAME = "pca", "frame"
+AXES = (PCA, FRAME)
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -36,6 +44,9 @@ class PerceptModel:
         sigma_floor: lower bound of every sigma_i, in the percept's units. Required when the
             data can be degenerate (n = 1 or no spread); `for_percept` sets the documented
             default eps / c.
+        axes: "pca", the paper's (the components are the covariance's eigenvectors), or
+            "frame" (the components are the value's own axes; eigenvalues_ then holds the
+            variance along each, in the axes' order).
 
     Attributes (after `fit`):
         mean_: ndarray of shape (m,), the prototype.
@@ -48,9 +59,10 @@ class PerceptModel:
         n_features_in_: the dimension m.
     """
 
-    def __init__(self, c: float = DEFAULT_C, *, sigma_floor: float = 0.0) -> None:
+    def __init__(self, c: float = DEFAULT_C, *, sigma_floor: float = 0.0, axes: str = PCA) -> None:
         self.c = c
         self.sigma_floor = sigma_floor
+        self.axes = axes
 
     @classmethod
     def for_percept(cls, eps: float, *, c: float = DEFAULT_C) -> "PerceptModel":
@@ -66,6 +78,8 @@ class PerceptModel:
             math.isfinite(self.sigma_floor) and self.sigma_floor >= 0
         ):
             raise ValueError(f"sigma_floor={self.sigma_floor!r} must be a finite number >= 0")
+        if self.axes not in AXES:
+            raise ValueError(f"axes={self.axes!r} must be one of {AXES}")
 
     def fit(self, X: npt.ArrayLike) -> "PerceptModel":
         """Fit the model to demonstration values.
@@ -89,14 +103,7 @@ class PerceptModel:
         mean = X.mean(axis=0)
         centred = X - mean
         covariance = centred.T @ centred / n
-        eigenvalues, vectors = np.linalg.eigh(covariance)
-        order = np.argsort(eigenvalues)[::-1]
-        eigenvalues = np.clip(eigenvalues[order], 0.0, None)
-        components = vectors[:, order].T
-        # Fix each component's sign (largest-magnitude entry positive) so a refit gives the
-        # same basis and files are reproducible.
-        signs = np.sign(components[np.arange(m), np.argmax(np.abs(components), axis=1)])
-        components *= np.where(signs == 0, 1.0, signs)[:, None]
+        eigenvalues, components = _axes(covariance, self.axes)
         projected = centred @ components.T
         sigma = np.sqrt(np.mean(projected**2, axis=0))
         sigma = np.maximum(sigma, self.sigma_floor)
@@ -186,7 +193,7 @@ class PerceptModel:
         P = (Q - self.mean_) @ self.components_.T
         lo = np.minimum(-self.tau_, P.min(axis=0) - pad)
         hi = np.maximum(self.tau_, P.max(axis=0) + pad)
-        model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor)
+        model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor, axes=self.axes)
         model.mean_ = self.mean_ + (lo + hi) / 2 @ self.components_
         model.components_ = self.components_.copy()
         model.eigenvalues_ = self.eigenvalues_.copy()
@@ -217,14 +224,9 @@ class PerceptModel:
         second = n_self * (own + np.outer(self.mean_, self.mean_)) + Q.T @ Q
         mean = (n_self * self.mean_ + Q.sum(axis=0)) / (n_self + n)
         covariance = second / (n_self + n) - np.outer(mean, mean)
-        eigenvalues, vectors = np.linalg.eigh((covariance + covariance.T) / 2)
-        order = np.argsort(eigenvalues)[::-1]
-        eigenvalues = np.clip(eigenvalues[order], 0.0, None)
-        components = vectors[:, order].T
+        eigenvalues, components = _axes((covariance + covariance.T) / 2, self.axes)
         m = self.n_features_in_
-        signs = np.sign(components[np.arange(m), np.argmax(np.abs(components), axis=1)])
-        components *= np.where(signs == 0, 1.0, signs)[:, None]
-        model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor)
+        model = PerceptModel(c=self.c, sigma_floor=self.sigma_floor, axes=self.axes)
         model.mean_ = mean
         model.components_ = components
         model.eigenvalues_ = eigenvalues
@@ -253,7 +255,7 @@ class PerceptModel:
 
     def to_json(self) -> dict[str, Any]:
         self._check_fitted()
-        return {
+        data = {
             "c": self.c,
             "sigma_floor": self.sigma_floor,
             "mean": self.mean_.tolist(),
@@ -262,11 +264,18 @@ class PerceptModel:
             "sigma": self.sigma_.tolist(),
             "n_samples": self.n_samples_,
         }
+        # Written only where it is not the paper's, so PCA models' files are as they were.
+        return data if self.axes == PCA else {**data, "axes": self.axes}
 
     @classmethod
     def from_json(cls, data: Any, *, where: str = "model", dim: int | None = None) -> "PerceptModel":
-        check_keys(data, where, required=("c", "sigma_floor", "mean", "components", "eigenvalues", "sigma", "n_samples"))
+        check_keys(data, where, required=("c", "sigma_floor", "mean", "components", "eigenvalues", "sigma", "n_samples"),
+                   optional=("axes",))
         c = check_number(data["c"], f"{where}.c", lo=1e-12)
+        # Files from before the key was written hold PCA models.
+        axes = data.get("axes", PCA)
+        if axes not in AXES:
+            raise DataFormatError(f"{where}.axes", f"expected one of {list(AXES)}, got {axes!r}")
         floor = check_number(data["sigma_floor"], f"{where}.sigma_floor", lo=0.0)
         mean = check_vector(data["mean"], f"{where}.mean", dim=dim)
         m = mean.shape[0]
@@ -283,7 +292,9 @@ class PerceptModel:
         n = data["n_samples"]
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise DataFormatError(f"{where}.n_samples", f"expected an integer >= 1, got {n!r}")
-        model = cls(c=c, sigma_floor=floor)
+        if axes == FRAME and not np.allclose(components, np.eye(m)):
+            raise DataFormatError(f"{where}.components", "a model with axes 'frame' has the identity as components")
+        model = cls(c=c, sigma_floor=floor, axes=axes)
         model.mean_ = mean
         model.components_ = components
         model.eigenvalues_ = eigenvalues
@@ -295,9 +306,24 @@ class PerceptModel:
 
     def __repr__(self) -> str:
         if not hasattr(self, "tau_"):
-            return f"PerceptModel(c={self.c!r}, sigma_floor={self.sigma_floor!r})"
+            return f"PerceptModel(c={self.c!r}, sigma_floor={self.sigma_floor!r}, axes={self.axes!r})"
         return (
             f"PerceptModel(m={self.n_features_in_}, n={self.n_samples_}, "
             f"prototype={np.round(self.mean_[:4], 4).tolist()}{'...' if self.n_features_in_ > 4 else ''}, "
             f"tau={np.round(self.tau_[:4], 4).tolist()}{'...' if self.n_features_in_ > 4 else ''})"
         )
+
+
+def _axes(covariance: FloatArray, axes: str) -> tuple[FloatArray, FloatArray]:
+    """The variances along a model's components and the components (rows): the principal
+    axes, largest variance first, each signed so that its largest entry is positive (a refit
+    gives the same basis and files are reproducible), or the value's own axes."""
+    m = covariance.shape[0]
+    if axes == FRAME:
+        return np.clip(np.diag(covariance).copy(), 0.0, None), np.eye(m)
+    eigenvalues, vectors = np.linalg.eigh(covariance)
+    order = np.argsort(eigenvalues)[::-1]
+    components = vectors[:, order].T
+    signs = np.sign(components[np.arange(m), np.argmax(np.abs(components), axis=1)])
+    components *= np.where(signs == 0, 1.0, signs)[:, None]
+    return np.clip(eigenvalues[order], 0.0, None), components

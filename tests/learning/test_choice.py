@@ -20,6 +20,7 @@ from learning.choice import (
     log_density,
     new_model_score,
     orderings,
+    prefix_boxes,
 )
 from learning.model import PerceptModel
 from learning.synthetic import make_demonstrations
@@ -332,3 +333,20 @@ def test_any_ordering_of_the_same_demonstrations_learns_the_identical_goal(groun
         goal = GoalLearner(library=library if grounded else None).fit([data[i] for i in order]).goal_.to_json()
         terms.append(json.dumps([goal["criteria"], goal["expectations"]], sort_keys=True))
     assert terms[0] == terms[1] == terms[2]
+
+
+@settings(max_examples=40, deadline=None)
+@given(values=st.lists(st.tuples(st.floats(-1, 1), st.floats(-1, 1)), min_size=2, max_size=6),
+       axes=st.sampled_from(["pca", "frame"]))
+def test_the_prequential_boxes_are_the_models_of_the_values_before_each(values, axes):
+    X = np.asarray(values)
+    mean, vectors, tau = prefix_boxes(X[None], c=2.5, sigma_floor=0.004, axes=axes)
+    for k in range(1, len(X)):
+        model = PerceptModel(sigma_floor=0.004, axes=axes).fit(X[:k])
+        assert mean[0, k - 1] == pytest.approx(model.mean_, abs=1e-9)
+        # The same box: each axis (up to sign) with its half-width.
+        M = np.abs(vectors[0, k - 1].T @ model.components_.T)
+        order = np.argmax(M, axis=1)
+        assert tau[0, k - 1] == pytest.approx(model.tau_[order], abs=1e-6)
+        if axes == "frame":
+            assert np.array_equal(vectors[0, k - 1], np.eye(2))

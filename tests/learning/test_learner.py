@@ -529,3 +529,21 @@ def test_a_place_that_set_the_moved_objects_apart_from_none_of_the_others_is_not
 def test_bad_frame_groups_are_refused_with_the_value(groups):
     with pytest.raises(ValueError, match="frame_groups="):
         GoalLearner(library=ConceptLibrary(), frame_groups=groups).fit(_demos("A", 3, 0))
+
+
+def test_a_place_is_a_box_square_with_its_frame_and_the_papers_learner_keeps_the_principal_axes():
+    from learning.synthetic import make_demonstrations as synthetic
+
+    demos = synthetic("T2", seed=2)
+    goal = GoalLearner().fit(demos).goal_
+    terms = {(t.role, t.percept): t.model for t in goal.criteria + goal.expectations}
+    assert terms[("expectation", "location")].axes == "frame"
+    assert np.array_equal(terms[("expectation", "location")].components_, np.eye(2))
+    # What is not a place keeps the paper's principal axes.
+    assert terms[("criterion", "hue")].axes == "pca"
+    for learner in (GoalLearner(paper=True), GoalLearner(place_axes="pca")):
+        goal = learner.fit(demos).goal_
+        model = {(t.role, t.percept): t.model for t in goal.criteria + goal.expectations}[("expectation", "location")]
+        assert model.axes == "pca"
+    with pytest.raises(ValueError, match=r"place_axes='diagonal' must be one of \('pca', 'frame'\)"):
+        GoalLearner(place_axes="diagonal").fit(demos)

@@ -9,6 +9,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from learning.model import DEFAULT_C, PerceptModel
+from perception.files import DataFormatError
 
 
 def test_one_dimensional_hand_computed():
@@ -261,3 +262,50 @@ def test_a_model_is_refined_by_the_values_it_holds_only():
     assert refined.membership(outside) == 0
     # Holding none of them, it is itself.
     assert model.refined(outside[None, :]) is model
+
+
+def test_a_model_square_with_its_frame_hand_computed():
+    # Spots along a diagonal: the principal axes are the diagonal's, the frame's are x and y.
+    X = np.array([[0.0, 0.0], [0.1, 0.1], [0.2, 0.2], [0.3, 0.1]])
+    model = PerceptModel(sigma_floor=0.004, axes="frame").fit(X)
+    assert np.array_equal(model.components_, np.eye(2))
+    assert model.mean_ == pytest.approx([0.15, 0.1])
+    assert model.sigma_ == pytest.approx(np.sqrt([0.0125, 0.005]))
+    assert model.eigenvalues_ == pytest.approx([0.0125, 0.005])
+    # A corner of the values' bounding box: outside the principal box, inside the frame's.
+    corner = [0.3, 0.0]
+    assert PerceptModel(sigma_floor=0.004).fit(X).membership(corner) == 0
+    assert model.membership(corner) == 1
+    # One value: the floor along both axes, as with the principal axes.
+    one = PerceptModel(sigma_floor=0.004, axes="frame").fit([[0.2, 0.3]])
+    assert one.tau_ == pytest.approx([0.01, 0.01])
+
+
+@settings(max_examples=40, deadline=None)
+@given(X=arrays(np.float64, st.tuples(st.integers(1, 10), st.integers(1, 4)), elements=st.floats(-3, 3)),
+       Y=arrays(np.float64, st.tuples(st.integers(1, 5), st.integers(4, 4)), elements=st.floats(-3, 3)))
+def test_a_model_square_with_its_frame_stays_so_when_pooled_extended_or_loaded(X, Y):
+    model = PerceptModel(sigma_floor=0.01, axes="frame").fit(X)
+    m = X.shape[1]
+    Y = Y[:, :m]
+    for derived in (model.pooled(Y), model.extended(Y, pad=0.01), model.refined(Y)):
+        assert derived.axes == "frame" and np.array_equal(derived.components_, np.eye(m))
+    # Pooled, each axis keeps at least the model's own spread.
+    assert np.all(model.pooled(Y).sigma_ >= model.sigma_ - 1e-12)
+    again = PerceptModel.from_json(json.loads(json.dumps(model.to_json())))
+    assert again.axes == "frame"
+    for name in ("mean_", "components_", "eigenvalues_", "sigma_", "tau_"):
+        assert np.array_equal(getattr(model, name), getattr(again, name))
+
+
+def test_files_without_axes_hold_pca_models_and_bad_axes_are_refused():
+    model = PerceptModel(sigma_floor=0.01).fit([[0.0, 0.0], [0.1, 0.2], [0.3, 0.1]])
+    data = model.to_json()
+    assert "axes" not in data  # the paper's models' files are as they were
+    assert PerceptModel.from_json(data).axes == "pca"
+    with pytest.raises(DataFormatError, match=r"model.axes: expected one of \['pca', 'frame'\], got 'diagonal'"):
+        PerceptModel.from_json({**data, "axes": "diagonal"})
+    with pytest.raises(DataFormatError, match="a model with axes 'frame' has the identity as components"):
+        PerceptModel.from_json({**data, "axes": "frame"})
+    with pytest.raises(ValueError, match=r"axes='diagonal' must be one of \('pca', 'frame'\)"):
+        PerceptModel(axes="diagonal").fit([[0.0]])
