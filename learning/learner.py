@@ -864,8 +864,8 @@ class GoalLearner:
         new = self._new_model(percept, examples)
         rows.append((CandidateScore(
             None, "new model", NEW,
-            new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, share_floor=floor,
-                            axes=self._axes_of(percept), **opts)
+            new_model_score(Xs, universe, c=self.c, sigma_floor=new.sigma_floor, share_floor=floor, axes=new.axes,
+                            **opts)
             + unmoved(new) + grown_by(lambda V: self._new_model(percept, V)), 0.0,
             float(np.mean(new.membership(Xs))), seen.model_log_share(new),
         ), new))
