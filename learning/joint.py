@@ -78,7 +78,7 @@ def _conjunction(h: GroupHypothesis) -> tuple[npt.NDArray[np.bool_], npt.NDArray
 
 def score(hypotheses: Sequence[GroupHypothesis], rho: float, cache: dict | None = None) -> float:
     """The mean over orderings of sum_k log p(x_k | h_(k-1)) of the hypotheses' conjunction,
-    plus what their answers cost."""
+    plus what their answers cost and their log priors."""
     cache = {} if cache is None else cache
     own = []
     for h in hypotheses:
@@ -102,7 +102,7 @@ def score(hypotheses: Sequence[GroupHypothesis], rho: float, cache: dict | None 
                 bound = bound & b
         share = np.maximum(share, log_share(bound.sum(axis=-1), N))
     total = float(np.mean(np.sum(log_density(inside, share, rho), axis=1)))
-    return total + sum(h.answers for h in hypotheses)
+    return total + sum(h.answers + h.log_prior for h in hypotheses)
 
 
 def joint_marginals(

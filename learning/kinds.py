@@ -67,6 +67,8 @@ class GroupHypothesis:
             group, which its predictions count as holding at least as much as (None: no bound).
         answers: what the answered examples cost it (log epsilon - log(1 - epsilon) for
             each it had to grow for).
+        log_prior: its log prior weight against the group's other hypotheses (a new place
+            in one of a frame group's F frames: -log F).
     """
 
     name: str
@@ -75,6 +77,7 @@ class GroupHypothesis:
     grown: tuple[Grown, ...]
     floor: tuple[Grown, ...] | None = None
     answers: float = 0.0
+    log_prior: float = 0.0
 
 
 def answers_missed(grow: Mapping[str, Callable[[FloatArray], PerceptModel]], X: Mapping[str, FloatArray],

@@ -195,6 +195,27 @@ class FrameChoice:
     everywhere: float
 
 
+def new_place_prior(frames: int) -> float:
+    """The log prior of a new model of a place in one of a frame group's `frames` frames.
+
+    A concept of the library is a place in the one frame it was grounded in, and "any" is
+    one hypothesis however many frames it is "any" in; a new place is one hypothesis too,
+    whose frame the values must tell. Each frame's new model is it in one frame: 1 / F of
+    its prior (docs/learner.md, "One place, one frame"). Without it, a new place weighed F
+    times a concept's, and two end spots that happened to lie close in the shelf's frame
+    made a box of them there over the library's "right side of the table"."""
+    return -math.log(frames)
+
+
+def _new_places_priced(
+    scored: dict[str, list[tuple[CandidateScore, "PerceptModel"]]]
+) -> dict[str, list[tuple[CandidateScore, "PerceptModel"]]]:
+    """A frame group's candidates with each new model's score plus `new_place_prior`."""
+    prior = new_place_prior(len(scored))
+    return {p: [(dataclasses.replace(s, log_score=s.log_score + prior) if s.kind == NEW else s, m) for s, m in rows]
+            for p, rows in scored.items()}
+
+
 def _one_frame(
     scored: dict[str, list[tuple[CandidateScore, "PerceptModel"]]]
 ) -> tuple[dict[str, list[tuple[CandidateScore, "PerceptModel"]]], float]:
@@ -611,7 +632,7 @@ class GoalLearner:
         for group in self._frame_groups() if joint is None else ():
             members = tuple(p for p in group if p in scored)
             if len(members) > 1 and all(any(s.kind == GENERAL for s, _ in scored[p]) for p in members):
-                own = {p: scored[p] for p in members}
+                own = _new_places_priced({p: scored[p] for p in members})
                 marginal, everywhere = _one_frame(own)
                 scored.update(marginal)
                 self._frame_choices.append(FrameChoice(role, members, own, everywhere))
@@ -706,7 +727,8 @@ class GoalLearner:
             hyps = [GroupHypothesis("anywhere", GENERAL, anywhere,
                                     tuple(fixed(scored[f][general[f]][1], X[f], U[f], perms) for f in places))]
             for f in places:
-                hyps += [h for h in alone(f, {o: general[o] for o in places if o != f}) if h.kind != GENERAL]
+                hyps += [dataclasses.replace(h, log_prior=new_place_prior(len(places))) if h.kind == NEW else h
+                         for h in alone(f, {o: general[o] for o in places if o != f}) if h.kind != GENERAL]
             groups.append(hyps)
             frames.append(tuple(places))
             covered.update(places)

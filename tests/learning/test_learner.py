@@ -381,6 +381,31 @@ def test_one_place_in_two_frames_is_modelled_in_one_of_them_hand_computed():
         assert sum(math.exp(s.log_score) for s, _ in rows) == pytest.approx(z)
 
 
+def test_a_new_place_is_one_hypothesis_whatever_frame_it_is_drawn_in_hand_computed():
+    from learning.choice import NEW
+    from learning.learner import _new_places_priced, _one_frame
+
+    def candidate(name: str, kind: str, score: float) -> tuple[CandidateScore, None]:
+        return CandidateScore(name if kind != NEW else None, name, kind, score, 0.0, 1.0), None
+
+    # Two end spots that lie close together in either frame: a new model of them scores 2 in
+    # each; the library's "right side" (table frame) holds them, S = 1.5; "any", 0. Each
+    # frame's new model is the one new place drawn in that frame: prior 1/2, 2 - log 2 =
+    # 1.307 < 1.5, and the library's concept is chosen. Unpriced, the new model won (2 > 1.5).
+    scored = {"location": [candidate("new model", NEW, 2.0), candidate("right side", CONCEPT, 1.5),
+                           candidate("any", GENERAL, 0.0)],
+              "shelf_location": [candidate("new model", NEW, 2.0), candidate("any", GENERAL, 0.0)]}
+    assert _one_frame(scored)[0]["location"][0][0].name == "new model"
+    marginal, _ = _one_frame(_new_places_priced(scored))
+    table = {s.name: s.posterior for s, _ in marginal["location"]}
+    assert marginal["location"][0][0].name == "right side"
+    # Z = e^1.5 + 2 e^2 / 2 + e^0: the two frames' new models together weigh what one new
+    # place unpriced did.
+    z = math.exp(1.5) + math.exp(2.0) + 1.0
+    assert table["right side"] == pytest.approx(math.exp(1.5) / z)
+    assert table["new model"] == pytest.approx(math.exp(2.0) / 2 / z)
+
+
 def test_a_learned_goal_places_its_objects_in_one_frame_per_role():
     from learning.synthetic import make_demonstrations as synthetic
 
