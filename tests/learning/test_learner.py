@@ -406,6 +406,24 @@ def test_a_new_place_is_one_hypothesis_whatever_frame_it_is_drawn_in_hand_comput
     assert table["new model"] == pytest.approx(math.exp(2.0) / 2 / z)
 
 
+def test_hc_joint_weighs_a_new_place_by_its_prior_as_the_expectations_do():
+    import dataclasses as dc
+
+    from learning.choice import NEW
+    from learning.joint import score
+    from learning.kinds import GroupHypothesis, fixed
+    from learning.learner import new_place_prior
+
+    # One value, held by a box that holds half of the two values seen: under strong sampling
+    # log(0.99 / 0.5 + 0.01) = 0.688 nats; a new place in one of two frames adds log 1/2.
+    X, U = np.array([[0.0]]), np.array([[0.0], [1.0]])
+    box = PerceptModel(c=1.0, sigma_floor=0.1).fit(X)
+    h = GroupHypothesis("new model", NEW, {"location": 0}, (fixed(box, X, U, np.array([[0]])),))
+    assert score([h], 0.01) == pytest.approx(math.log(0.99 / 0.5 + 0.01))
+    priced = dc.replace(h, log_prior=new_place_prior(2))
+    assert score([priced], 0.01) == pytest.approx(math.log(0.99 / 0.5 + 0.01) - math.log(2))
+
+
 def test_a_learned_goal_places_its_objects_in_one_frame_per_role():
     from learning.synthetic import make_demonstrations as synthetic
 
